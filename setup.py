@@ -1,0 +1,33 @@
+"""ament_python set-up for uwoc_ros (colcon on a real Jazzy install, or `pip install .`)."""
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'uwoc_ros'
+
+CONSOLE_SCRIPTS = [
+    # nodes (one Node subclass per executable)
+    # tools
+    'uwoc_sim = uwoc_ros.tools.sim_cli:main',
+]
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'benchmarks']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [os.path.join('resource', PACKAGE)]),
+        (os.path.join('share', PACKAGE), ['package.xml']),
+        (os.path.join('share', PACKAGE, 'config'), glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='uwoc_ros developers',
+    maintainer_email='uwoc-ros@users.noreply.github.com',
+    description='Alignment control of an underwater optical link (EKF + tracking MPC) on ROS 2.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
+    entry_points={'console_scripts': CONSOLE_SCRIPTS},
+)
