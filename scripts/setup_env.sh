@@ -12,6 +12,11 @@ if ! command -v "$python" >/dev/null 2>&1; then
     exit 1
 fi
 
+mkdir -p "$(dirname "$venv")"
+# Serialise concurrent set-ups (parallel test runs, several launch scripts at once).
+exec 9>"$root/.setup_env.lock"
+flock 9
+
 hash_of() { cat "$@" 2>/dev/null | sha256sum | cut -c1-16; }
 
 if [ ! -x "$venv/bin/python" ]; then

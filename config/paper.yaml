@@ -1,0 +1,51 @@
+# The paper scenario: Table I of Alalwan, Albalawi, Laleg-Kirati (IEEE OJ-COMS 2021) read as
+# docs/interpretation.md states (x0 = x̂0 = [5, 2, 3], w as a standard deviation, Δ = 0.1 s, ψ
+# used as radians, one model step h = 1 per sample). ROS 2 params-file format: every node of
+# the graph and the in-process simulator read this same file (`--params-file config/paper.yaml`).
+# Units: x1 in V, x2 (φ) in rad, x3 (φ̇) in rad per model step, u in rad per step².
+/**:
+  ros__parameters:
+    sample_period_s: 0.1            # Δ: wall/sim time of one model step
+    steps: 1200                     # run length (120 s), NOTES item 11
+    seed: 0
+    plant:
+      initial_state: [5.0, 2.0, 3.0]                     # x0, NOTES item 10
+      process_noise_std: [0.00025, 0.00025, 0.00025]      # w per state (Table II), item 9
+      measurement_noise_std: 0.0316227766016838           # sqrt(Rsys) = sqrt(0.001) V
+    scan:
+      offsets: [-2.0, -4.0, -6.0, -8.0, -10.0, -8.0, -6.0, -4.0, -2.0, 0.0,
+                2.0, 4.0, 6.0, 8.0, 10.0, 8.0, 6.0, 4.0, 2.0, 0.0]   # ψ sequence, Sec. IV
+      unit: rad                     # 'rad' reproduces the tables; 'deg' is physical (item 6)
+    estimator:
+      initial_estimate: [5.0, 2.0, 3.0]                   # x̂0 (Table I)
+      initial_covariance_diag: [1000.0, 1000.0, 1000.0]   # P0
+      process_noise_cov_diag: [0.0025, 0.0025, 0.0025]    # Q_EKF
+      measurement_noise_cov_diag: [100.0, 100.0]          # R_EKF
+    controller:
+      name: lqr                     # mpc | lqr | pid | p
+      u_max: 1.5                    # |u| <= u_max (37c)
+      clip_to_u_max: false          # off in the paper scenario: violations are measured
+      lqr:
+        q_diag: [30.0, 1.0]         # Q_LQR
+        r: 1000.0                   # R_LQR
+      p:
+        kp: [0.1, 0.4]
+      pid:
+        kp: [0.1, 0.4]
+        ki: [0.2, 0.5]              # per second: integral over Δ (NOTES item 7)
+        kd: [0.01, 0.0]             # seconds: derivative over Δ
+        anti_windup: true           # stop integrating while the command is clipped
+    setpoint:
+      steps: [0]                    # schedule: x2 set-point values[i] from steps[i] on
+      values_rad: [0.0]
+    link:
+      water_type: clear_ocean       # attenuation c from core/link.py WATER_TYPES, or 'custom'
+      attenuation_per_m: 0.151      # c (eq. 8), used only when water_type is 'custom'
+      distance_m: 5.0               # d
+      led_intensity_w_per_sr: 1.0   # I at θ = 0
+      beam_std_rad: 0.35            # Gaussian angular intensity profile Iθ
+      receiver_area_m2: 0.0001      # A0 (eq. 10)
+      responsivity_v_per_w: 2659514.4   # Vd per received W; Cp = this × A0 (eq. 11): x1 = 5 V
+      ber_target: 1.0e-6            # ε0
+      background_current_a: 1.0e-8  # I_B, N0 = 2 q I_B (eq. 13)
+      volts_per_sqrt_joule: 3.7164066e+12   # η (eq. 14); with the above Vmin = 1.0 V
