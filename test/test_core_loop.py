@@ -1,0 +1,171 @@
+"""Core closed loop: EKF, controllers, simulator and scoring (no ROS graph)."""
+
+import numpy as np
+import pytest
+
+from uwoc_ros.core import ekf as ekf_mod
+from uwoc_ros.core.config import load_scenario
+from uwoc_ros.core.controllers import lqr_gain, make_controller
+from uwoc_ros.core.plant import A_MATRIX, B_VECTOR
+from uwoc_ros.core.scoring import (
+    longest_run,
+    overshoot_fraction,
+    rmse,
+    score_run,
+    settling_step,
+    step_response,
+)
+from uwoc_ros.core.simulator import simulate
+
+
+@pytest.fixture(scope='module')
+def scenario():
+    return load_scenario()
+
+
+def test_lqr_gain_from_dare_is_table_one():
+    K, X = lqr_gain((30.0, 1.0), 1000.0)
+    np.testing.assert_allclose(K[0].round(4), [0.1287, 0.5764], atol=0)
+    assert np.all(np.linalg.eigvalsh(X) > 0)
+
+
+def test_ekf_equals_filterpy(scenario):
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    est = scenario.estimator
+    rng = np.random.default_rng(3)
+    ours = ekf_mod.ScanningEkf(est)
+    ref = ExtendedKalmanFilter(dim_x=3, dim_z=2)
+    ref.x = np.array(est.initial_estimate, dtype=float)
+    ref.P = np.diag(est.initial_covariance_diag)
+    ref.F, ref.B = A_MATRIX, B_VECTOR.reshape(3, 1)
+    ref.Q, ref.R = np.diag(est.process_noise_cov_diag), np.diag(est.measurement_noise_cov_diag)
+
+    def jacobian(x, u, psi, psi_prev):
+        return ekf_mod.stacked_measurement(x[None], np.array([u]), np.array([psi]),
+                                           np.array([psi_prev]))[1][0]
+
+    def hx(x, u, psi, psi_prev):
+        return ekf_mod.stacked_measurement(x[None], np.array([u]), np.array([psi]),
+                                           np.array([psi_prev]))[0][0]
+
+    vd_prev, psi_prev = 4.2, -2.0
+    ours.first_sample(vd_prev, psi_prev)
+    for _ in range(200):
+        u, vd, psi = rng.normal(0, 0.5), rng.normal(3.0, 1.5), rng.choice([-2.0, 0.0, 4.0])
+        ours.step(u, vd, psi)
+        ref.predict(u=np.array([u]))
+        ref.update(np.array([vd, vd_prev]), jacobian, hx, args=(u, psi, psi_prev),
+                   hx_args=(u, psi, psi_prev))
+        vd_prev, psi_prev = vd, psi
+        np.testing.assert_allclose(ours.x[0], ref.x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(ours.P[0], ref.P, rtol=0, atol=1e-9)
+
+
+def test_ekf_locks_from_paper_start(scenario):
+    result = simulate(scenario, 'lqr', seeds=range(5), steps=300)
+    error = np.abs(result.estimate[:, 50:, :] - result.truth[:, 50:, :])
+    assert error[..., 1].max() < 0.1 and error[..., 2].max() < 0.1
+    assert np.abs(result.estimate[:, -1, 1:]).max() < 0.1
+
+
+def test_first_commands_and_violations(scenario):
+    first = {name: simulate(scenario, name, steps=5).raw_command[0] for name in
+             ('lqr', 'pid', 'p')}
+    assert abs(first['lqr'][0]) == pytest.approx(1.99, abs=0.005)
+    assert abs(first['p'][0]) == pytest.approx(1.40, abs=0.005)
+    # the PID's integral/derivative over Δ push its second command to ≈ 1.73 (NOTES item 8)
+    assert np.abs(first['pid'][:3]).max() == pytest.approx(1.72, abs=0.015)
+    u_max = scenario.controller.u_max
+    assert abs(first['lqr'][0]) > u_max and np.abs(first['pid']).max() > u_max
+    assert np.abs(simulate(scenario, 'p').raw_command).max() <= u_max
+
+
+def test_lqr_reference_rmse_over_100_seeds(scenario):
+    result = simulate(scenario, 'lqr', seeds=range(100))
+    rows = [score_run(estimate=result.estimate[s], setpoint_rad=result.setpoint_rad,
+                      command=result.command[s], sample_period_s=0.1, u_max=1.5)
+            for s in range(100)]
+    x2 = np.mean([row['tracking_rmse_x2'] for row in rows])
+    x3 = np.mean([row['tracking_rmse_x3'] for row in rows])
+    assert x2 == pytest.approx(0.353, abs=0.01)
+    assert x3 == pytest.approx(0.113, abs=0.01)
+
+
+def test_batch_equals_single_run(scenario):
+    batch = simulate(scenario, 'pid', seeds=[1, 3, 5], steps=100)
+    single = simulate(scenario, 'pid', seeds=[3], steps=100)
+    # batched BLAS kernels may round differently in the last bits; the figures agree to 1e-9
+    np.testing.assert_allclose(batch.estimate[1], single.estimate[0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(batch.command[1], single.command[0], rtol=0, atol=1e-9)
+
+
+def test_nonfinite_measurements_rejected_and_counted(scenario):
+    bad_steps = {10: np.nan, 11: np.inf, 40: -np.inf, 41: np.nan, 42: np.nan}
+
+    def fault(k, vd):
+        return np.full_like(vd, bad_steps[k]) if k in bad_steps else vd
+
+    result = simulate(scenario, 'lqr', steps=120, vd_fault=fault)
+    assert result.ekf_rejections[0] == len(bad_steps)
+    # 11, 41, 42 have no usable row (this and the previous sample bad): predict-only;
+    # 10, 12, 40 and 43 keep one row of the stacked measurement
+    assert result.ekf_predict_only[0] == 3
+    assert np.all(np.isfinite(result.estimate)) and np.all(np.isfinite(result.command))
+    trace = np.trace(result.covariance[0], axis1=1, axis2=2)
+    assert trace[42] > trace[40] > trace[39]
+    for P in result.covariance[0]:
+        np.testing.assert_allclose(P, P.T, atol=1e-12)
+        assert np.linalg.eigvalsh(P).min() > 0
+
+
+def test_nonfinite_estimate_gives_zero_command(scenario):
+    ctrl = make_controller('lqr', scenario)
+    out = ctrl.compute(np.array([[np.nan, 1.0, 0.0]]), np.zeros((1, 2)))
+    assert out.command[0] == 0.0 and out.status == ['nonfinite_input']
+
+
+def test_clipping_flags_and_antiwindup(scenario):
+    clipped = scenario.with_overrides(**{'controller.clip_to_u_max': True})
+    result = simulate(clipped, 'pid', steps=50)
+    assert np.abs(result.command).max() <= 1.5
+    assert result.clipped[0, :3].any() and np.array_equal(result.clipped, result.violated)
+    free = simulate(scenario, 'pid', steps=50)
+    assert not free.clipped.any() and free.violated.any()
+
+
+def test_pid_reset_is_bumpless(scenario):
+    pid = make_controller('pid', scenario)
+    estimate, setpoint = np.array([[5.0, 0.3, -0.1]]), np.array([[0.0, 0.0]])
+    pid.reset(estimate, setpoint, last_command=np.array([0.42]))
+    assert pid.compute(estimate, setpoint).command[0] == pytest.approx(0.42, abs=1e-12)
+
+
+def test_unknown_controller_lists_known(scenario):
+    with pytest.raises(ValueError, match='known: mpc, lqr, pid, p'):
+        make_controller('foo', scenario)
+
+
+def test_setpoint_change_tracked(scenario):
+    change = scenario.with_overrides(**{'setpoint.steps': [0, 600],
+                                        'setpoint.values_rad': [0.0, 5.0]})
+    result = simulate(change, 'lqr')
+    assert abs(result.estimate[0, 1199, 1] - 5.0) < 0.1
+    response = step_response(result.estimate[0, :1200, 1], result.setpoint_rad[:1200], 0.1)
+    assert len(response) == 1 and 0 < response[0]['settling_time_s'] < 10
+
+
+def test_scoring_known_answers():
+    assert rmse(np.full((10, 2), 0.5), 0.0).tolist() == [0.5, 0.5]
+    assert rmse(np.arange(10.0)[:, None], 0.0, window=(2, 4))[0] == pytest.approx(
+        np.sqrt((4 + 9) / 2))
+    signal = np.array([0, 2, 6, 5.5, 5.1, 5.0, 5.0])
+    assert settling_step(signal, 5.0, 0.25, 0) == 4
+    assert settling_step(np.array([0.0, 1.0]), 5.0, 0.1) is None
+    assert overshoot_fraction(signal, 0.0, 5.0) == pytest.approx(0.2)
+    assert longest_run([0, 1, 1, 0, 1, 1, 1, 0]) == 3 and longest_run([0, 0]) == 0
+    scores = score_run(estimate=np.zeros((4, 3)), setpoint_rad=np.zeros(4),
+                       command=np.array([2.0, -1.0, 0.0, 0.0]), sample_period_s=0.1,
+                       u_max=1.5, vd=np.array([2.0, 0.5, 0.5, 2.0]), vmin_v=1.0)
+    assert scores['u_violations'] == 1 and scores['control_energy'] == 5.0
+    assert scores['ber_met_fraction'] == 0.5 and scores['longest_outage_s'] == pytest.approx(0.2)

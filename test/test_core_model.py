@@ -1,0 +1,156 @@
+"""Core model: config, link budget, plant, scan and noise (no ROS graph)."""
+
+import math
+from pathlib import Path
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from uwoc_ros.core import link, plant
+from uwoc_ros.core.config import (
+    SCENARIO_SCHEMA,
+    default_params_path,
+    load_scenario,
+    read_params_file,
+    scenario_from_params,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope='module')
+def scenario():
+    return load_scenario()
+
+
+def test_core_imports_no_rclpy():
+    modules = sorted(p.stem for p in (ROOT / 'uwoc_ros' / 'core').glob('*.py')
+                     if p.stem != '__init__')
+    code = ('import sys\n'
+            + ''.join(f'import uwoc_ros.core.{m}\n' for m in modules)
+            + "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+              "('rclpy', 'rpyutils', 'rosidl_parser', 'std_msgs', 'sensor_msgs')))")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         cwd=ROOT, check=True)
+    assert len(modules) >= 7
+    assert out.stdout.strip() == '[]', out.stdout
+
+
+def test_paper_yaml_is_table_one(scenario):
+    assert scenario.plant.initial_state == (5.0, 2.0, 3.0)
+    assert scenario.estimator.initial_estimate == (5.0, 2.0, 3.0)
+    assert scenario.estimator.initial_covariance_diag == (1000.0,) * 3
+    assert scenario.estimator.process_noise_cov_diag == (0.0025,) * 3
+    assert scenario.estimator.measurement_noise_cov_diag == (100.0, 100.0)
+    assert scenario.plant.measurement_noise_std == pytest.approx(math.sqrt(0.001))
+    assert scenario.controller.lqr.q_diag == (30.0, 1.0) and scenario.controller.lqr.r == 1000
+    assert scenario.controller.pid.ki == (0.2, 0.5)
+    assert scenario.sample_period_s == 0.1 and scenario.steps == 1200
+    assert len(scenario.scan.offsets) == 20 and scenario.scan.unit == 'rad'
+
+
+def test_every_schema_key_is_in_paper_yaml():
+    params = read_params_file(default_params_path())
+    assert {spec.name for spec in SCENARIO_SCHEMA} <= set(params)
+
+
+def test_unknown_key_names_key_and_file(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    plant:\n      initial_stat: [1.0, 2.0, 3.0]\n')
+    with pytest.raises(ValueError, match=r'plant.initial_stat.*bad.yaml'):
+        load_scenario([bad])
+
+
+@pytest.mark.parametrize('key, value, message', [
+    ('controller.u_max', -1.0, 'must be >'),
+    ('controller.u_max', 0.0, 'must be >'),
+    ('controller.name', 'foo', 'not one of'),
+    ('plant.initial_state', [1.0, 2.0], 'expected 3 elements'),
+    ('estimator.initial_covariance_diag', [1.0, -1.0, 1.0], 'must be >'),
+    ('steps', 0, 'must be >='),
+    ('sample_period_s', float('nan'), 'finite'),
+    ('controller.clip_to_u_max', 'yes', 'true or false'),
+    ('scan.unit', 'grad', 'not one of'),
+])
+def test_bad_values_rejected_with_reason(key, value, message, tmp_path):
+    with pytest.raises(ValueError, match=message) as info:
+        load_scenario(overrides={key: value})
+    assert key in str(info.value)
+
+
+def test_bad_params_file_names_the_file(tmp_path):
+    bad = tmp_path / 'broken.yaml'
+    bad.write_text('/**: [1, 2\n')
+    with pytest.raises(ValueError, match='broken.yaml'):
+        load_scenario([bad])
+
+
+def test_setpoint_schedule_validated(scenario):
+    changed = scenario.with_overrides(**{'setpoint.steps': [0, 600],
+                                         'setpoint.values_rad': [0.0, 5.0]})
+    assert changed.setpoint.value_at(599) == 0.0 and changed.setpoint.value_at(600) == 5.0
+    assert changed.setpoint.change_steps() == (600,)
+    with pytest.raises(ValueError, match='same length'):
+        scenario.with_overrides(**{'setpoint.steps': [0, 600]})
+    with pytest.raises(ValueError, match='start at 0'):
+        scenario.with_overrides(**{'setpoint.steps': [5], 'setpoint.values_rad': [1.0]})
+
+
+def test_beer_lambert_and_voltage(scenario):
+    c = link.attenuation_per_m(scenario.link)
+    assert c == link.WATER_TYPES['clear_ocean']
+    assert link.beer_lambert_transmittance(c, 5.0) == pytest.approx(math.exp(-0.755))
+    # eq. 11 with the default link budget gives the paper's x1 = 5 V on axis
+    assert link.voltage_scale_v(scenario.link) == pytest.approx(5.0, rel=1e-6)
+    # cos φ dependence (eq. 10-11) and the Gaussian Iθ profile
+    assert link.photodiode_voltage_v(scenario.link, 0.0, math.pi / 3) == pytest.approx(2.5,
+                                                                                     rel=1e-6)
+    sigma = scenario.link.beam_std_rad
+    assert link.angular_intensity_w_per_sr(sigma, 1.0, sigma) == pytest.approx(math.exp(-0.5))
+    assert link.WATER_TYPES['turbid_harbor'] > link.WATER_TYPES['coastal_ocean'] > c
+
+
+def test_vmin_direction_and_ber(scenario):
+    vmin = link.minimum_voltage_v(scenario.link)
+    assert vmin == pytest.approx(1.0, rel=1e-6)
+    # Pe(Vmin) = ε0, and a larger voltage gives a smaller error (NOTES item 1: Vd ≥ Vmin)
+    assert link.ook_bit_error_probability(vmin, scenario.link) == pytest.approx(1e-6, rel=1e-6)
+    assert link.ook_bit_error_probability(1.2 * vmin, scenario.link) < 1e-6
+    assert link.ook_bit_error_probability(0.8 * vmin, scenario.link) > 1e-6
+    assert link.ook_bit_error_probability(-1.0, scenario.link) == pytest.approx(0.5)
+    assert link.ber_angle_bound_rad(5.0, vmin) == pytest.approx(math.acos(0.2))
+    assert math.isinf(link.ber_angle_bound_rad(5.0, 0.0))
+    assert math.isnan(link.ber_angle_bound_rad(0.5, vmin))
+    with pytest.raises(ValueError):
+        link.q_function_inverse(0.0)
+
+
+def test_plant_step_is_eq18():
+    x = np.array([[5.0, 2.0, 3.0]])
+    nxt = plant.propagate(x, np.array([-1.5]), np.array([[0.1, 0.2, 0.3]]))
+    np.testing.assert_allclose(nxt, [[5.1, 5.2, 1.8]])
+    assert plant.measure(x, -2.0)[0] == pytest.approx(5.0)
+
+
+def test_scan_units(scenario):
+    rad = plant.scan_offsets_rad(scenario.scan)
+    assert rad[0] == -2.0 and plant.scan_offset_rad(rad, 20) == -2.0
+    deg = scenario.with_overrides(**{'scan.unit': 'deg'})
+    assert plant.scan_offsets_rad(deg.scan)[4] == pytest.approx(-math.radians(10.0))
+
+
+def test_noise_table_equals_sequential_draws(scenario):
+    v0, w, v = plant.noise_table(np.random.default_rng(7), scenario.plant, 50)
+    rng = np.random.default_rng(7)
+    assert plant.initial_noise(rng, scenario.plant) == v0
+    for k in range(50):
+        wk, vk = plant.step_noise(rng, scenario.plant)
+        np.testing.assert_array_equal(wk, w[k])
+        assert vk == v[k]
+
+
+def test_scenario_round_trip(scenario):
+    again = scenario_from_params(scenario.params)
+    assert again == scenario
