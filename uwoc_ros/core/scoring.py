@@ -191,11 +191,18 @@ def score_run(*, estimate, setpoint_rad, command, sample_period_s: float, u_max:
         for key in ('step', 'to', 'settling_steps', 'settling_time_s', 'overshoot'):
             scores[f'change{index + 1}_{key}'] = response[key]
     if vd is not None and vmin_v is not None:
+        # The photodiode's own samples include the scan offset ψ: with ψ read as radians the
+        # scan itself breaks the link much of the time (docs/interpretation.md).
         vd = np.asarray(vd, dtype=float)[:n_steps]
         met = vd >= vmin_v
         scores['ber_met_fraction'] = float(np.mean(met)) if n_steps else math.nan
         scores['longest_outage_steps'] = float(longest_run(~met))
         scores['longest_outage_s'] = scores['longest_outage_steps'] * sample_period_s
+        if truth is not None:
+            # The same target for the aligned beam, x1 cos(x2) (eq. 19 without ψ and noise).
+            aligned = truth[:, 0] * np.cos(truth[:, 1]) >= vmin_v
+            scores['aligned_ber_met_fraction'] = float(np.mean(aligned)) if n_steps else math.nan
+            scores['aligned_longest_outage_s'] = longest_run(~aligned) * sample_period_s
     return scores
 
 

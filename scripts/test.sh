@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# The test command: set-up on first use, then lint and the whole suite (unit, ROS graph,
+# fault and network-namespace tests). Extra arguments go to pytest, e.g. -k ekf or -m 'not graph'.
+set -euo pipefail
+source "$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/env.sh"
+cd "$UWOC_ROOT"
+exec python -m pytest -q -rs "$@"

@@ -1,0 +1,175 @@
+"""``uwoc_sim``: the in-process closed loop for one or more controllers, with a score table.
+
+Runs the embedded default scenario (``config/paper.yaml``) unless params files are given,
+for each controller over one or more seeds, and prints the figures of
+:func:`uwoc_ros.core.scoring.score_run` (mean ± std over seeds). ``--out DIR`` also writes
+``scores.json``, ``scores.csv`` and ``trajectories.png``.
+
+Examples
+--------
+``uwoc_sim``                                   the four controllers, seed 0
+``uwoc_sim --seeds 100 -c lqr -c pid``         100 seeds, two controllers
+``uwoc_sim --set plant.process_noise_std=[0.025,0.025,0.025]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+import sys
+import time
+
+import yaml
+
+from uwoc_ros.core.config import CONTROLLER_NAMES, Scenario, load_scenario
+from uwoc_ros.core.link import minimum_voltage_v
+from uwoc_ros.core.scoring import score_run, summarize
+from uwoc_ros.core.simulator import SimResult, simulate
+
+TABLE_COLUMNS = (
+    ('tracking_rmse_x2', 'RMSE x̂2', '{:.4f}'),
+    ('tracking_rmse_x3', 'RMSE x̂3', '{:.4f}'),
+    ('estimation_rmse_x2', 'est. x2', '{:.4f}'),
+    ('max_abs_u', 'max|u|', '{:.3f}'),
+    ('u_violations', 'viol.', '{:.1f}'),
+    ('convergence_steps_x2', 'conv. x2 [steps]', '{:.1f}'),
+    ('control_energy', 'Σu²', '{:.3f}'),
+    ('ber_met_fraction', 'BER met (Vd)', '{:.3f}'),
+    ('aligned_ber_met_fraction', 'BER met (aligned)', '{:.3f}'),
+)
+
+
+def parse_override(text: str) -> tuple[str, object]:
+    """``KEY=VALUE`` with VALUE in YAML (``[1, 2]``, ``true``, ``0.5``, ``mpc``)."""
+    key, sep, value = text.partition('=')
+    if not sep or not key:
+        raise ValueError(f'--set expects KEY=VALUE, got {text!r}')
+    return key.strip(), yaml.safe_load(value)
+
+
+def score_result(result: SimResult, scenario: Scenario) -> list[dict[str, float]]:
+    """One score row per seed of a simulation."""
+    vmin = minimum_voltage_v(scenario.link)
+    return [score_run(estimate=result.estimate[row], setpoint_rad=result.setpoint_rad,
+                      command=result.command[row], raw_command=result.raw_command[row],
+                      truth=result.truth[row], vd=result.vd[row], vmin_v=vmin,
+                      sample_period_s=scenario.sample_period_s,
+                      u_max=scenario.controller.u_max)
+            for row in range(len(result.seeds))]
+
+
+def format_table(summaries: dict[str, dict[str, tuple[float, float]]], with_std: bool) -> str:
+    """A fixed-width text table, one row per controller."""
+    header = ['controller'] + [title for _, title, _ in TABLE_COLUMNS]
+    lines = []
+    for name, summary in summaries.items():
+        cells = [name]
+        for key, _, fmt in TABLE_COLUMNS:
+            if key not in summary:
+                cells.append('n/a')
+                continue
+            mean, std = summary[key]
+            cells.append(fmt.format(mean) + (f' ±{std:.4f}' if with_std else ''))
+        lines.append(cells)
+    widths = [max(len(row[i]) for row in [header, *lines]) for i in range(len(header))]
+    text = ['  '.join(cell.ljust(width) for cell, width in zip(row, widths))
+            for row in [header, *lines]]
+    text.insert(1, '  '.join('-' * width for width in widths))
+    return '\n'.join(text)
+
+
+def write_outputs(out_dir: Path, rows: dict[str, list[dict[str, float]]],
+                  results: dict[str, SimResult], scenario: Scenario) -> None:
+    """scores.json (every seed), scores.csv and a trajectory plot of the first seed."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / 'scores.json').write_text(json.dumps(rows, indent=1))
+    keys = sorted({key for per_seed in rows.values() for row in per_seed for key in row})
+    with open(out_dir / 'scores.csv', 'w', newline='') as handle:
+        writer = csv.writer(handle)
+        writer.writerow(['controller', 'seed', *keys])
+        for name, per_seed in rows.items():
+            for seed, row in zip(results[name].seeds, per_seed):
+                writer.writerow([name, int(seed), *(row.get(key, '') for key in keys)])
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for name, result in results.items():
+        time_s = result.time_s
+        axes[0].plot(time_s, result.estimate[0, :, 1], label=name)
+        axes[1].plot(time_s, result.estimate[0, :, 2], label=name)
+        axes[2].plot(time_s[:-1], result.raw_command[0], label=name)
+    axes[0].plot(time_s, result.setpoint_rad, 'k--', lw=0.8, label='set-point')
+    for sign in (1, -1):
+        axes[2].axhline(sign * scenario.controller.u_max, color='r', ls=':', lw=0.8)
+    axes[0].set_ylabel('x̂2 = φ̂ [rad]')
+    axes[1].set_ylabel('x̂3 [rad/step]')
+    axes[2].set_ylabel('u [rad/step²]')
+    axes[2].set_xlabel('time [s]')
+    axes[0].legend(ncol=5, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out_dir / 'trajectories.png', dpi=110)
+    plt.close(fig)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='uwoc_sim', description=__doc__.split('\n')[0])
+    parser.add_argument('--params', action='append', default=[], metavar='FILE',
+                        help='ROS 2 params file(s) over config/paper.yaml (later wins)')
+    parser.add_argument('-c', '--controller', action='append', choices=CONTROLLER_NAMES,
+                        help='controller(s) to run (default: all four)')
+    parser.add_argument('--seeds', type=int, default=1,
+                        help='number of seeds, starting at the scenario seed')
+    parser.add_argument('--steps', type=int, help='run length (default: the scenario steps)')
+    parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                        help='override one parameter, e.g. controller.clip_to_u_max=true')
+    parser.add_argument('--out', type=Path, help='write scores.json, scores.csv, a PNG here')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        overrides = dict(parse_override(item) for item in args.set)
+        scenario = load_scenario(args.params, overrides)
+        if args.seeds < 1:
+            raise ValueError(f'--seeds must be >= 1, got {args.seeds}')
+    except ValueError as error:
+        print(f'uwoc_sim: {error}', file=sys.stderr)
+        return 2
+    seeds = range(scenario.seed, scenario.seed + args.seeds)
+    names = args.controller or list(CONTROLLER_NAMES)
+    summaries: dict[str, dict[str, tuple[float, float]]] = {}
+    rows: dict[str, list[dict[str, float]]] = {}
+    results: dict[str, SimResult] = {}
+    for name in names:
+        started = time.perf_counter()
+        try:
+            result = simulate(scenario, name, seeds=seeds, steps=args.steps,
+                              progress=lambda k, n, name=name: print(
+                                  f'\r{name}: step {k}/{n}', end='', file=sys.stderr))
+        except ValueError as error:
+            print(f'\r{name}: not run: {error}', file=sys.stderr)
+            summaries[f'{name} (not available)'] = {}
+            continue
+        print(f'\r{name}: {len(seeds)} seed(s) × {result.steps} steps in '
+              f'{time.perf_counter() - started:.1f} s', file=sys.stderr)
+        results[name] = result
+        rows[name] = score_result(result, scenario)
+        summaries[name] = summarize(rows[name])
+    print(f'scenario: {", ".join(args.params) or "config/paper.yaml (embedded default)"}; '
+          f'{len(seeds)} seed(s); u_max = {scenario.controller.u_max}; '
+          f'clip = {scenario.controller.clip_to_u_max}')
+    print(format_table(summaries, with_std=len(seeds) > 1))
+    if args.out and results:
+        write_outputs(args.out, rows, results, scenario)
+        print(f'wrote {args.out}/scores.json, scores.csv, trajectories.png')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
