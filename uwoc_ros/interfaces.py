@@ -8,8 +8,10 @@ Stamps: every message about sample k carries the channel's time of that sample,
 ``t_k = t_0 + k Δ`` (the sim time in lockstep), so the step index of any message is
 ``round((stamp − t_0) / Δ)``; a command carries the stamp of the estimate it was computed from.
 
-Layouts of the multi-field messages (``sensor_msgs/JointState``: ``name[i]`` labels
-``position[i]``):
+Samples with up to three numbers travel as ``geometry_msgs/Vector3Stamped`` whose x, y, z carry
+the fields listed in the ``*_FIELDS`` tuples below (fixed-size CDR: compact, and readable by
+every bag reader; ``sensor_msgs/JointState`` with empty trailing arrays as rclpy serialises them
+is rejected by the ``rosbags`` reader, measured in test/test_bag.py's notes).
 """
 
 from __future__ import annotations
@@ -45,18 +47,19 @@ class Topic:
 # JointState layouts
 PHOTODIODE_FIELDS = ('vd', 'psi', 'applied_command')
 TRUTH_FIELDS = ('x1', 'x2', 'x3')
-SETPOINT_FIELDS = ('x2', 'x3')
+# The set-point schedule travels as one latched message per entry: [r2, r3] plus the entry's
+# place in its schedule revision, so a subscriber knows when it holds a complete schedule.
+SETPOINT_FIELDS = ('x2', 'x3', 'revision', 'index', 'count')
 TRANSMITTER_MOTION_FIELDS = ('bearing',)
 
 CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', 'sim time t_k (lockstep only)',
               'channel', ('all (use_sim_time)',))
 PHOTODIODE = Topic(
-    'photodiode', 'sensor_msgs/msg/JointState',
-    'position = [Vd_k (V), ψ_k (rad), u_{k−1} applied (rad/step²)]; name = '
-    + ', '.join(PHOTODIODE_FIELDS),
+    'photodiode', 'geometry_msgs/msg/Vector3Stamped',
+    'vector = [Vd_k (V), ψ_k (rad), u_{k−1} as applied by the channel (rad/step²)]',
     'channel', ('estimator',))
-TRUTH = Topic('truth', 'sensor_msgs/msg/JointState',
-              'position = [x1 (V), x2 φ (rad), x3 φ̇ (rad/step)] of sample k; scoring only',
+TRUTH = Topic('truth', 'geometry_msgs/msg/Vector3Stamped',
+              'vector = [x1 (V), x2 φ (rad), x3 φ̇ (rad/step)] of sample k; scoring only',
               'channel', ('recorder',))
 ESTIMATE = Topic(
     'estimate', 'geometry_msgs/msg/PoseWithCovarianceStamped',
@@ -67,7 +70,9 @@ COMMAND = Topic('command', 'geometry_msgs/msg/AccelStamped',
                 'accel.angular.z = u_k (rad/step²), stamp of the estimate it answers',
                 'controller', ('channel', 'estimator (none: it uses applied_command)'))
 SETPOINT = Topic('setpoint', 'sensor_msgs/msg/JointState',
-                 'position = [r2 (rad), r3 (rad/step)] in effect from the stamp on',
+                 'position = [r2 (rad), r3 (rad/step), revision, index, count]: r in effect '
+                 'from the stamp on; entry index of count of schedule revision (transient '
+                 'local, the whole schedule is published at start and on every change)',
                  'transmitter', ('controller',))
 TRANSMITTER_MOTION = Topic('transmitter/motion', 'sensor_msgs/msg/JointState',
                            'position = [bearing offset of the transmitter (rad)]',
