@@ -8,10 +8,10 @@ Stamps: every message about sample k carries the channel's time of that sample,
 ``t_k = t_0 + k Δ`` (the sim time in lockstep), so the step index of any message is
 ``round((stamp − t_0) / Δ)``; a command carries the stamp of the estimate it was computed from.
 
-Samples with up to three numbers travel as ``geometry_msgs/Vector3Stamped`` whose x, y, z carry
-the fields listed in the ``*_FIELDS`` tuples below (fixed-size CDR: compact, and readable by
-every bag reader; ``sensor_msgs/JointState`` with empty trailing arrays as rclpy serialises them
-is rejected by the ``rosbags`` reader, measured in test/test_bag.py's notes).
+Layouts of the multi-field messages (``sensor_msgs/JointState``: ``name[i]`` labels
+``position[i]``). ``velocity`` and ``effort`` are always filled with zeros of the same length as
+``position``: the ``rosbags`` reader rejects a JointState whose trailing float64 arrays are
+empty as rclpy serialises them ("CDR message size mismatch"), and bags must stay readable by it.
 """
 
 from __future__ import annotations
@@ -55,11 +55,12 @@ TRANSMITTER_MOTION_FIELDS = ('bearing',)
 CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', 'sim time t_k (lockstep only)',
               'channel', ('all (use_sim_time)',))
 PHOTODIODE = Topic(
-    'photodiode', 'geometry_msgs/msg/Vector3Stamped',
-    'vector = [Vd_k (V), ψ_k (rad), u_{k−1} as applied by the channel (rad/step²)]',
+    'photodiode', 'sensor_msgs/msg/JointState',
+    'position = [Vd_k (V), ψ_k (rad), u_{k−1} as applied by the channel (rad/step²)]; name = '
+    + ', '.join(PHOTODIODE_FIELDS),
     'channel', ('estimator',))
-TRUTH = Topic('truth', 'geometry_msgs/msg/Vector3Stamped',
-              'vector = [x1 (V), x2 φ (rad), x3 φ̇ (rad/step)] of sample k; scoring only',
+TRUTH = Topic('truth', 'sensor_msgs/msg/JointState',
+              'position = [x1 (V), x2 φ (rad), x3 φ̇ (rad/step)] of sample k; scoring only',
               'channel', ('recorder',))
 ESTIMATE = Topic(
     'estimate', 'geometry_msgs/msg/PoseWithCovarianceStamped',
