@@ -1,0 +1,31 @@
+# Node-specific parameters of the ROS graph (the scenario itself is config/paper.yaml).
+# Every node of a pair reads both files: `--params-file config/paper.yaml --params-file
+# config/graph.yaml`; each node declares only its own names (docs/graph.md has the tables,
+# generated from the specs in uwoc_ros/nodes/common.py and these values).
+# Everything sits under `/**` on purpose: rcl applies params-file sections in the order they
+# were first seen, so a `/**/channel:` section here would override a later command-line
+# `-p command_timeout_s:=...` (which lands in `/**`). A user file may still use `/**/name:`.
+/**:
+  ros__parameters:
+    # all nodes
+    mode: lockstep                # lockstep | realtime (graph runner: --mode)
+    start_time_s: 1.0             # t_0 of sample 0 in lockstep sim time
+    heartbeat_period_s: 0.25      # steady-clock timer of every node
+    ack_timeout_s: 5.0            # on exit: wait for subscribers to acknowledge everything
+    # transmitter
+    motion:
+      kind: none                  # none | step | ramp | sine (core/disturbance.py)
+      start_step: 0
+      amplitude_rad: 0.0
+      rate_rad_per_step: 0.0
+      period_steps: 100.0
+    # channel
+    command_timeout_s: 2.0        # lockstep deadline for command k (wall clock)
+    start_timeout_s: 30.0         # wait for the expected nodes before step 0
+    expected_nodes: [transmitter, estimator, controller, recorder]
+    exit_when_done: true
+    # recorder
+    bag_dir: ''                   # '' -> $ROS_HOME/bags/<namespace>_<date>
+    discovery_period_s: 0.1
+    chunk_size: 4096              # bytes; small chunks survive SIGKILL
+    flush_interval_s: 0.5         # at most ~0.5 s of data lost on SIGKILL

@@ -1,0 +1,298 @@
+"""Channel node: the water channel and the photodiode, owner of the truth and the noise.
+
+Owns the true state x_k and ``numpy.random.default_rng(seed)``, drawn in the simulator's order
+(v_0 first, then per step w_k and v_{k+1}, :func:`uwoc_ros.core.plant.step_noise`).
+
+Sample k is published as ``/clock`` (lockstep), ``truth`` and ``photodiode`` (Vd_k, ψ_k and the
+command u_{k−1} it applied, so the estimator never has to pair two topics), all stamped
+t_k = t_0 + k Δ. Step k → k+1 applies u_k:
+
+* lockstep: from the ``command`` callback as soon as the command stamped t_k arrives (no sleep);
+  if it does not arrive within ``command_timeout_s`` (wall clock) the last command is applied
+  and a deadline miss counted;
+* realtime: on a wall-clock timer of period Δ, with the latest command; a command that was not
+  computed from sample k is a deadline miss, a command that arrives after its sample was
+  superseded is counted late.
+
+Before step 0 the channel waits until every expected node is matched on its topics (and the
+transmitter's latched link message, which carries the motion profile, has arrived). After
+``steps`` steps it publishes a final diagnostics status ``run complete`` and, with
+``exit_when_done``, exits after its subscribers acknowledged everything.
+"""
+
+from __future__ import annotations
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import AccelStamped
+import numpy as np
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+from uwoc_ros import interfaces as itf
+from uwoc_ros.core.disturbance import MotionProfile, bearing_rad, channel_step
+from uwoc_ros.core.plant import (
+    initial_noise,
+    measure,
+    scan_offset_rad,
+    scan_offsets_rad,
+    step_noise,
+)
+from uwoc_ros.nodes.common import (
+    QOS_LATCHED,
+    QOS_STREAM,
+    UwocNode,
+    diagnostic_array,
+    joint_state,
+    period_ns,
+    run,
+    stamp_ns,
+    time_msg,
+)
+
+# Who must be matched on which topic before step 0: (topic, role, node).
+_PUBLISHED_BY = {
+    'transmitter': (itf.SETPOINT.name, itf.TRANSMITTER_LINK.name, itf.TRANSMITTER_MOTION.name),
+    'estimator': (itf.ESTIMATE.name,),
+    'controller': (itf.COMMAND.name,),
+}
+_SUBSCRIBED_BY = {
+    'estimator': (itf.PHOTODIODE.name,),
+    'controller': (itf.ESTIMATE.name, itf.SETPOINT.name),
+}
+
+
+class Channel(UwocNode):
+    """Water channel + photodiode simulator."""
+
+    def __init__(self) -> None:
+        super().__init__('channel')
+        self.scn = self.scenario()
+        plant = self.scn.plant
+        self.steps = self.scn.steps
+        self.offsets = scan_offsets_rad(self.scn.scan)
+        self.dt_ns = period_ns(self.scn.sample_period_s)
+        self.t0_ns = period_ns(self.get_parameter('start_time_s').value)
+        self.timeout_s = self.get_parameter('command_timeout_s').value
+        self.expected = set(self.get_parameter('expected_nodes').value)
+        self.exit_when_done = self.get_parameter('exit_when_done').value
+        self.rng = np.random.default_rng(self.scn.seed)
+        self.truth = np.asarray(plant.initial_state, dtype=float)[None, :].copy()
+        self.motion = MotionProfile()
+        self.link_received = False
+        self.k = -1                       # sample last published
+        self.last_command = 0.0           # u applied last (0 before the first command)
+        self.latest_command: tuple[int, float] | None = None   # realtime: (step, u)
+        self.deadline_misses = 0
+        self.late_commands = 0
+        self.commands_received = 0
+        self.started = False
+        self.done = False
+        self.wait_started = time.monotonic()
+        self.run_started = 0.0
+        self.run_wall_s = 0.0
+
+        if self.mode == 'lockstep':
+            self.make_publisher('clock', ClockMsg, itf.CLOCK.name, QOS_STREAM)
+        self.make_publisher('truth', JointState, itf.TRUTH.name, QOS_STREAM)
+        self.make_publisher('photodiode', JointState, itf.PHOTODIODE.name, QOS_STREAM)
+        self.make_publisher('diagnostics', DiagnosticArray, itf.DIAGNOSTICS.name, QOS_STREAM)
+        self.create_subscription(AccelStamped, itf.COMMAND.name, self.on_command, QOS_STREAM)
+        self.create_subscription(DiagnosticArray, itf.TRANSMITTER_LINK.name, self.on_link,
+                                 QOS_LATCHED)
+        self.start_timer = self.create_timer(0.05, self.try_start, clock=self.steady_clock)
+        self.step_timer = None
+
+    # ---- start -----------------------------------------------------------------------------
+
+    def _missing(self) -> list[str]:
+        """What is not matched yet (empty when the graph is ready)."""
+        missing = []
+        ns = self.get_namespace()
+
+        def full(topic: str) -> str:
+            return self.resolve_topic_name(topic)
+
+        def nodes(infos) -> set[str]:
+            return {i.node_name for i in infos if i.node_namespace == ns}
+
+        for node, topics in _PUBLISHED_BY.items():
+            if node in self.expected:
+                for topic in topics:
+                    if node not in nodes(self.get_publishers_info_by_topic(full(topic))):
+                        missing.append(f'{node} publishing {topic}')
+        for node, topics in _SUBSCRIBED_BY.items():
+            if node in self.expected:
+                for topic in topics:
+                    if node not in nodes(self.get_subscriptions_info_by_topic(full(topic))):
+                        missing.append(f'{node} subscribed to {topic}')
+        if 'recorder' in self.expected:
+            for topic in itf.ALL_TOPICS:
+                if topic.name == itf.CLOCK.name and self.mode != 'lockstep':
+                    continue
+                subs = nodes(self.get_subscriptions_info_by_topic(full(topic.name)))
+                if 'recorder' not in subs:
+                    missing.append(f'recorder subscribed to {topic.name}')
+        if 'transmitter' in self.expected and not self.link_received:
+            missing.append('transmitter/link message')
+        return missing
+
+    def try_start(self) -> None:
+        """Start step 0 once the expected nodes are matched (or the start timeout passed)."""
+        missing = self._missing()
+        waited = time.monotonic() - self.wait_started
+        if missing and waited < self.get_parameter('start_timeout_s').value:
+            return
+        if missing:
+            self.get_logger().warning(f'starting after {waited:.1f} s without: '
+                                      f'{", ".join(missing)}')
+        self.start_timer.cancel()
+        self.destroy_timer(self.start_timer)
+        self.started = True
+        self.run_started = time.perf_counter()
+        self.get_logger().info(f'graph ready after {waited:.2f} s; running {self.steps} steps '
+                               f'({self.mode})')
+        v0 = initial_noise(self.rng, self.scn.plant)
+        vd = measure(self.truth, scan_offset_rad(self.offsets, 0), np.array([v0]))
+        self.k = 0
+        self.publish_sample(vd, float('nan'))
+        if self.mode == 'lockstep':
+            self.step_timer = self.create_timer(self.timeout_s, self.on_deadline,
+                                                clock=self.steady_clock)
+        else:
+            self.step_timer = self.create_timer(self.scn.sample_period_s, self.on_tick,
+                                                clock=self.steady_clock)
+
+    # ---- stepping --------------------------------------------------------------------------
+
+    def stamp(self, k: int) -> int:
+        """t_k in nanoseconds."""
+        return self.t0_ns + k * self.dt_ns
+
+    def publish_sample(self, vd: np.ndarray, applied: float) -> None:
+        """Clock, truth and photodiode of sample ``self.k``."""
+        stamp = self.stamp(self.k)
+        if self.mode == 'lockstep':
+            self.publish('clock', ClockMsg(clock=time_msg(stamp)))
+        self.publish('truth', joint_state(stamp, itf.TRUTH_FIELDS, self.truth[0]))
+        psi = scan_offset_rad(self.offsets, self.k)
+        self.publish('photodiode', joint_state(stamp, itf.PHOTODIODE_FIELDS,
+                                               [vd[0], psi, applied]))
+
+    def advance(self, command: float) -> None:
+        """Apply u_k, publish sample k+1 (or finish after the last step)."""
+        w, v = step_noise(self.rng, self.scn.plant)
+        change = bearing_rad(self.motion, self.k + 1) - bearing_rad(self.motion, self.k)
+        self.truth, vd = channel_step(self.truth, np.array([command]), w[None, :],
+                                      np.array([v]), scan_offset_rad(self.offsets, self.k + 1),
+                                      change)
+        self.last_command = command
+        self.k += 1
+        self.publish_sample(vd, command)
+        if self.k >= self.steps:
+            self.finish()
+        elif self.mode == 'lockstep':
+            self.step_timer.reset()
+
+    def on_command(self, msg: AccelStamped) -> None:
+        """A command answers the sample whose stamp it carries."""
+        self.count_received('command')
+        if not self.started or self.done:
+            return
+        self.commands_received += 1
+        step = itf.step_of_stamp(stamp_ns(msg.header.stamp), self.t0_ns,
+                                 self.scn.sample_period_s)
+        if step < self.k:
+            self.late_commands += 1
+            return
+        if self.mode == 'lockstep':
+            if step == self.k:
+                self.advance(float(msg.accel.angular.z))
+        else:
+            self.latest_command = (step, float(msg.accel.angular.z))
+
+    def on_deadline(self) -> None:
+        """Lockstep: command k did not arrive in time; apply the last command."""
+        if self.done:
+            return
+        self.deadline_misses += 1
+        self.get_logger().warning(f'deadline miss at step {self.k}: applying the last command')
+        self.advance(self.last_command)
+
+    def on_tick(self) -> None:
+        """Real time: one step per period with the latest command."""
+        if self.done:
+            return
+        if self.latest_command is not None and self.latest_command[0] == self.k:
+            command = self.latest_command[1]
+        else:
+            self.deadline_misses += 1
+            command = self.last_command
+        self.advance(command)
+
+    def on_link(self, msg: DiagnosticArray) -> None:
+        """The transmitter's link parameters and motion profile."""
+        self.count_received('link')
+        values = {kv.key: kv.value for status in msg.status for kv in status.values}
+        try:
+            self.motion = MotionProfile.from_mapping(values)
+        except ValueError as error:
+            self.get_logger().error(f'ignoring transmitter motion: {error}')
+        self.link_received = True
+
+    # ---- reporting -------------------------------------------------------------------------
+
+    def diag_values(self) -> dict:
+        """Counters of the run."""
+        values = {'step': self.k, 'steps': self.steps, 'mode': self.mode,
+                  'deadline_misses': self.deadline_misses, 'late_commands': self.late_commands,
+                  'commands_received': self.commands_received}
+        values.update({f'published.{k}': v for k, v in self.published.items()})
+        return values
+
+    def publish_diagnostics(self, message: str, level=DiagnosticStatus.OK) -> None:
+        """One diagnostics status (counts itself in ``published.diagnostics``)."""
+        self.published['diagnostics'] += 1
+        values = self.diag_values()
+        self.published['diagnostics'] -= 1
+        stamp = self.stamp(max(self.k, 0))
+        self.publish('diagnostics', diagnostic_array(stamp, self.diagnostics_name(), values,
+                                                     message=message, level=level))
+
+    def heartbeat(self) -> None:
+        """Periodic diagnostics while running."""
+        if self.started and not self.done:
+            level = DiagnosticStatus.WARN if self.deadline_misses else DiagnosticStatus.OK
+            self.publish_diagnostics('running', level)
+
+    def finish(self) -> None:
+        """Last step done: final diagnostics, then (optionally) exit."""
+        self.done = True
+        self.run_wall_s = time.perf_counter() - self.run_started
+        if self.step_timer is not None:
+            self.step_timer.cancel()
+        self.get_logger().info(
+            f'run complete: {self.steps} steps in {self.run_wall_s:.3f} s '
+            f'({self.steps / max(self.run_wall_s, 1e-9):.0f} steps/s), '
+            f'{self.deadline_misses} deadline misses, {self.late_commands} late commands')
+        self.publish_diagnostics('run complete')
+        if self.exit_when_done:
+            self.finished = True
+
+    def stats(self) -> dict:
+        """Counts plus the run's wall time and misses."""
+        stats = super().stats()
+        stats.update({'steps': self.k, 'run_wall_s': self.run_wall_s,
+                      'deadline_misses': self.deadline_misses,
+                      'late_commands': self.late_commands, 'done': self.done})
+        return stats
+
+
+def main(args=None) -> None:
+    """Run the channel node."""
+    raise SystemExit(run(Channel, args))
+
+
+if __name__ == '__main__':
+    main()

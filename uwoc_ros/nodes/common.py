@@ -1,0 +1,452 @@
+"""Shared rclpy helpers of the graph's nodes.
+
+* parameters declared from a :class:`~uwoc_ros.core.config.ParamSpec` (the core scenario schema
+  and the node-specific specs of :data:`NODE_PARAMS`) with descriptors carrying the range, unit
+  and description; defaults come from the packaged ``config/paper.yaml`` and
+  ``config/graph.yaml`` (no numbers in code), overridden by ``--params-file`` / ``-p``;
+* the QoS profiles of the graph (:data:`QOS_STREAM`, :data:`QOS_LATCHED`);
+* :class:`UwocNode`, the base of every node: heartbeat timer on the steady clock, counted
+  publishing, a final ``UWOC_STATS`` line on stdout, draining (wait until every message is
+  acknowledged) before exit;
+* :func:`run`, the standard ``main()``: SIGINT and SIGTERM both ask the spin loop to stop, the
+  node then drains and shuts down cleanly with exit code 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+import json
+import math
+from pathlib import Path
+import signal
+import sys
+import threading
+import time
+from typing import Any
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from uwoc_ros.core.config import (
+    SCENARIO_SCHEMA,
+    ParamSpec,
+    Scenario,
+    default_config_dir,
+    read_params_file,
+    scenario_from_params,
+)
+from uwoc_ros.core.disturbance import MOTION_KINDS
+
+GRAPH_CONFIG = 'graph.yaml'
+NODE_NAMES = ('transmitter', 'channel', 'estimator', 'controller', 'recorder')
+MODES = ('lockstep', 'realtime')
+STATS_PREFIX = 'UWOC_STATS '
+
+# Every topic of the graph is reliable with KEEP_ALL history: nothing is dropped, a slow
+# subscriber (the recorder) applies back-pressure instead of losing samples.
+QOS_STREAM = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+# Set-point schedule and link parameters: latched, a late joiner gets the whole history.
+QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+_GRAPH_WIDE = (
+    ParamSpec('mode', 'string', 'timing mode: lockstep (sim time /clock from the channel, '
+              'step k+1 only after command k) or realtime (wall-clock period Δ)',
+              choices=MODES),
+    ParamSpec('start_time_s', 'double', 'time t_0 of sample 0 in lockstep (sim time); '
+              't_k = t_0 + k Δ', 's', min_value=0.0, exclusive_min=True),
+    ParamSpec('heartbeat_period_s', 'double', "period of every node's steady-clock timer "
+              '(diagnostics, signal handling)', 's', min_value=0.0, exclusive_min=True),
+    ParamSpec('ack_timeout_s', 'double', 'on exit, wait at most this long until every '
+              'published message is acknowledged by its subscribers', 's', min_value=0.0),
+)
+
+#: Node-specific parameters (beyond the scenario schema); defaults in config/graph.yaml.
+NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
+    'all': _GRAPH_WIDE,
+    'transmitter': (
+        ParamSpec('motion.kind', 'string', 'transmitter bearing schedule (core/disturbance.py)',
+                  choices=MOTION_KINDS),
+        ParamSpec('motion.start_step', 'integer', 'first step of the motion', min_value=0),
+        ParamSpec('motion.amplitude_rad', 'double', 'step height / sine amplitude', 'rad'),
+        ParamSpec('motion.rate_rad_per_step', 'double', 'ramp slope', 'rad/step'),
+        ParamSpec('motion.period_steps', 'double', 'sine period', 'step', min_value=0.0,
+                  exclusive_min=True),
+    ),
+    'channel': (
+        ParamSpec('command_timeout_s', 'double', 'lockstep: wall-clock wait for command k '
+                  'before step k+1 applies the last command (a deadline miss)', 's',
+                  min_value=0.0, exclusive_min=True),
+        ParamSpec('start_timeout_s', 'double', 'wait at most this long for the expected nodes '
+                  'to match before step 0 (then start anyway, with a warning)', 's',
+                  min_value=0.0),
+        ParamSpec('expected_nodes', 'string_array', 'nodes that must be matched on their '
+                  'topics before step 0 (subset of transmitter, estimator, controller, '
+                  'recorder)'),
+        ParamSpec('exit_when_done', 'bool', 'exit after the last step (the graph runner then '
+                  'stops the other nodes)'),
+    ),
+    'estimator': (),
+    'controller': (
+        ParamSpec('controller', 'string', 'active controller, switchable at run time '
+                  '(initialised from controller.name)', choices=('mpc', 'lqr', 'pid', 'p')),
+    ),
+    'recorder': (
+        ParamSpec('bag_dir', 'string', 'bag directory to create (empty: '
+                  '$ROS_HOME/bags/<namespace>_<date>)'),
+        ParamSpec('discovery_period_s', 'double', 'period of topic discovery', 's',
+                  min_value=0.0, exclusive_min=True),
+        ParamSpec('chunk_size', 'integer', 'MCAP chunk size (small: a SIGKILL loses little)',
+                  'byte', min_value=1),
+        ParamSpec('flush_interval_s', 'double', 'flush the bag to the OS at least this often',
+                  's', min_value=0.0, exclusive_min=True),
+    ),
+}
+
+_ROS_TYPES = {
+    'double': ParameterType.PARAMETER_DOUBLE,
+    'integer': ParameterType.PARAMETER_INTEGER,
+    'bool': ParameterType.PARAMETER_BOOL,
+    'string': ParameterType.PARAMETER_STRING,
+    'double_array': ParameterType.PARAMETER_DOUBLE_ARRAY,
+    'integer_array': ParameterType.PARAMETER_INTEGER_ARRAY,
+    'string_array': ParameterType.PARAMETER_STRING_ARRAY,
+}
+_INT64_MAX = 2**63 - 1
+
+
+def node_specs(node_name: str) -> tuple[ParamSpec, ...]:
+    """The node-specific specs of ``node_name`` (graph-wide ones included)."""
+    return NODE_PARAMS['all'] + NODE_PARAMS[node_name]
+
+
+def descriptor(spec: ParamSpec, read_only: bool = False) -> ParameterDescriptor:
+    """A ParameterDescriptor from a spec: type, description with unit, range, read-only."""
+    text = spec.description
+    if spec.unit and spec.unit != '-':
+        text += f' [{spec.unit}]'
+    if spec.choices:
+        text += f' (one of {", ".join(spec.choices)})'
+    if spec.length:
+        text += f' ({spec.length} elements)'
+    d = ParameterDescriptor(name=spec.name, type=_ROS_TYPES[spec.type], description=text,
+                            read_only=read_only)
+    if spec.min_value is not None or spec.max_value is not None:
+        d.additional_constraints = (
+            ('> ' if spec.exclusive_min else '>= ') + f'{spec.min_value}'
+            if spec.min_value is not None else '') + (
+            f', <= {spec.max_value}' if spec.max_value is not None else '')
+        if spec.type == 'double':
+            d.floating_point_range = [FloatingPointRange(
+                from_value=float(spec.min_value if spec.min_value is not None else -math.inf),
+                to_value=float(spec.max_value if spec.max_value is not None else math.inf),
+                step=0.0)]
+        elif spec.type == 'integer':
+            d.integer_range = [IntegerRange(
+                from_value=int(spec.min_value if spec.min_value is not None else -_INT64_MAX),
+                to_value=int(spec.max_value if spec.max_value is not None else _INT64_MAX),
+                step=0)]
+    return d
+
+
+def to_ros_value(spec: ParamSpec, value: Any) -> Any:
+    """A validated value in the Python type rclpy expects for the spec's ROS type."""
+    if spec.type == 'double':
+        return float(value)
+    if spec.type == 'integer':
+        return int(value)
+    if spec.type == 'double_array':
+        return [float(v) for v in value]
+    if spec.type == 'integer_array':
+        return [int(v) for v in value]
+    if spec.type == 'string_array':
+        return [str(v) for v in value]
+    return value
+
+
+def plain_value(value: Any) -> Any:
+    """A parameter value with arrays as tuples (as the core's validated params)."""
+    if isinstance(value, (str, bytes, bool, int, float)) or value is None:
+        return value
+    return tuple(value)
+
+
+def packaged_defaults(node_name: str) -> dict[str, Any]:
+    """Defaults of a node: ``config/paper.yaml`` merged with ``config/graph.yaml``."""
+    config_dir = default_config_dir()
+    defaults = read_params_file(config_dir / 'paper.yaml', node_name)
+    graph = config_dir / GRAPH_CONFIG
+    if graph.is_file():
+        defaults.update(read_params_file(graph, node_name))
+    return defaults
+
+
+def stamp_ns(stamp: Time) -> int:
+    """Nanoseconds of a builtin_interfaces/Time."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def time_msg(ns: int) -> Time:
+    """builtin_interfaces/Time of nanoseconds."""
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def period_ns(seconds: float) -> int:
+    """Δ in integer nanoseconds (stamps are t_0 + k Δ exactly)."""
+    return int(round(seconds * 1e9))
+
+
+def diagnostic_array(stamp: int, name: str, values: Mapping[str, Any], message: str = 'ok',
+                     level: bytes = DiagnosticStatus.OK, hardware_id: str = '') -> DiagnosticArray:
+    """A one-status DiagnosticArray; floats as ``repr`` (exact), the rest as ``str``."""
+    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id)
+    status.values = [KeyValue(key=str(key), value=repr(value) if isinstance(value, float)
+                              else str(value)) for key, value in values.items()]
+    return DiagnosticArray(header=_header(stamp), status=[status])
+
+
+def _header(stamp: int):
+    from std_msgs.msg import Header
+
+    return Header(stamp=time_msg(stamp))
+
+
+def header(stamp: int, frame_id: str = ''):
+    """std_msgs/Header with the stamp in nanoseconds."""
+    h = _header(stamp)
+    h.frame_id = frame_id
+    return h
+
+
+def joint_state(stamp: int, names, positions):
+    """sensor_msgs/JointState with ``velocity`` and ``effort`` zero-filled (interfaces.py)."""
+    from sensor_msgs.msg import JointState
+
+    positions = [float(p) for p in positions]
+    zeros = [0.0] * len(positions)
+    return JointState(header=header(stamp), name=list(names), position=positions,
+                      velocity=zeros, effort=list(zeros))
+
+
+class UwocNode(Node):
+    """Base of the graph's nodes.
+
+    Parameters
+    ----------
+    node_name : str
+        One of :data:`NODE_NAMES`.
+    scenario_read_only : bool
+        Declare the scenario parameters read-only (nodes that read them once at start).
+    writable : callable, optional
+        ``writable(name)`` is true for scenario parameters that stay writable anyway.
+    """
+
+    def __init__(self, node_name: str, scenario_read_only: bool = True,
+                 writable: Callable[[str], bool] | None = None, **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        self.node_key = node_name
+        self.finished = False
+        self.published: dict[str, int] = {}
+        self.received: dict[str, int] = {}
+        self._publishers_by_key: dict[str, Any] = {}
+        self._defaults = packaged_defaults(self.get_fully_qualified_name())
+        self.scenario_specs = {spec.name: spec for spec in SCENARIO_SCHEMA}
+        self.own_specs = {spec.name: spec for spec in node_specs(node_name)}
+        for spec in SCENARIO_SCHEMA:
+            self.declare_from_spec(spec, read_only=scenario_read_only and not (
+                writable is not None and writable(spec.name)))
+        for spec in node_specs(node_name):
+            if spec.name == 'controller':
+                continue  # declared by the controller (default: controller.name)
+            self.declare_from_spec(spec)
+        self.mode = self.get_parameter('mode').value
+        if self.mode == 'lockstep' and not self.get_parameter('use_sim_time').value:
+            self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
+        self.steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
+        self.heartbeat_timer = self.create_timer(
+            self.get_parameter('heartbeat_period_s').value, self.heartbeat,
+            clock=self.steady_clock)
+
+    # ---- parameters ------------------------------------------------------------------------
+
+    def override(self, name: str) -> Any:
+        """The value given for ``name`` on the command line / params files, else the default."""
+        if name in self._parameter_overrides:
+            return self._parameter_overrides[name].value
+        if name in self._defaults:
+            return self._defaults[name]
+        raise ValueError(f'{self.get_name()}: parameter {name!r} has no value (not in '
+                         f'--params-file, -p, or the packaged config)')
+
+    def declare_from_spec(self, spec: ParamSpec, read_only: bool = False,
+                          value: Any = None) -> Any:
+        """Declare ``spec`` with its descriptor; the value is validated by the spec.
+
+        Raises
+        ------
+        ValueError
+            If the given value does not satisfy the spec.
+        """
+        raw = self.override(spec.name) if value is None else value
+        validated = spec.validate(plain_value(raw), source=self.get_fully_qualified_name())
+        self.declare_parameter(spec.name, to_ros_value(spec, validated),
+                               descriptor(spec, read_only), ignore_override=True)
+        return validated
+
+    def declare_delegated(self, prefix: str) -> list[str]:
+        """Declare every override under ``prefix`` (e.g. ``controller.mpc.``) untyped."""
+        names = sorted(n for n in set(self._parameter_overrides) | set(self._defaults)
+                       if n.startswith(prefix))
+        for name in names:
+            self.declare_parameter(name, self.override(name), ParameterDescriptor(
+                name=name, dynamic_typing=True,
+                description='validated by the module that owns it (core.mpc)'))
+        return names
+
+    def scenario_params(self, changes: Iterable[Parameter] = ()) -> dict[str, Any]:
+        """Flat scenario parameters (schema + delegated ``controller.mpc.*``), with changes."""
+        flat = {name: plain_value(self.get_parameter(name).value) for name in self.scenario_specs}
+        for name, param in self._parameters.items():
+            if name.startswith('controller.mpc.'):
+                flat[name] = plain_value(param.value)
+        for param in changes:
+            flat[param.name] = plain_value(param.value)
+        return flat
+
+    def scenario(self, changes: Iterable[Parameter] = ()) -> Scenario:
+        """The validated scenario of the current parameters (plus ``changes``)."""
+        return scenario_from_params(self.scenario_params(changes),
+                                    source=self.get_fully_qualified_name())
+
+    def validate_own(self, params: Iterable[Parameter]) -> SetParametersResult:
+        """Validate node-specific and scenario parameters by their specs (reason on failure)."""
+        for param in params:
+            spec = self.own_specs.get(param.name) or self.scenario_specs.get(param.name)
+            if spec is None:
+                continue
+            try:
+                spec.validate(plain_value(param.value))
+            except ValueError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    # ---- publishing ------------------------------------------------------------------------
+
+    def make_publisher(self, key: str, msg_type, topic: str, qos: QoSProfile = QOS_STREAM):
+        """Create a counted publisher under ``key``."""
+        publisher = self.create_publisher(msg_type, topic, qos)
+        self._publishers_by_key[key] = publisher
+        self.published[key] = 0
+        return publisher
+
+    def publish(self, key: str, msg) -> None:
+        """Publish on the publisher ``key`` and count it."""
+        self._publishers_by_key[key].publish(msg)
+        self.published[key] += 1
+
+    def count_received(self, key: str) -> None:
+        """Count one received message of ``key``."""
+        self.received[key] = self.received.get(key, 0) + 1
+
+    def diagnostics_name(self) -> str:
+        """Status name of this node's diagnostics: its fully qualified name."""
+        return self.get_fully_qualified_name()
+
+    # ---- life cycle ------------------------------------------------------------------------
+
+    def heartbeat(self) -> None:
+        """Periodic steady-clock callback (keeps the executor waking up; override to report)."""
+
+    def drain(self, timeout_s: float | None = None) -> None:
+        """Wait until every published message is acknowledged (reliable delivery done)."""
+        if timeout_s is None:
+            timeout_s = float(self.get_parameter('ack_timeout_s').value)
+        deadline = time.monotonic() + timeout_s
+        for publisher in self._publishers_by_key.values():
+            remaining = max(0.0, deadline - time.monotonic())
+            try:
+                publisher.wait_for_all_acked(Duration(seconds=remaining))
+            except Exception:  # noqa: BLE001 - best effort at exit
+                pass
+
+    def close(self) -> None:
+        """Release resources (override); called once before the node is destroyed."""
+
+    def stats(self) -> dict[str, Any]:
+        """What the node did, printed as a ``UWOC_STATS`` JSON line at exit."""
+        return {'node': self.get_fully_qualified_name(), 'published': dict(self.published),
+                'received': dict(self.received)}
+
+
+def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
+    """Standard main: init, spin until SIGINT/SIGTERM or the node finishes, drain, shut down.
+
+    rclpy's own signal handlers are replaced by handlers that only set a flag, so a signal
+    never interrupts a callback half-way (e.g. the recorder in the middle of a write); the spin
+    loop wakes at least every 0.1 s (and on every heartbeat) and then stops.
+
+    Returns
+    -------
+    int
+        0 on a clean stop, 2 on a configuration error, 1 on any other error.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+
+    def request_stop(signum, frame) -> None:  # noqa: ARG001
+        stop.set()
+
+    signal.signal(signal.SIGINT, request_stop)
+    signal.signal(signal.SIGTERM, request_stop)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not stop.is_set() and not node.finished:
+            executor.spin_once(timeout_sec=0.1)
+        if rclpy.ok():
+            node.drain()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as error:
+        print(f'configuration error: {error}', file=sys.stderr)
+        code = 2
+    except Exception as error:  # noqa: BLE001 - reported, then a non-zero exit
+        print(f'error: {type(error).__name__}: {error}', file=sys.stderr)
+        import traceback
+
+        traceback.print_exc()
+        code = 1
+    finally:
+        if node is not None:
+            try:
+                node.close()
+            finally:
+                print(STATS_PREFIX + json.dumps(node.stats(), sort_keys=True), flush=True)
+                node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def config_path(name: str = GRAPH_CONFIG) -> Path:
+    """Path of a packaged config file."""
+    return default_config_dir() / name

@@ -1,0 +1,192 @@
+"""Controller node: one of mpc | lqr | pid | p, switchable at run time by a parameter.
+
+Subscribes ``estimate`` and the latched ``setpoint`` schedule; for estimate k it applies the
+set-point entry with the latest stamp ≤ t_k of the newest *complete* schedule revision (so r_k
+is known without a race; estimates that arrive before the schedule is complete wait for it).
+Publishes ``command`` (u_k, stamped t_k) and, per command, ``diagnostics`` (controller name,
+raw command, violated, clipped, status, compute time and the controller's own diagnostics, e.g.
+the MPC's solve time, iterations and fallbacks).
+
+The parameter ``controller`` (initialised from the scenario's read-only ``controller.name``)
+switches the controller; ``controller.*`` gains and bounds may change too. A change is
+validated by building the new controller from the core (unknown names, ``u_max <= 0`` … are
+rejected with the core's reason and the running controller stays) and is bumpless: the new
+controller starts with ``reset(x̂, r, u_last)`` from the current loop state.
+"""
+
+from __future__ import annotations
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import AccelStamped, PoseWithCovarianceStamped
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from sensor_msgs.msg import JointState
+
+from uwoc_ros import interfaces as itf
+from uwoc_ros.core.config import scenario_from_params
+from uwoc_ros.core.controllers import make_controller
+from uwoc_ros.nodes.common import (
+    QOS_LATCHED,
+    QOS_STREAM,
+    UwocNode,
+    diagnostic_array,
+    run,
+    stamp_ns,
+)
+
+_R2, _R3, _REV, _INDEX, _COUNT = (itf.SETPOINT_FIELDS.index(f) for f in (
+    'x2', 'x3', 'revision', 'index', 'count'))
+
+
+class ControllerNode(UwocNode):
+    """The alignment controller."""
+
+    def __init__(self) -> None:
+        # Scenario parameters are read-only here, except the controller's own.
+        super().__init__('controller', writable=lambda name: name.startswith('controller.')
+                         and name != 'controller.name')
+        self.declare_delegated('controller.mpc.')
+        initial = self.get_parameter('controller.name').value
+        self.declare_from_spec(self.own_specs['controller'], value=initial)
+        self.scn = self.scenario()
+        self.ctrl = make_controller(initial, self.scn, batch=1)
+        self.ctrl.reset()
+        self.name = initial
+        self.switches = 0
+        self.switch_note = ''
+        self.schedules: dict[int, dict[int, tuple[int, float, float]]] = {}
+        self.schedule_counts: dict[int, int] = {}
+        self.active: list[tuple[int, float, float]] | None = None
+        self.pending: list[PoseWithCovarianceStamped] = []
+        self.last_estimate = None
+        self.last_setpoint = None
+        self.last_command = None
+        self.last_step_stamp = None
+        self.make_publisher('command', AccelStamped, itf.COMMAND.name, QOS_STREAM)
+        self.make_publisher('diagnostics', DiagnosticArray, itf.DIAGNOSTICS.name, QOS_STREAM)
+        self.create_subscription(JointState, itf.SETPOINT.name, self.on_setpoint, QOS_LATCHED)
+        self.create_subscription(PoseWithCovarianceStamped, itf.ESTIMATE.name, self.on_estimate,
+                                 QOS_STREAM)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.get_logger().info(f'controller {initial!r}')
+
+    # ---- set-point schedule ----------------------------------------------------------------
+
+    def on_setpoint(self, msg: JointState) -> None:
+        """Collect schedule entries; a revision becomes active once complete."""
+        self.count_received('setpoint')
+        p = msg.position
+        revision, index, count = int(p[_REV]), int(p[_INDEX]), int(p[_COUNT])
+        entries = self.schedules.setdefault(revision, {})
+        entries[index] = (stamp_ns(msg.header.stamp), float(p[_R2]), float(p[_R3]))
+        self.schedule_counts[revision] = count
+        complete = [r for r, e in self.schedules.items() if len(e) >= self.schedule_counts[r]]
+        if complete:
+            newest = max(complete)
+            self.active = sorted(self.schedules[newest].values())
+        while self.active is not None and self.pending:
+            self.process(self.pending.pop(0))
+
+    def setpoint_at(self, stamp: int) -> np.ndarray:
+        """[[r2, r3]] of the active schedule entry with the latest stamp ≤ ``stamp``."""
+        chosen = self.active[0]
+        for entry in self.active:
+            if entry[0] <= stamp:
+                chosen = entry
+        return np.array([[chosen[1], chosen[2]]])
+
+    # ---- control ---------------------------------------------------------------------------
+
+    def on_estimate(self, msg: PoseWithCovarianceStamped) -> None:
+        """Estimate k → command k (deferred until the schedule is known)."""
+        self.count_received('estimate')
+        if self.active is None:
+            self.pending.append(msg)
+            return
+        self.process(msg)
+
+    def process(self, msg: PoseWithCovarianceStamped) -> None:
+        """One core call: ``compute(x̂_k, r_k)``; publish the command and its diagnostics."""
+        stamp = stamp_ns(msg.header.stamp)
+        position = msg.pose.pose.position
+        estimate = np.array([[position.x, position.y, position.z]])
+        setpoint = self.setpoint_at(stamp)
+        started = time.perf_counter()
+        out = self.ctrl.compute(estimate, setpoint)
+        elapsed = time.perf_counter() - started
+        command = float(out.command[0])
+        self.last_estimate, self.last_setpoint, self.last_command = estimate, setpoint, command
+        self.last_step_stamp = stamp
+        cmd = AccelStamped(header=msg.header)
+        cmd.accel.angular.z = command
+        self.publish('command', cmd)
+        values = {'controller': self.name, 'command': command, 'raw': float(out.raw[0]),
+                  'violated': bool(out.violated[0]), 'clipped': bool(out.clipped[0]),
+                  'status': out.status[0], 'setpoint': float(setpoint[0, 0]),
+                  'compute_time_s': elapsed, 'switches': self.switches}
+        for key, value in out.diagnostics.items():
+            is_row = isinstance(value, (list, tuple, np.ndarray)) and len(value)
+            item = value[0] if is_row else value
+            values[key] = float(item) if isinstance(item, (np.floating, np.integer)) else item
+        if self.switch_note:
+            values['switched'] = self.switch_note
+            self.switch_note = ''
+        ok = out.status[0] == 'ok' and not out.violated[0]
+        values['published.command'] = self.published['command']
+        values['published.diagnostics'] = self.published['diagnostics'] + 1
+        self.publish('diagnostics', diagnostic_array(
+            stamp, self.diagnostics_name(), values, message=out.status[0],
+            level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN))
+
+    # ---- parameters ------------------------------------------------------------------------
+
+    def on_set_parameters(self, params) -> SetParametersResult:
+        """Validate a switch / gain change by building the controller; swap it bumplessly."""
+        result = self.validate_own(params)
+        if not result.successful:
+            return result
+        relevant = [p for p in params if p.name == 'controller'
+                    or p.name.startswith('controller.')]
+        if not relevant:
+            return SetParametersResult(successful=True)
+        name = self.name
+        for p in relevant:
+            if p.name == 'controller':
+                name = p.value
+        try:
+            changes = [p for p in relevant if p.name != 'controller']
+            flat = self.scenario_params(changes)
+            flat['controller.name'] = name
+            scenario = scenario_from_params(flat, source=self.get_fully_qualified_name())
+            new = make_controller(name, scenario, batch=1)
+        except ValueError as error:
+            self.get_logger().warning(f'rejected {[(p.name, p.value) for p in params]}: {error}')
+            return SetParametersResult(successful=False, reason=str(error))
+        if self.last_estimate is not None:
+            new.reset(self.last_estimate, self.last_setpoint, np.array([self.last_command]))
+        else:
+            new.reset()
+        old = self.name
+        self.ctrl, self.scn, self.name = new, scenario, name
+        self.switches += 1
+        self.switch_note = f'{old}->{name} after stamp {self.last_step_stamp}'
+        self.get_logger().info(f'controller {old!r} -> {name!r} (bumpless, from u = '
+                               f'{self.last_command})')
+        return SetParametersResult(successful=True)
+
+    def stats(self) -> dict:
+        """Counts and the controller in use."""
+        stats = super().stats()
+        stats.update({'controller': self.name, 'switches': self.switches})
+        return stats
+
+
+def main(args=None) -> None:
+    """Run the controller node."""
+    raise SystemExit(run(ControllerNode, args))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,153 @@
+"""Transmitter node: the transmitting robot's LED/link parameters, motion and set-point schedule.
+
+Publishes (relative names, see :mod:`uwoc_ros.interfaces`):
+
+* ``transmitter/link`` (latched): link-budget parameters, Vmin, and the motion profile the
+  channel applies (core/disturbance.py), again on every parameter change;
+* ``setpoint`` (latched): the whole set-point schedule, one message per entry stamped with the
+  time of the step it applies from, ``t_0 + s Δ``; a revision number and the entry count let the
+  controller know when it holds the complete schedule, so r_k is known for estimate k without a
+  race. A run-time change of ``setpoint.*`` publishes a new revision;
+* ``transmitter/motion``: the bearing b_k at every step (lockstep: on every /clock tick,
+  step = round((t − t_0) / Δ); real time: on a Δ wall-clock timer).
+
+In real time t_0 is the transmitter's own start time (it does not see the receiver's samples).
+"""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import SetParametersResult
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+from uwoc_ros import interfaces as itf
+from uwoc_ros.core.config import SCHEMA_BY_NAME
+from uwoc_ros.core.disturbance import MotionProfile, bearing_rad
+from uwoc_ros.core.link import attenuation_per_m, minimum_voltage_v
+from uwoc_ros.nodes.common import (
+    QOS_LATCHED,
+    QOS_STREAM,
+    UwocNode,
+    diagnostic_array,
+    joint_state,
+    period_ns,
+    run,
+    stamp_ns,
+)
+
+RUNTIME_PREFIXES = ('setpoint.', 'link.', 'motion.')
+
+
+class Transmitter(UwocNode):
+    """The transmitting robot."""
+
+    def __init__(self) -> None:
+        super().__init__('transmitter', scenario_read_only=False)
+        self.scenario_now = self.scenario()
+        self.motion = self._motion_from_params()
+        self.dt_ns = period_ns(self.scenario_now.sample_period_s)
+        if self.mode == 'lockstep':
+            self.t0_ns = period_ns(self.get_parameter('start_time_s').value)
+        else:
+            self.t0_ns = self.get_clock().now().nanoseconds
+        self.revision = 0
+        self.last_step = -1
+        self.make_publisher('link', DiagnosticArray, itf.TRANSMITTER_LINK.name, QOS_LATCHED)
+        self.make_publisher('setpoint', JointState, itf.SETPOINT.name, QOS_LATCHED)
+        self.make_publisher('motion', JointState, itf.TRANSMITTER_MOTION.name, QOS_STREAM)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        if self.mode == 'lockstep':
+            self.create_subscription(ClockMsg, itf.CLOCK.name, self.on_clock, QOS_STREAM)
+        else:
+            self.create_timer(self.scenario_now.sample_period_s, self.on_tick,
+                              clock=self.steady_clock)
+        self.publish_link()
+        self.publish_schedule()
+
+    def _motion_from_params(self, changes=()) -> MotionProfile:
+        values = {name: self.get_parameter(name).value for name in self.own_specs
+                  if name.startswith('motion.')}
+        values.update({p.name: p.value for p in changes if p.name.startswith('motion.')})
+        return MotionProfile.from_mapping(values)
+
+    def on_set_parameters(self, params) -> SetParametersResult:
+        """Validate and apply run-time changes of the schedule, link or motion."""
+        result = self.validate_own(params)
+        if not result.successful:
+            return result
+        names = [p.name for p in params]
+        bad = [n for n in names if (n in SCHEMA_BY_NAME or n in self.own_specs)
+               and not n.startswith(RUNTIME_PREFIXES)]
+        if bad:
+            return SetParametersResult(successful=False,
+                                       reason=f'read at start only: {", ".join(bad)}')
+        try:
+            scenario = self.scenario([p for p in params if p.name in SCHEMA_BY_NAME])
+            motion = self._motion_from_params(params)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        schedule_changed = scenario.setpoint != self.scenario_now.setpoint
+        self.scenario_now, self.motion = scenario, motion
+        if schedule_changed:
+            self.revision += 1
+            self.publish_schedule()
+        self.publish_link()
+        return SetParametersResult(successful=True)
+
+    def stamp_of_step(self, step: int) -> int:
+        """t_0 + step Δ in nanoseconds."""
+        return self.t0_ns + step * self.dt_ns
+
+    def publish_link(self) -> None:
+        """Link budget and motion profile as key–value pairs (exact floats)."""
+        link = self.scenario_now.link
+        values = {name: getattr(link, name[len('link.'):]) for name in SCHEMA_BY_NAME
+                  if name.startswith('link.')}
+        values['attenuation_used_per_m'] = attenuation_per_m(link)
+        values['vmin_v'] = minimum_voltage_v(link)
+        values.update(self.motion.as_strings())
+        values['start_time_ns'] = self.t0_ns
+        values['sample_period_ns'] = self.dt_ns
+        stamp = self.get_clock().now().nanoseconds
+        self.publish('link', diagnostic_array(stamp, self.diagnostics_name(), values,
+                                              message='link parameters'))
+
+    def publish_schedule(self) -> None:
+        """Every entry of the set-point schedule, stamped with its step's time."""
+        schedule = self.scenario_now.setpoint
+        count = len(schedule.steps)
+        for index, (step, value) in enumerate(zip(schedule.steps, schedule.values_rad)):
+            self.publish('setpoint', joint_state(
+                self.stamp_of_step(step), itf.SETPOINT_FIELDS,
+                [value, 0.0, self.revision, index, count]))
+        self.get_logger().info(f'set-point schedule revision {self.revision}: '
+                               f'{list(zip(schedule.steps, schedule.values_rad))}')
+
+    def publish_motion(self, step: int, stamp: int) -> None:
+        """Bearing b_k of this step."""
+        self.publish('motion', joint_state(stamp, itf.TRANSMITTER_MOTION_FIELDS,
+                                           [bearing_rad(self.motion, step)]))
+
+    def on_clock(self, msg: ClockMsg) -> None:
+        """Lockstep: one motion sample per new step of the channel's clock."""
+        self.count_received('clock')
+        t = stamp_ns(msg.clock)
+        step = round((t - self.t0_ns) / self.dt_ns)
+        if step > self.last_step:
+            self.last_step = step
+            self.publish_motion(step, t)
+
+    def on_tick(self) -> None:
+        """Real time: one motion sample per period of the transmitter's own clock."""
+        self.last_step += 1
+        self.publish_motion(self.last_step, self.get_clock().now().nanoseconds)
+
+
+def main(args=None) -> None:
+    """Run the transmitter node."""
+    raise SystemExit(run(Transmitter, args))
+
+
+if __name__ == '__main__':
+    main()
