@@ -10,6 +10,9 @@ CONSOLE_SCRIPTS = [
     # nodes (one Node subclass per executable)
     # tools
     'uwoc_sim = uwoc_ros.tools.sim_cli:main',
+    'uwoc_score = uwoc_ros.tools.score:main',
+    'uwoc_replay = uwoc_ros.tools.replay:main',
+    'uwoc_reproduce = uwoc_ros.tools.reproduce:main',
 ]
 
 setup(
