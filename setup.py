@@ -8,7 +8,14 @@ PACKAGE = 'uwoc_ros'
 
 CONSOLE_SCRIPTS = [
     # nodes (one Node subclass per executable)
+    'uwoc_transmitter = uwoc_ros.nodes.transmitter:main',
+    'uwoc_channel = uwoc_ros.nodes.channel:main',
+    'uwoc_estimator = uwoc_ros.nodes.estimator:main',
+    'uwoc_controller = uwoc_ros.nodes.controller:main',
+    'uwoc_recorder = uwoc_ros.nodes.recorder:main',
     # tools
+    'uwoc_graph = uwoc_ros.tools.graph:main',
+    'uwoc_set_param = uwoc_ros.tools.set_param:main',
     'uwoc_sim = uwoc_ros.tools.sim_cli:main',
     'uwoc_score = uwoc_ros.tools.score:main',
     'uwoc_replay = uwoc_ros.tools.replay:main',

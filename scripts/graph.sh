@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Start one pair's whole graph (five nodes as processes) for a scenario and controller:
+#   scripts/graph.sh [--ns /pair1] [--controller mpc|lqr|pid|p] [--params FILE]... \
+#       [--bag DIR] [--mode lockstep|realtime] [--log-dir DIR] [-- extra ros args]
+# e.g. scripts/graph.sh --ns /pair1 --controller pid -- -p steps:=600
+# Several pairs run side by side under different namespaces (/pair1, /pair2, ...). Defaults
+# live in config/paper.yaml and config/graph.yaml. The runner (uwoc_ros/tools/graph.py) waits
+# for the channel to finish, then stops the nodes in order (recorder last) and prints where the
+# bag is; Ctrl-C or SIGTERM stops the whole pair the same way. Honours ROS_DOMAIN_ID.
+set -eo pipefail
+# shellcheck disable=SC1091
+source "$(dirname "${BASH_SOURCE[0]}")/env.sh"
+exec uwoc_graph "$@"

@@ -1,0 +1,96 @@
+"""Set parameters of a running node through its standard ``<node>/set_parameters`` service.
+
+``uwoc_set_param NODE NAME:=VALUE [NAME:=VALUE ...] [--timeout S] [--ros-args ...]``
+
+The stand-in for ``ros2 param set`` (ros2cli is not on PyPI): values are parsed as YAML
+(``controller:=pid``, ``controller.u_max:=1.2``, ``setpoint.values_rad:=[0.0, 5.0]``). Prints
+one line per parameter, ``set`` or ``rejected: <reason>``; exits 1 if any was rejected or the
+service did not answer.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Mapping, Sequence
+import sys
+from typing import Any
+
+from rcl_interfaces.srv import SetParameters
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+import yaml
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """``name:=value`` → (name, YAML-parsed value)."""
+    if ':=' not in text:
+        raise ValueError(f'expected NAME:=VALUE, got {text!r}')
+    name, raw = text.split(':=', 1)
+    value = yaml.safe_load(raw) if raw.strip() else ''
+    if isinstance(value, list) and value and all(isinstance(v, (int, float)) for v in value) \
+            and any(isinstance(v, float) for v in value):
+        value = [float(v) for v in value]
+    return name, value
+
+
+def set_parameters(node: Node, target: str, values: Mapping[str, Any],
+                   timeout_s: float = 10.0) -> list[tuple[str, bool, str]]:
+    """Call ``<target>/set_parameters`` from ``node``.
+
+    Returns
+    -------
+    list of (name, successful, reason)
+
+    Raises
+    ------
+    TimeoutError
+        If the service is not available or does not answer within ``timeout_s``.
+    """
+    client = node.create_client(SetParameters, f'{target.rstrip("/")}/set_parameters')
+    try:
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            raise TimeoutError(f'{target}/set_parameters is not available')
+        request = SetParameters.Request(parameters=[
+            Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+        if not future.done() or future.result() is None:
+            raise TimeoutError(f'{target}/set_parameters did not answer in {timeout_s} s')
+        return [(name, r.successful, r.reason)
+                for name, r in zip(values, future.result().results)]
+    finally:
+        node.destroy_client(client)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """CLI entry point."""
+    argv = list(sys.argv if argv is None else ['uwoc_set_param', *argv])
+    rclpy.init(args=argv)
+    try:
+        own = rclpy.utilities.remove_ros_args(argv)[1:]
+        parser = argparse.ArgumentParser(prog='uwoc_set_param', description=__doc__.splitlines()[0])
+        parser.add_argument('node', help='fully qualified node name, e.g. /pair1/controller')
+        parser.add_argument('assignments', nargs='+', metavar='NAME:=VALUE')
+        parser.add_argument('--timeout', type=float, default=10.0)
+        args = parser.parse_args(own)
+        values = dict(parse_assignment(a) for a in args.assignments)
+        node = rclpy.create_node('uwoc_set_param')
+        try:
+            results = set_parameters(node, args.node, values, args.timeout)
+        except TimeoutError as error:
+            print(f'error: {error}', file=sys.stderr)
+            raise SystemExit(1) from None
+        finally:
+            node.destroy_node()
+        ok = True
+        for name, successful, reason in results:
+            print(f'{name}: set' if successful else f'{name}: rejected: {reason}')
+            ok = ok and successful
+        raise SystemExit(0 if ok else 1)
+    finally:
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
