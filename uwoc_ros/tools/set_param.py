@@ -69,7 +69,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     rclpy.init(args=argv)
     try:
         own = rclpy.utilities.remove_ros_args(argv)[1:]
-        parser = argparse.ArgumentParser(prog='uwoc_set_param', description=__doc__.splitlines()[0])
+        parser = argparse.ArgumentParser(prog='uwoc_set_param',
+                                         description=__doc__.splitlines()[0])
         parser.add_argument('node', help='fully qualified node name, e.g. /pair1/controller')
         parser.add_argument('assignments', nargs='+', metavar='NAME:=VALUE')
         parser.add_argument('--timeout', type=float, default=10.0)
