@@ -17,6 +17,7 @@ from typing import Any
 
 from rcl_interfaces.srv import SetParameters
 import rclpy
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 import yaml
@@ -35,8 +36,12 @@ def parse_assignment(text: str) -> tuple[str, Any]:
 
 
 def set_parameters(node: Node, target: str, values: Mapping[str, Any],
-                   timeout_s: float = 10.0) -> list[tuple[str, bool, str]]:
+                   timeout_s: float = 10.0, executor: Executor | None = None
+                   ) -> list[tuple[str, bool, str]]:
     """Call ``<target>/set_parameters`` from ``node``.
+
+    ``executor`` spins while waiting (default: a private one on the node's context; the node
+    must then not belong to another executor).
 
     Returns
     -------
@@ -54,7 +59,16 @@ def set_parameters(node: Node, target: str, values: Mapping[str, Any],
         request = SetParameters.Request(parameters=[
             Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
         future = client.call_async(request)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+        own = executor is None
+        if own:
+            executor = SingleThreadedExecutor(context=node.context)
+            executor.add_node(node)
+        try:
+            executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+        finally:
+            if own:
+                executor.remove_node(node)
+                executor.shutdown()
         if not future.done() or future.result() is None:
             raise TimeoutError(f'{target}/set_parameters did not answer in {timeout_s} s')
         return [(name, r.successful, r.reason)
@@ -65,17 +79,25 @@ def set_parameters(node: Node, target: str, values: Mapping[str, Any],
 
 def main(argv: Sequence[str] | None = None) -> None:
     """CLI entry point."""
-    argv = list(sys.argv if argv is None else ['uwoc_set_param', *argv])
-    rclpy.init(args=argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # NAME:=VALUE outside --ros-args would be taken by rcl for (deprecated) remap rules: hand
+    # rclpy only the --ros-args part.
+    ros_args: list[str] = []
+    if '--ros-args' in argv:
+        index = argv.index('--ros-args')
+        argv, ros_args = argv[:index], argv[index:]
+    parser = argparse.ArgumentParser(prog='uwoc_set_param',
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument('node', help='fully qualified node name, e.g. /pair1/controller')
+    parser.add_argument('assignments', nargs='+', metavar='NAME:=VALUE')
+    parser.add_argument('--timeout', type=float, default=10.0)
+    args = parser.parse_args(argv)
     try:
-        own = rclpy.utilities.remove_ros_args(argv)[1:]
-        parser = argparse.ArgumentParser(prog='uwoc_set_param',
-                                         description=__doc__.splitlines()[0])
-        parser.add_argument('node', help='fully qualified node name, e.g. /pair1/controller')
-        parser.add_argument('assignments', nargs='+', metavar='NAME:=VALUE')
-        parser.add_argument('--timeout', type=float, default=10.0)
-        args = parser.parse_args(own)
         values = dict(parse_assignment(a) for a in args.assignments)
+    except (ValueError, yaml.YAMLError) as error:
+        parser.error(str(error))
+    rclpy.init(args=['uwoc_set_param', *ros_args])
+    try:
         node = rclpy.create_node('uwoc_set_param')
         try:
             results = set_parameters(node, args.node, values, args.timeout)
