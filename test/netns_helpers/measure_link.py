@@ -42,11 +42,13 @@ def run_once(link: netns.TwoHostLink, domain: int, loss: float, profile: bool,
         ping = link.run('tx', cmd, env=env_tx, timeout=120, check=False)
     finally:
         pong.stop()
+        dropped = netns.dropped_packets(link.rx_ns)
         link.clear_loss('rx')
     lines = [x for x in ping.stdout.splitlines() if x.startswith('RESULT ')]
     result = json.loads(lines[-1][7:]) if lines else {'error': ping.stderr[-500:]}
     result.update(loss=loss, profile=profile, discovery=discovery, transports=transports,
-                  reliability=reliability, depth=depth, rc=ping.returncode)
+                  reliability=reliability, depth=depth, rc=ping.returncode,
+                  dropped_packets=dropped)
     result.pop('env', None)
     return result
 
@@ -61,7 +63,7 @@ def main() -> int:
     parser.add_argument('--depth', type=int, default=10)
     parser.add_argument('--count', type=int, default=200)
     parser.add_argument('--rate', type=float, default=20.0)
-    parser.add_argument('--domain', type=int, default=83)
+    parser.add_argument('--domain', type=int, default=90)
     parser.add_argument('--discovery-timeout', type=float, default=15.0)
     args = parser.parse_args()
     reason = netns.skip_reason()

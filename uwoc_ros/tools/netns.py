@@ -274,6 +274,12 @@ def loss_counters(namespace: str) -> str:
                 check=False).stdout
 
 
+def dropped_packets(namespace: str) -> int:
+    """Packets dropped so far by the loss rule of ``namespace`` (0 when there is no rule)."""
+    match = re.search(r'counter packets (\d+)', loss_counters(namespace))
+    return int(match.group(1)) if match else 0
+
+
 # ------------------------------------------------------------------------------ processes
 def ros_env(domain_id: int, *, peers: Iterable[str] = (),
             discovery_range: str = 'LOCALHOST', profiles_file: str | os.PathLike | None = None,

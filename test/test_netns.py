@@ -1,0 +1,205 @@
+"""Two hosts on one machine: the netns harness, DDS discovery and the loop across a lossy link.
+
+Everything marked ``netns`` needs root, iproute2 and nftables (installed with apt-get when
+missing) and skips with the reason otherwise. Namespaces are ``uwoc_nt<name>_{tx,rx}``;
+leftovers of a crashed run are removed first, and every test removes its own.
+Results (latency, delivery) are printed: run with ``-s`` to see them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from uwoc_ros.tools import netns
+
+ROOT = Path(__file__).resolve().parents[1]
+HELPERS = Path(__file__).resolve().parent / 'netns_helpers'
+PROFILE = ROOT / 'config' / 'fastdds_lossy_link.xml'
+TAG_PREFIX = 'uwoc_nt'
+
+sys.path.insert(0, str(HELPERS))
+from measure_link import run_once  # noqa: E402
+
+
+@pytest.fixture(scope='module')
+def netns_ok():
+    """Skip unless network namespaces work; remove leftovers of earlier runs."""
+    reason = netns.skip_reason(install=True)
+    if reason:
+        pytest.skip(reason)
+    netns.cleanup_leftovers(TAG_PREFIX)
+    yield
+    leftovers = netns.cleanup_leftovers(TAG_PREFIX)
+    assert not leftovers, f'namespaces left behind: {leftovers}'
+
+
+def _tag(name: str) -> str:
+    return f'nt{name}'
+
+
+# ----------------------------------------------------------------------------- pure parts
+def test_loss_ruleset_deletes_table_first():
+    text = netns.loss_ruleset(30, 'veth_rx')
+    assert text.index('delete table inet uwoc_loss') < text.index('chain input')
+    assert 'iifname "veth_rx" numgen random mod 100 < 30 counter drop' in text
+    with pytest.raises(ValueError, match='within'):
+        netns.loss_ruleset(101, 'veth_rx')
+    with pytest.raises(ValueError, match='interface'):
+        netns.loss_ruleset(10, 'veth rx; flush ruleset')
+
+
+def test_ros_env_explicit_peer_variant():
+    env = netns.ros_env(77, peers=['10.231.1.2'], profiles_file=PROFILE, base={'X': '1'})
+    assert env['ROS_DOMAIN_ID'] == '77'
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert env['ROS_STATIC_PEERS'] == '10.231.1.2'
+    assert env['FASTDDS_BUILTIN_TRANSPORTS'] == 'UDPv4'
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(PROFILE)
+    bare = netns.ros_env(77, transports=None, base={'ROS_STATIC_PEERS': 'x',
+                                                    'FASTDDS_BUILTIN_TRANSPORTS': 'SHM'})
+    assert 'ROS_STATIC_PEERS' not in bare and 'FASTDDS_BUILTIN_TRANSPORTS' not in bare
+    with pytest.raises(ValueError):
+        netns.ros_env(77, peers=['not-an-ip'])
+    with pytest.raises(ValueError, match='discovery_range'):
+        netns.ros_env(77, discovery_range='LAN')
+
+
+def test_link_rejects_bad_names():
+    with pytest.raises(ValueError, match='tag'):
+        netns.TwoHostLink('Bad_Tag')
+    with pytest.raises(ValueError, match='10.0.0.0/8'):
+        netns.TwoHostLink('ok', subnet='192.168.1')
+    with pytest.raises(ValueError, match='prefix|outside'):
+        netns.cleanup_leftovers('other_')
+
+
+# ------------------------------------------------------------------------- the harness
+@pytest.mark.netns
+def test_link_lifecycle_and_cleanup_on_error(netns_ok):
+    link = netns.TwoHostLink(_tag('life'), subnet='10.231.11')
+    with pytest.raises(RuntimeError, match='boom'), link:
+        assert set(netns.list_namespaces(TAG_PREFIX + 'life')) == {link.tx_ns, link.rx_ns}
+        addrs = link.run('rx', ['ip', '-br', 'addr', 'show', 'veth_rx']).stdout
+        assert '10.231.11.2/24' in addrs
+        lo = link.run('tx', ['ip', '-br', 'link', 'show', 'lo']).stdout
+        assert 'UNKNOWN' in lo or 'UP' in lo
+        # the host's own namespace got no veth end
+        host = subprocess.run(['ip', '-br', 'link'], capture_output=True, text=True).stdout
+        assert 'veth_tx' not in host and 'veth_rx' not in host
+        raise RuntimeError('boom')
+    assert netns.list_namespaces(TAG_PREFIX + 'life') == []
+
+
+@pytest.mark.netns
+def test_loss_rule_replaced_not_added(netns_ok):
+    with netns.TwoHostLink(_tag('loss'), subnet='10.231.12') as link:
+        link.set_loss('rx', 10)
+        link.set_loss('rx', 30)
+        table = netns.loss_counters(link.rx_ns)
+        assert table.count('numgen random mod 100') == 1, table
+        assert '< 30' in table
+        link.set_loss('rx', 0)
+        assert netns.loss_counters(link.rx_ns) == ''
+        assert netns.dropped_packets(link.rx_ns) == 0
+
+
+@pytest.mark.netns
+def test_start_in_stops_with_sigint_then_sigkill(netns_ok, tmp_path):
+    polite = ('import signal, sys, time\n'
+              'signal.signal(signal.SIGINT, lambda *a: sys.exit(3))\n'
+              'print("up", flush=True)\n'
+              'time.sleep(60)\n')
+    stubborn = ('import signal, time\n'
+                'signal.signal(signal.SIGINT, signal.SIG_IGN)\n'
+                'print("up", flush=True)\n'
+                'time.sleep(60)\n')
+    with netns.TwoHostLink(_tag('proc'), subnet='10.231.13') as link:
+        procs = [link.start('rx', [sys.executable, '-c', code], log_path=tmp_path / f'{i}.log')
+                 for i, code in enumerate((polite, stubborn))]
+        deadline = time.monotonic() + 20
+        while not all('up' in p.output() for p in procs) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        ident = subprocess.run(['ip', 'netns', 'identify', str(procs[0].pid)],
+                               capture_output=True, text=True).stdout.strip()
+        assert ident == link.rx_ns  # the command itself runs inside rx (exec in place)
+        started = time.monotonic()
+        assert procs[0].stop(timeout=5) == 3
+        assert procs[1].stop(timeout=1) == -signal.SIGKILL
+        assert time.monotonic() - started < 10
+
+
+# ------------------------------------------------------------------------ DDS across it
+DISCOVERY_CASES = [
+    # (range, static peer, transports, expect discovery)
+    ('LOCALHOST', True, 'UDPv4', True),
+    ('LOCALHOST', True, None, True),
+    ('LOCALHOST', False, None, False),
+    ('SUBNET', False, 'UDPv4', True),
+    ('OFF', True, 'UDPv4', False),
+]
+
+
+@pytest.mark.netns
+@pytest.mark.graph
+@pytest.mark.parametrize(('rng', 'peer', 'transports', 'expected'), DISCOVERY_CASES,
+                         ids=[f'{r}-{"peer" if p else "nopeer"}-{t or "default"}'
+                              for r, p, t, _ in DISCOVERY_CASES])
+def test_discovery_across_namespaces(netns_ok, tmp_path, rng, peer, transports, expected):
+    """Which discovery configuration crosses the veth (SHM in the shared /dev/shm does not)."""
+    domain = 71 + DISCOVERY_CASES.index((rng, peer, transports, expected))
+    with netns.TwoHostLink(_tag('disc'), subnet='10.231.14') as link:
+        result = run_once(link, domain, 0, False, f'{rng}{"+peers" if peer else ""}',
+                          transports, count=20, rate=20.0, reliability='reliable', depth=10,
+                          logdir=tmp_path, disc_timeout=8.0 if expected else 5.0)
+    print('\nDISCOVERY', json.dumps(result))
+    if expected:
+        assert result['rc'] == 0 and result['delivery'] == 1.0, result
+        assert result['discovery_s'] < 8.0
+    else:
+        assert result['rc'] == 2 and result['received'] == 0, result
+
+
+LOSS_CASES = [
+    # (loss %, lossy-link profile, bound on p99 round trip in ms or None, min delivery)
+    (0, False, 100.0, 1.0),
+    (0, True, 100.0, 1.0),
+    (10, False, None, 0.9),
+    (10, True, 500.0, 1.0),
+    (30, False, None, 0.85),
+    (30, True, 1000.0, 1.0),
+]
+
+
+@pytest.mark.netns
+@pytest.mark.graph
+@pytest.mark.slow
+@pytest.mark.parametrize(('loss', 'profile', 'p99_bound', 'min_delivery'), LOSS_CASES,
+                         ids=[f'loss{c[0]}-{"profile" if c[1] else "default"}'
+                              for c in LOSS_CASES])
+def test_ping_pong_under_loss(netns_ok, tmp_path, loss, profile, p99_bound, min_delivery):
+    """Reliable ping-pong, 200 pings at 20 Hz, loss on rx's input; the profile bounds the tail.
+
+    The default settings (3 s heartbeat) are only reported: with keep-last 10 a sample that is
+    not repaired within ~0.5 s is overwritten, so their delivery drops below 1.
+    """
+    domain = 76 + LOSS_CASES.index((loss, profile, p99_bound, min_delivery))
+    with netns.TwoHostLink(_tag('loss'), subnet='10.231.15') as link:
+        result = run_once(link, domain, loss, profile, 'LOCALHOST+peers', 'UDPv4', count=200,
+                          rate=20.0, reliability='reliable', depth=10, logdir=tmp_path,
+                          disc_timeout=20.0)
+    print('\nPINGPONG', json.dumps(result))
+    assert result['rc'] == 0 and result['completed'], result
+    assert result['delivery'] >= min_delivery, result
+    if loss:
+        assert result['dropped_packets'] > 0, 'the nftables rule dropped nothing'
+    if p99_bound is not None:
+        assert result['p99_ms'] <= p99_bound, result
+    assert not math.isnan(result['p50_ms'])
