@@ -12,6 +12,8 @@
     start_time_s: 1.0             # t_0 of sample 0 in lockstep sim time
     heartbeat_period_s: 0.25      # steady-clock timer of every node
     ack_timeout_s: 5.0            # on exit: wait for subscribers to acknowledge everything
+    expected_nodes: [transmitter, channel, estimator, controller, recorder]
+    start_timeout_s: 30.0         # wait for the expected matches before going on
     # transmitter
     motion:
       kind: none                  # none | step | ramp | sine (core/disturbance.py)
@@ -21,8 +23,6 @@
       period_steps: 100.0
     # channel
     command_timeout_s: 2.0        # lockstep deadline for command k (wall clock)
-    start_timeout_s: 30.0         # wait for the expected nodes before step 0
-    expected_nodes: [transmitter, estimator, controller, recorder]
     exit_when_done: true
     # recorder
     bag_dir: ''                   # '' -> $ROS_HOME/bags/<namespace>_<date>

@@ -98,7 +98,8 @@ class Channel(UwocNode):
         self.make_publisher('truth', JointState, itf.TRUTH.name, QOS_STREAM)
         self.make_publisher('photodiode', JointState, itf.PHOTODIODE.name, QOS_STREAM)
         self.make_publisher('diagnostics', DiagnosticArray, itf.DIAGNOSTICS.name, QOS_STREAM)
-        self.create_subscription(AccelStamped, itf.COMMAND.name, self.on_command, QOS_STREAM)
+        self.command_sub = self.create_subscription(AccelStamped, itf.COMMAND.name,
+                                                    self.on_command, QOS_STREAM)
         self.create_subscription(DiagnosticArray, itf.TRANSMITTER_LINK.name, self.on_link,
                                  QOS_LATCHED)
         self.start_timer = self.create_timer(0.05, self.try_start, clock=self.steady_clock)
@@ -136,6 +137,9 @@ class Channel(UwocNode):
                     missing.append(f'recorder subscribed to {topic.name}')
         if 'transmitter' in self.expected and not self.link_received:
             missing.append('transmitter/link message')
+        if 'controller' in self.expected and self.command_sub.get_publisher_count() < 1:
+            missing.append('command publisher matched')
+        missing += [f'matched {m}' for m in self.unmatched_outputs()]
         return missing
 
     def try_start(self) -> None:

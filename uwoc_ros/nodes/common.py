@@ -76,7 +76,27 @@ _GRAPH_WIDE = (
               '(diagnostics, signal handling)', 's', min_value=0.0, exclusive_min=True),
     ParamSpec('ack_timeout_s', 'double', 'on exit, wait at most this long until every '
               'published message is acknowledged by its subscribers', 's', min_value=0.0),
+    ParamSpec('expected_nodes', 'string_array', 'nodes of the pair (subset of transmitter, '
+              'estimator, controller, recorder, channel): a node subscribes to its inputs only '
+              'once its outputs are matched by the expected subscribers, and the channel starts '
+              'step 0 only when all are matched, so nothing of the run is lost'),
+    ParamSpec('start_timeout_s', 'double', 'wait at most this long for the expected matches '
+              '(then go on, with a warning)', 's', min_value=0.0),
 )
+
+#: Which nodes subscribe to each published topic (relative name): the matches a publisher
+#: waits for, restricted to ``expected_nodes`` (the recorder records everything).
+SUBSCRIBERS_OF = {
+    'photodiode': ('estimator', 'recorder'),
+    'truth': ('recorder',),
+    '/clock': ('transmitter', 'recorder'),
+    'estimate': ('controller', 'recorder'),
+    'command': ('channel', 'recorder'),
+    'diagnostics': ('recorder',),
+    'setpoint': ('controller', 'recorder'),
+    'transmitter/motion': ('recorder',),
+    'transmitter/link': ('channel', 'recorder'),
+}
 
 #: Node-specific parameters (beyond the scenario schema); defaults in config/graph.yaml.
 NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
@@ -94,12 +114,6 @@ NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
         ParamSpec('command_timeout_s', 'double', 'lockstep: wall-clock wait for command k '
                   'before step k+1 applies the last command (a deadline miss)', 's',
                   min_value=0.0, exclusive_min=True),
-        ParamSpec('start_timeout_s', 'double', 'wait at most this long for the expected nodes '
-                  'to match before step 0 (then start anyway, with a warning)', 's',
-                  min_value=0.0),
-        ParamSpec('expected_nodes', 'string_array', 'nodes that must be matched on their '
-                  'topics before step 0 (subset of transmitter, estimator, controller, '
-                  'recorder)'),
         ParamSpec('exit_when_done', 'bool', 'exit after the last step (the graph runner then '
                   'stops the other nodes)'),
     ),
@@ -266,6 +280,7 @@ class UwocNode(Node):
         self.published: dict[str, int] = {}
         self.received: dict[str, int] = {}
         self._publishers_by_key: dict[str, Any] = {}
+        self._topic_of_key: dict[str, str] = {}
         self._defaults = packaged_defaults(self.get_fully_qualified_name())
         self.scenario_specs = {spec.name: spec for spec in SCENARIO_SCHEMA}
         self.own_specs = {spec.name: spec for spec in node_specs(node_name)}
@@ -353,8 +368,40 @@ class UwocNode(Node):
         """Create a counted publisher under ``key``."""
         publisher = self.create_publisher(msg_type, topic, qos)
         self._publishers_by_key[key] = publisher
+        self._topic_of_key[key] = topic
         self.published[key] = 0
         return publisher
+
+    def required_matches(self, key: str) -> int:
+        """How many expected nodes subscribe to the topic of publisher ``key``."""
+        expected = set(self.get_parameter('expected_nodes').value)
+        return len(set(SUBSCRIBERS_OF.get(self._topic_of_key[key], ())) & expected)
+
+    def unmatched_outputs(self) -> list[str]:
+        """Publishers with fewer matched subscriptions than expected."""
+        return [f'{self._topic_of_key[key]} ({pub.get_subscription_count()}/'
+                f'{self.required_matches(key)})'
+                for key, pub in self._publishers_by_key.items()
+                if pub.get_subscription_count() < self.required_matches(key)]
+
+    def when_outputs_matched(self, on_ready: Callable[[], None]) -> None:
+        """Call ``on_ready`` (which creates the input subscriptions) once every publisher is
+        matched by its expected subscribers, or after ``start_timeout_s`` with a warning."""
+        started = time.monotonic()
+        timeout = self.get_parameter('start_timeout_s').value
+        timer = None
+
+        def check() -> None:
+            missing = self.unmatched_outputs()
+            if missing and time.monotonic() - started < timeout:
+                return
+            if missing:
+                self.get_logger().warning(f'going on without matches on {", ".join(missing)}')
+            timer.cancel()
+            self.destroy_timer(timer)
+            on_ready()
+
+        timer = self.create_timer(0.02, check, clock=self.steady_clock)
 
     def publish(self, key: str, msg) -> None:
         """Publish on the publisher ``key`` and count it."""
@@ -416,6 +463,7 @@ def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
     node = None
+    executor = None
     code = 0
     try:
         node = factory()
@@ -442,8 +490,12 @@ def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
                 node.close()
             finally:
                 print(STATS_PREFIX + json.dumps(node.stats(), sort_keys=True), flush=True)
+                if executor is not None:
+                    executor.remove_node(node)
+                    executor.shutdown()
                 node.destroy_node()
         rclpy.try_shutdown()
+        del executor
     return code
 
 

@@ -57,13 +57,17 @@ class Transmitter(UwocNode):
         self.make_publisher('setpoint', JointState, itf.SETPOINT.name, QOS_LATCHED)
         self.make_publisher('motion', JointState, itf.TRANSMITTER_MOTION.name, QOS_STREAM)
         self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.publish_link()
+        self.publish_schedule()
+        self.when_outputs_matched(self.start_motion)
+
+    def start_motion(self) -> None:
+        """Follow the clock (lockstep) or a Δ timer (real time) once the outputs match."""
         if self.mode == 'lockstep':
             self.create_subscription(ClockMsg, itf.CLOCK.name, self.on_clock, QOS_STREAM)
         else:
             self.create_timer(self.scenario_now.sample_period_s, self.on_tick,
                               clock=self.steady_clock)
-        self.publish_link()
-        self.publish_schedule()
 
     def _motion_from_params(self, changes=()) -> MotionProfile:
         values = {name: self.get_parameter(name).value for name in self.own_specs

@@ -1,0 +1,268 @@
+"""Integration tests of the ROS graph: real nodes as processes on a private ROS_DOMAIN_ID.
+
+Each test starts one pair through :class:`uwoc_ros.tools.graph.Graph` (the same runner as
+``scripts/graph.sh``) under its own namespace and reads the recorded bag back with
+:func:`uwoc_ros.tools.bag.read_bag`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from pathlib import Path
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from uwoc_ros.core.config import load_scenario
+from uwoc_ros.core.controllers import make_controller
+from uwoc_ros.core.simulator import simulate
+from uwoc_ros.tools.bag import MCAP_MAGIC, bag_info, read_bag
+from uwoc_ros.tools.graph import Graph
+
+pytestmark = pytest.mark.graph
+
+ROOT = Path(__file__).resolve().parents[1]
+START_NS = 1_000_000_000       # start_time_s in config/graph.yaml
+DT_NS = 100_000_000            # sample_period_s in config/paper.yaml
+_counter = itertools.count()
+
+
+@pytest.fixture
+def graph_env(monkeypatch):
+    """Environment with a private ROS_DOMAIN_ID in 40–60 and localhost discovery."""
+    domain = 40 + (os.getpid() * 7 + next(_counter)) % 21
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env = dict(os.environ)
+    env['UWOC_SKIP_SETUP'] = '1'
+    return env
+
+
+def scenario_file(tmp_path: Path, steps: int, change_step: int) -> Path:
+    """A params file: ``steps`` steps, set-point 0 → 5 rad at ``change_step`` (Fig. 5)."""
+    path = tmp_path / 'scenario.yaml'
+    path.write_text('/**:\n  ros__parameters:\n'
+                    f'    steps: {steps}\n'
+                    f'    setpoint:\n      steps: [0, {change_step}]\n'
+                    '      values_rad: [0.0, 5.0]\n')
+    return path
+
+
+def step_of(msg) -> int:
+    """Step index of a stamped message."""
+    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return round((stamp - START_NS) / DT_NS)
+
+
+def read_series(bag: Path, ns: str) -> dict[str, dict]:
+    """Per topic (relative name): step → message; diagnostics as a list of (node, dict)."""
+    series: dict[str, dict] = {'truth': {}, 'estimate': {}, 'command': {}, 'photodiode': {}}
+    diagnostics = []
+    for topic, _, _, msg in read_bag(bag):
+        name = topic[len(ns) + 1:]
+        if name in series:
+            series[name][step_of(msg)] = msg
+        elif name == 'diagnostics':
+            for status in msg.status:
+                diagnostics.append((status.name, step_of(msg),
+                                    {kv.key: kv.value for kv in status.values}, status.message))
+    series['diagnostics'] = diagnostics
+    return series
+
+
+def arrays(series, steps: int):
+    """truth (N+1, 3), estimate (N+1, 3), command (N,) from the recorded messages."""
+    truth = np.array([series['truth'][k].position for k in range(steps + 1)])
+    estimate = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
+                          m.pose.pose.position.z]
+                         for m in (series['estimate'][k] for k in range(steps + 1))])
+    command = np.array([series['command'][k].accel.angular.z for k in range(steps)])
+    return truth, estimate, command
+
+
+def run_pair(tmp_path: Path, env, ns: str, params=(), timeout: float = 50.0, **kwargs):
+    """Run a pair to completion; return (result, bag path)."""
+    bag = tmp_path / 'bag'
+    graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', params=params, bag_dir=bag, env=env,
+                  **kwargs)
+    try:
+        result = graph.run_to_completion(timeout)
+    finally:
+        graph.stop()
+    assert result.ok, (result.exit_codes, {n: graph.log(n)[-2000:] for n in graph.processes})
+    return result, bag
+
+
+@pytest.fixture(scope='module')
+def lockstep_run(tmp_path_factory):
+    """One 300-step lockstep run with a set-point step at 150, shared by two tests."""
+    tmp_path = tmp_path_factory.mktemp('lockstep')
+    domain = 40 + (os.getpid() * 7 + next(_counter)) % 21
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               UWOC_SKIP_SETUP='1')
+    params = scenario_file(tmp_path, 300, 150)
+    result, bag = run_pair(tmp_path, env, '/lock', params=[params], mode='lockstep')
+    return result, bag, params
+
+
+def test_lockstep_matches_simulator(lockstep_run):
+    """Truth, estimate and command of the graph equal simulate() to 1e-9."""
+    result, bag, params = lockstep_run
+    scenario = load_scenario([params])
+    steps = scenario.steps
+    sim = simulate(scenario, steps=steps)
+    truth, estimate, command = arrays(read_series(bag, '/lock'), steps)
+    assert np.abs(truth - sim.truth[0]).max() <= 1e-9
+    assert np.abs(estimate - sim.estimate[0]).max() <= 1e-9
+    assert np.abs(command - sim.command[0]).max() <= 1e-9
+    assert result.stats['channel']['deadline_misses'] == 0
+    # the set-point step took effect exactly at step 150 (the controller's diagnostics)
+    setpoints = {step: float(values['setpoint']) for name, step, values, _ in
+                 read_series(bag, '/lock')['diagnostics'] if name.endswith('controller')}
+    assert setpoints[149] == 0.0 and setpoints[150] == 5.0
+
+
+def test_bag_holds_every_message(lockstep_run):
+    """Per topic, the bag count equals what the publishing node reports having published."""
+    result, bag, _ = lockstep_run
+    stats = result.stats
+    info = bag_info(bag)
+    assert not info.truncated
+    counts = {name[len('/lock/'):]: topic.message_count for name, topic in info.topics.items()}
+    pub = {node: stats[node]['published'] for node in stats}
+    expected = {
+        'clock': pub['channel']['clock'], 'truth': pub['channel']['truth'],
+        'photodiode': pub['channel']['photodiode'], 'estimate': pub['estimator']['estimate'],
+        'command': pub['controller']['command'], 'setpoint': pub['transmitter']['setpoint'],
+        'transmitter/link': pub['transmitter']['link'],
+        'transmitter/motion': pub['transmitter']['motion'],
+        'diagnostics': sum(pub[n].get('diagnostics', 0) for n in pub),
+    }
+    assert counts == expected
+    assert expected['truth'] == 301 and expected['command'] == 301
+
+
+def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env):
+    """Swap lqr → pid mid-run through the parameter service; bad values are rejected."""
+    from geometry_msgs.msg import AccelStamped
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import qos_profile_sensor_data
+    from std_msgs.msg import Header  # noqa: F401 - message package import check
+
+    from uwoc_ros.tools.set_param import set_parameters
+
+    ns = '/swap'
+    steps = 2500
+    params = scenario_file(tmp_path, steps, 2400)
+    bag = tmp_path / 'bag'
+    graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', params=[params], bag_dir=bag,
+                  env=graph_env, mode='lockstep')
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(graph_env['ROS_DOMAIN_ID']))
+    try:
+        probe = rclpy.create_node('probe', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(probe)
+        latest = {'step': -1}
+        probe.create_subscription(AccelStamped, f'{ns}/command',
+                                  lambda m: latest.update(step=step_of(m)),
+                                  qos_profile_sensor_data)
+
+        def spin_until_step(step: int, timeout: float = 40.0) -> None:
+            deadline = time.monotonic() + timeout
+            while latest['step'] < step and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+            assert latest['step'] >= step, graph.log('channel')[-2000:]
+
+        spin_until_step(200)
+        # only the recorder sees the truth
+        subscribers = {i.node_name for i in probe.get_subscriptions_info_by_topic(f'{ns}/truth')}
+        assert subscribers == {'recorder'}
+        for name, value, reason in (('controller', 'foo', 'foo'),
+                                    ('controller.u_max', -1.0, 'out of range'),
+                                    ('controller.u_max', 0.0, 'must be > 0'),
+                                    ('controller.name', 'pid', 'read-only')):
+            [(_, ok, why)] = set_parameters(probe, f'{ns}/controller', {name: value},
+                                            executor=executor)
+            assert not ok and reason in why, (name, value, why)
+        spin_until_step(800)
+        switch = subprocess.run([str(ROOT / 'scripts' / 'set_controller.sh'), ns, 'pid'],
+                                env=graph_env, capture_output=True, text=True, timeout=30)
+        assert switch.returncode == 0 and 'controller: set' in switch.stdout, switch
+        result = graph.run_to_completion(50.0)
+    finally:
+        graph.stop()
+        rclpy.try_shutdown(context=context)
+    assert result.ok, result.exit_codes
+    assert result.stats['controller']['switches'] == 1
+    series = read_series(bag, ns)
+    names = [(step, values['controller']) for name, step, values, _ in series['diagnostics']
+             if name.endswith('controller')]
+    names.sort()
+    first_pid = next(step for step, name in names if name == 'pid')
+    assert all(name == 'lqr' for step, name in names if step < first_pid)
+    assert all(name == 'pid' for step, name in names if step >= first_pid)
+    assert first_pid > 800
+    # the command trajectory follows each controller's law exactly
+    scenario = load_scenario([params])
+    _, estimate, command = arrays(series, steps)
+    setpoint = np.array([[scenario.setpoint.value_at(k), 0.0] for k in range(steps + 1)])
+    lqr = make_controller('lqr', scenario)
+    for k in range(first_pid):
+        assert abs(lqr.compute(estimate[k:k + 1], setpoint[k:k + 1]).command[0]
+                   - command[k]) <= 1e-9
+    pid = make_controller('pid', scenario)
+    s = first_pid
+    pid.reset(estimate[s - 1:s], setpoint[s - 1:s], command[s - 1:s])
+    for k in range(s, steps):
+        assert abs(pid.compute(estimate[k:k + 1], setpoint[k:k + 1]).command[0]
+                   - command[k]) <= 1e-9
+    # bumpless: the switch step's change is no larger than the normal step-to-step change
+    normal = np.abs(np.diff(command[s - 200:s])).max()
+    assert abs(command[s] - command[s - 1]) <= normal
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_signal_stops_every_node_cleanly(tmp_path, graph_env, signum):
+    """A signal to every node at once: all exit 0 and the bag is closed (footer present)."""
+    ns = f'/sig{int(signum)}'
+    bag = tmp_path / 'bag'
+    graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', bag_dir=bag, env=graph_env,
+                  mode='lockstep', extra=['-p', 'steps:=1000000'])
+    try:
+        deadline = time.monotonic() + 30.0
+        while 'graph ready' not in graph.log('channel') and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert 'graph ready' in graph.log('channel'), graph.log('channel')
+        time.sleep(1.0)
+        for node in graph.processes:
+            graph.send(node, signum)
+        codes = {node: graph.wait_for(node, 20.0) for node in graph.processes}
+    finally:
+        graph.stop()
+    assert codes == {node: 0 for node in graph.processes}, codes
+    mcap = next(bag.glob('*.mcap'))
+    assert mcap.read_bytes()[-len(MCAP_MAGIC):] == MCAP_MAGIC
+    assert (bag / 'metadata.yaml').is_file()
+    info = bag_info(bag)
+    assert not info.truncated and info.topics[f'{ns}/truth'].message_count > 10
+    stats = graph.stats()
+    assert stats['recorder']['closed'] is True
+
+
+def test_realtime_run(tmp_path, graph_env):
+    """Real-time mode: a 20-step run at Δ = 0.1 s completes; every sample is recorded."""
+    result, bag = run_pair(tmp_path, graph_env, '/rt', mode='realtime',
+                           extra=['-p', 'steps:=20'])
+    channel = result.stats['channel']
+    assert channel['steps'] == 20 and channel['done']
+    assert channel['run_wall_s'] >= 1.9
+    assert channel['deadline_misses'] <= 2
+    info = bag_info(bag)
+    assert info.topics['/rt/truth'].message_count == 21
+    assert '/rt/clock' not in info.topics
