@@ -203,3 +203,103 @@ def test_ping_pong_under_loss(netns_ok, tmp_path, loss, profile, p99_bound, min_
     if p99_bound is not None:
         assert result['p99_ms'] <= p99_bound, result
     assert not math.isnan(result['p50_ms'])
+
+
+# ------------------------------------------------------------------- the real graph across
+TX_NODES = ('transmitter',)
+RX_NODES = ('recorder', 'estimator', 'controller', 'channel')
+
+
+def _stats(log: str) -> dict:
+    """The node's final ``UWOC_STATS`` JSON line ({} if none)."""
+    lines = [x for x in log.splitlines() if x.startswith('UWOC_STATS ')]
+    return json.loads(lines[-1][len('UWOC_STATS '):]) if lines else {}
+
+
+def run_graph_across(link: netns.TwoHostLink, domain: int, loss: float, workdir: Path,
+                     profile: Path | None = PROFILE, timeout: float = 45.0) -> dict:
+    """Transmitter in tx, channel/estimator/controller/recorder in rx; lockstep; loss on rx.
+
+    Returns the nodes' exit codes and stats, the bag score figures and the link figures.
+    """
+    from uwoc_ros.tools import graph
+
+    link.set_loss('rx', loss)
+    namespace = '/pair1'
+    bag = workdir / 'bag'
+    procs: dict[str, netns.NetnsProcess] = {}
+    started = time.monotonic()
+    try:
+        for node in graph.NODES:  # recorder first, channel last (as the graph runner does)
+            side = 'tx' if node in TX_NODES else 'rx'
+            env = link.ros_env(side, domain, profiles_file=profile)
+            args = graph.graph_ros_args(node, namespace, mode='lockstep', bag_dir=bag)
+            procs[node] = link.start(side, graph.node_command(node, args), env=env,
+                                     log_path=workdir / f'{node}.log', cwd=workdir)
+        try:
+            procs['channel'].wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            pass
+        order = [n for n in graph.STOP_ORDER if n in procs]
+        codes = netns.stop_all([procs[n] for n in order[:-1]], timeout=15)
+        codes.update(netns.stop_all([procs[order[-1]]], timeout=15))
+    finally:
+        for proc in procs.values():
+            proc.stop(timeout=2)
+        dropped = netns.dropped_packets(link.rx_ns)
+        link.clear_loss('rx')
+    wall = time.monotonic() - started
+    stats = {node: _stats(proc.output()) for node, proc in procs.items()}
+    exit_codes = {node: proc.popen.returncode for node, proc in procs.items()}
+    motion_sent = stats['transmitter'].get('published', {}).get('motion', 0)
+    motion_got = stats['recorder'].get('received', {}).get(f'{namespace}/transmitter/motion', 0)
+    return {'loss': loss, 'exit_codes': exit_codes, 'stats': stats, 'bag': str(bag),
+            'wall_s': round(wall, 2), 'dropped_packets': dropped,
+            'motion_sent': motion_sent, 'motion_received': motion_got,
+            'logs': {n: p.output()[-1500:] for n, p in procs.items()}}
+
+
+GRAPH_CASES = ((0, True), (10, True), (30, True), (30, False))
+
+
+@pytest.mark.netns
+@pytest.mark.graph
+@pytest.mark.slow
+@pytest.mark.parametrize(('loss', 'profile'), GRAPH_CASES,
+                         ids=[f'loss{x}-{"profile" if p else "default"}' for x, p in GRAPH_CASES])
+def test_graph_across_two_hosts(netns_ok, tmp_path, loss, profile):
+    """The paper run with the transmitter on the other host: it completes and converges.
+
+    Only the transmitter's topics (link parameters, set-point schedule, motion) and the
+    clock cross the link; the loss is on rx's input, i.e. on everything the transmitter sends.
+    """
+    from uwoc_ros.core.config import load_scenario
+    from uwoc_ros.tools.score import score_bag
+
+    domain = 82 + GRAPH_CASES.index((loss, profile))
+    with netns.TwoHostLink(_tag('graph'), subnet='10.231.16') as link:
+        result = run_graph_across(link, domain, loss, tmp_path,
+                                  profile=PROFILE if profile else None)
+    channel = result['stats']['channel']
+    summary = {'profile': profile}
+    summary.update({k: result[k] for k in ('loss', 'wall_s', 'dropped_packets', 'motion_sent',
+                                           'motion_received', 'exit_codes')})
+    summary.update(steps=channel.get('steps'), deadline_misses=channel.get('deadline_misses'),
+                   late_commands=channel.get('late_commands'),
+                   run_wall_s=channel.get('run_wall_s'))
+    assert channel.get('done') is True, f'{summary}\n{result["logs"]}'
+    assert all(code == 0 for code in result['exit_codes'].values()), \
+        f'{summary}\n{result["logs"]}'
+    score = score_bag(result['bag'])
+    fig = score.figures
+    summary.update({k: fig.get(k) for k in ('convergence_steps_x2', 'convergence_steps_x3',
+                                            'tracking_rmse_x2', 'missing_messages')})
+    print('\nGRAPH', json.dumps(summary))
+    assert channel['steps'] == load_scenario().steps, summary
+    assert math.isfinite(fig['convergence_steps_x2']), summary
+    assert fig['convergence_steps_x2'] < 200, summary
+    assert fig['missing_messages'] == 0, summary
+    if loss:
+        assert result['dropped_packets'] > 0, 'the nftables rule dropped nothing'
+    assert result['motion_sent'] > 0
+    assert result['motion_received'] == result['motion_sent'], summary

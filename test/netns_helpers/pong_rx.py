@@ -3,7 +3,7 @@
 Runs until SIGINT (a 0.25 s timer keeps the executor responsive to it). Prints ``PONG READY``
 once its endpoints exist and ``PONG DONE <n>`` with the number of echoed messages at the end.
 
-Usage: ``python pong_rx.py [--reliability reliable|best_effort] [--depth N]``
+Usage: ``python pong_rx.py [--reliability reliable|best_effort] [--depth N (0: keep all)]``
 """
 
 from __future__ import annotations
@@ -19,13 +19,15 @@ from std_msgs.msg import Header
 
 
 def qos_from_args(reliability: str, depth: int) -> QoSProfile:
-    """Return the QoS of both topics: keep-last ``depth``, reliable or best effort."""
-    if depth < 1:
-        raise ValueError(f'depth must be >= 1, got {depth}')
+    """Return the QoS of both topics: keep-last ``depth`` (0: keep all), reliable or not."""
+    if depth < 0:
+        raise ValueError(f'depth must be >= 0 (0: keep all), got {depth}')
     policy = {'reliable': ReliabilityPolicy.RELIABLE,
               'best_effort': ReliabilityPolicy.BEST_EFFORT}.get(reliability)
     if policy is None:
         raise ValueError(f'unknown reliability {reliability!r}')
+    if depth == 0:
+        return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliability=policy)
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=policy)
 
 

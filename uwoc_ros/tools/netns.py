@@ -402,6 +402,7 @@ class NetnsProcess:
     log_path: Path | None = None
     _log: IO[str] | None = field(default=None, repr=False)
     _output: str | None = field(default=None, repr=False)
+    _interrupted: bool = field(default=False, repr=False)
 
     @property
     def pid(self) -> int:
@@ -424,8 +425,18 @@ class NetnsProcess:
         self._close()
         return code
 
+    def interrupt(self) -> None:
+        """Send SIGINT once (a second SIGINT during a node's shutdown would abort it)."""
+        if self._interrupted or self.popen.poll() is not None:
+            return
+        self._interrupted = True
+        try:
+            self.popen.send_signal(signal.SIGINT)
+        except ProcessLookupError:
+            pass
+
     def stop(self, timeout: float = 10.0) -> int:
-        """Stop the process: SIGINT, then SIGKILL (to its whole process group) after ``timeout``.
+        """Stop the process: SIGINT (once), then SIGKILL to its process group after ``timeout``.
 
         Returns
         -------
@@ -433,10 +444,7 @@ class NetnsProcess:
             Exit status (negative signal number when killed by a signal).
         """
         if self.popen.poll() is None:
-            try:
-                self.popen.send_signal(signal.SIGINT)
-            except ProcessLookupError:
-                pass
+            self.interrupt()
             try:
                 self.popen.wait(timeout=timeout)
             except subprocess.TimeoutExpired:
@@ -516,11 +524,7 @@ def stop_all(procs: Iterable[NetnsProcess], timeout: float = 10.0) -> dict[str, 
     """
     procs = list(procs)
     for proc in procs:
-        if proc.poll() is None:
-            try:
-                proc.popen.send_signal(signal.SIGINT)
-            except ProcessLookupError:
-                pass
+        proc.interrupt()
     deadline = time.monotonic() + timeout
     codes = {}
     for proc in procs:
