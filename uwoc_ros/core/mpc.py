@@ -1,0 +1,663 @@
+"""Tracking MPC of eq. 37 as one sparse QP, built once and solved by OSQP every step.
+
+Formulation (docs/mpc.md has the derivation and the measured choices). In deviation
+coordinates x̃ = [x̂2 − r2, x̂3 − r3] (x1 constant over the horizon, NOTES item 2) the decision
+vector is z = [x̃(0) … x̃(N), u(0) … u(N−1), s_ber(1) … s_ber(N), s_reg(1) … s_reg(N)] and
+
+    min  Σ_{i<N} x̃(i)ᵀ Q x̃(i) + u(i)ᵀ R u(i) + x̃(N)ᵀ X x̃(N)          (37a, X: DARE, NOTES 5)
+         + Σ_i c1 (s_ber(i) + s_reg(i)) + c2 (s_ber(i)² + s_reg(i)²)   (exact-penalty slacks)
+    s.t. x̃(0) = x̂(0) − r,  x̃(i+1) = A x̃(i) + B u(i)                  (37e, 37b)
+         |u(i)| ≤ u_max                                                 (37c, hard)
+         lo − s_ber(i) ≤ x̃2(i) ≤ hi + s_ber(i),  i = 1 … N              (37d as a box, NOTES 1)
+         a_jᵀ x̃(i) ≤ cos(π/M) (√(2ρ) + s_reg(i)),  j < M, i = 1 … N     (37f, inner M-gon)
+         |x̃3(0) + u(0)| ≤ |x̃3(0) + h(x̂(0))|                            (37g, NOTES item 4)
+         s ≥ 0
+
+Only the vectors change from step to step (x̃(0), the box, the interval of u(0)); the matrices
+are set up once and OSQP is warm-started from its previous solution. A solve that does not end
+``solved`` (or gives a non-finite u(0)) is replaced by h(x̂) clipped to the bounds and flagged
+``'fallback:<reason>'``. This is the only module of the package that imports osqp.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+import math
+import time
+from typing import Any
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from uwoc_ros.core.config import ParamSpec, Scenario
+from uwoc_ros.core.controllers import Controller, deviation, lqr_gain, register_controller
+from uwoc_ros.core.link import ber_angle_bound_rad, minimum_voltage_v
+from uwoc_ros.core.plant import A_CONTROLLED, B_CONTROLLED
+
+PREFIX = 'controller.mpc.'
+LYAPUNOV_CONTROLLERS = ('lqr_saturated', 'pi')
+CONSTRAINT_NAMES = ('input', 'ber', 'region', 'contraction')
+# A constraint counts as active when its multiplier exceeds this (cost units, see docs/mpc.md).
+ACTIVE_DUAL_TOLERANCE = 1e-6
+# The unconstrained solution counts as feasible within this (round-off of G x̃0 vs −K x̃0).
+FEASIBILITY_TOLERANCE = 1e-9
+OSQP_INFINITY = 1.0e30          # OSQP treats bounds beyond this as infinite
+
+# Parameters under controller.mpc.* (validated here: the scenario delegates them).
+MPC_PARAM_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(PREFIX + 'horizon', 'integer', 'prediction horizon N (37a)', 'steps',
+              min_value=1, max_value=500),
+    ParamSpec(PREFIX + 'q_diag', 'double_array', 'diag of Q_MPC (37a); absent: '
+              'controller.lqr.q_diag', '-', min_value=0.0, length=2),
+    ParamSpec(PREFIX + 'r', 'double', 'R_MPC (37a); absent: controller.lqr.r', '-',
+              min_value=0.0, exclusive_min=True),
+    ParamSpec(PREFIX + 'terminal_cost', 'bool', 'terminal cost x̃(N)ᵀ X x̃(N), X from the DARE '
+              'of (Q_MPC, R_MPC) (NOTES item 5)'),
+    ParamSpec(PREFIX + 'input_bound', 'bool', 'hard |u(i)| <= u_max (37c)'),
+    ParamSpec(PREFIX + 'ber_box', 'bool', 'soft BER box on x2 (37d, NOTES item 1)'),
+    ParamSpec(PREFIX + 'region', 'bool', 'soft Lyapunov region V(x̃) <= rho (37f)'),
+    ParamSpec(PREFIX + 'region_rho', 'double', 'rho of the region V = (x̃2² + x̃3²)/2 <= rho '
+              '(37f, NOTES items 2-3)', 'rad²', min_value=0.0, exclusive_min=True),
+    ParamSpec(PREFIX + 'region_facets', 'integer', 'facets M of the inner polygon of the '
+              'region disc (37f)', '-', min_value=3, max_value=1024),
+    ParamSpec(PREFIX + 'contraction', 'bool', 'contraction interval on u(0) (37g, NOTES 4)'),
+    ParamSpec(PREFIX + 'lyapunov_controller', 'string', 'h(x) of 37g and of the fallback',
+              '-', choices=LYAPUNOV_CONTROLLERS),
+    ParamSpec(PREFIX + 'slack_weight', 'double', 'c1: linear (exact) penalty per rad of '
+              'slack, in units of R_MPC', '1/rad', min_value=0.0, exclusive_min=True),
+    ParamSpec(PREFIX + 'slack_quadratic_weight', 'double', 'c2: quadratic penalty on the '
+              'slacks, in units of R_MPC', '1/rad²', min_value=0.0),
+    ParamSpec(PREFIX + 'ber_slack', 'string', 'slack of 37d: one per step (sum, L1 penalty) '
+              'or one for the horizon (max, L-infinity)', '-', choices=('sum', 'max')),
+    ParamSpec(PREFIX + 'region_slack', 'string', 'slack of 37f: sum (per step) or max',
+              '-', choices=('sum', 'max')),
+    ParamSpec(PREFIX + 'eps_abs', 'double', 'OSQP absolute tolerance', '-', min_value=0.0,
+              exclusive_min=True),
+    ParamSpec(PREFIX + 'eps_rel', 'double', 'OSQP relative tolerance', '-', min_value=0.0),
+    ParamSpec(PREFIX + 'polish', 'bool', 'OSQP solution polishing'),
+    ParamSpec(PREFIX + 'max_iter', 'integer', 'OSQP iteration limit', '-', min_value=1),
+    ParamSpec(PREFIX + 'rho', 'double', 'OSQP initial ADMM step rho', '-', min_value=0.0,
+              exclusive_min=True),
+    ParamSpec(PREFIX + 'adaptive_rho_interval', 'integer', 'OSQP: iterations between rho '
+              'adaptations (0: OSQP chooses from timing, not reproducible)', '-', min_value=0),
+    ParamSpec(PREFIX + 'check_termination', 'integer', 'OSQP: iterations between '
+              'termination checks', '-', min_value=1),
+    ParamSpec(PREFIX + 'scaling', 'integer', 'OSQP Ruiz scaling iterations', '-',
+              min_value=0),
+    ParamSpec(PREFIX + 'time_limit_s', 'double', 'OSQP time limit per solve (0: none)', 's',
+              min_value=0.0),
+    ParamSpec(PREFIX + 'inject_failure_every', 'integer', 'fault injection: every n-th solve '
+              'runs with max_iter = 1 (0: never)', '-', min_value=0),
+)
+MPC_SPEC_BY_KEY: dict[str, ParamSpec] = {spec.name[len(PREFIX):]: spec
+                                         for spec in MPC_PARAM_SPECS}
+OPTIONAL_KEYS = ('q_diag', 'r')
+
+# Defaults of every key (q_diag and r fall back to the LQR weights); config/paper.yaml repeats
+# them with comments.
+MPC_DEFAULTS: dict[str, Any] = {
+    'horizon': 30,
+    'terminal_cost': True,
+    'input_bound': True,
+    'ber_box': True,
+    'region': True,
+    'region_rho': 8.0,
+    'region_facets': 16,
+    'contraction': False,
+    'lyapunov_controller': 'lqr_saturated',
+    'slack_weight': 2.0,
+    'slack_quadratic_weight': 1.0,
+    'ber_slack': 'max',
+    'region_slack': 'sum',
+    'eps_abs': 1.0e-5,
+    'eps_rel': 1.0e-5,
+    'polish': False,
+    'max_iter': 4000,
+    'rho': 0.1,
+    'adaptive_rho_interval': 25,
+    'check_termination': 1,
+    'scaling': 10,
+    'time_limit_s': 0.0,
+    'inject_failure_every': 0,
+}
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """Validated ``controller.mpc.*`` parameters (see :data:`MPC_PARAM_SPECS`)."""
+
+    horizon: int
+    q_diag: tuple[float, float]
+    r: float
+    terminal_cost: bool
+    input_bound: bool
+    ber_box: bool
+    region: bool
+    region_rho: float
+    region_facets: int
+    contraction: bool
+    lyapunov_controller: str
+    slack_weight: float
+    slack_quadratic_weight: float
+    ber_slack: str
+    region_slack: str
+    eps_abs: float
+    eps_rel: float
+    polish: bool
+    max_iter: int
+    rho: float
+    adaptive_rho_interval: int
+    check_termination: int
+    scaling: int
+    time_limit_s: float
+    inject_failure_every: int
+
+
+def mpc_settings(scenario: Scenario, overrides: Mapping[str, Any] | None = None
+                 ) -> MpcSettings:
+    """Validate ``scenario.controller.mpc_params`` (keys without the prefix) over the defaults.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its ``controller.mpc_params`` and, for absent ``q_diag``/``r``, ``controller.lqr``.
+    overrides : mapping, optional
+        Further keys (without the prefix) applied last.
+
+    Raises
+    ------
+    ValueError
+        For an unknown key or an invalid value, naming ``controller.mpc.<key>``.
+    """
+    raw = dict(MPC_DEFAULTS)
+    raw.update(scenario.controller.mpc_params)
+    if overrides:
+        raw.update(overrides)
+    values: dict[str, Any] = {}
+    for key, value in raw.items():
+        spec = MPC_SPEC_BY_KEY.get(key)
+        if spec is None:
+            raise ValueError(f'unknown parameter {PREFIX + key!r}; known: '
+                             f'{", ".join(PREFIX + k for k in MPC_SPEC_BY_KEY)}')
+        values[key] = spec.validate(value)
+    values.setdefault('q_diag', tuple(scenario.controller.lqr.q_diag))
+    values.setdefault('r', float(scenario.controller.lqr.r))
+    return MpcSettings(**values)
+
+
+def ber_box_rad(x1_v: float, vmin_v: float, setpoint_rad: float) -> tuple[float, float]:
+    """Interval of x2 on which x1 cos(x2) ≥ Vmin (37d), on the set-point's 2π branch.
+
+    cos(x2) ≥ Vmin/x1 holds on every [2πk − a, 2πk + a], a = arccos(Vmin/x1). The box is the
+    branch k = round(r/2π) nearest to the set-point r (for r = 5 rad: k = 1, [4.91, 7.65] rad
+    with the defaults), so that the set-point is reachable; crossing from one branch to another
+    (the 0 → 5 rad change of Fig. 5) is an unavoidable outage that the slack measures. When
+    Vmin > x1 no angle meets the BER: the box shrinks to the branch centre (where cos is
+    largest) and stays soft. When Vmin ≤ 0 there is no bound.
+
+    Returns
+    -------
+    (lo, hi) : float, float
+        Bounds on x2 in rad (±inf when unbounded).
+    """
+    half = ber_angle_bound_rad(x1_v, vmin_v)
+    if math.isinf(half):
+        return -math.inf, math.inf
+    if math.isnan(half):
+        half = 0.0
+    centre = 2.0 * math.pi * math.floor(setpoint_rad / (2.0 * math.pi) + 0.5)
+    return centre - half, centre + half
+
+
+def polygon_normals(facets: int) -> tuple[np.ndarray, float]:
+    """Unit normals (M, 2) of the regular M-gon inscribed in the unit circle, and cos(π/M).
+
+    The polygon {x : a_jᵀ x ≤ cos(π/M) R} has its vertices on the circle of radius R: it lies
+    inside the disc and contains the disc of radius R cos(π/M).
+    """
+    if facets < 3:
+        raise ValueError(f'parameter {PREFIX}region_facets: must be >= 3, got {facets}')
+    angles = 2.0 * math.pi * np.arange(facets) / facets
+    return np.column_stack([np.cos(angles), np.sin(angles)]), math.cos(math.pi / facets)
+
+
+@dataclass
+class QpLayout:
+    """The sparse QP of eq. 37 and where each block sits in z and in the constraint rows."""
+
+    P: sp.csc_matrix
+    q: np.ndarray
+    A: sp.csc_matrix
+    l: np.ndarray  # noqa: E741 (OSQP's name)
+    u: np.ndarray
+    n_x: int                     # index of u(0) in z (the states come first)
+    n_slack_ber: int             # number of BER slacks (0 when off)
+    n_slack_reg: int
+    slack_ber: slice             # in z
+    slack_reg: slice
+    row_u0: int                  # row of u(0) (input bound ∩ contraction interval)
+    rows_input: slice
+    rows_ber_lo: slice           # x̃2(i) + s_ber(i) ≥ lo
+    rows_ber_hi: slice           # x̃2(i) − s_ber(i) ≤ hi
+    rows_region: slice
+    rows_slack: slice            # s ≥ 0
+    cost_scale: float
+    P_full: sp.csc_matrix        # symmetric P (OSQP gets its upper triangle)
+
+
+def build_qp(settings: MpcSettings, u_max: float) -> QpLayout:
+    """Assemble P, q, A, l, u of eq. 37 (bounds for x̃(0) = 0, set-point 0, box unbounded).
+
+    The objective is divided by R_MPC (``cost_scale``) so that its entries are O(1); the
+    slack weights are given in these units.
+    """
+    N = settings.horizon
+    Q = np.diag(np.asarray(settings.q_diag, dtype=float))
+    R = float(settings.r)
+    if settings.terminal_cost:
+        _, X = lqr_gain(settings.q_diag, settings.r)
+    else:
+        X = np.zeros((2, 2))
+    scale = R
+    n_x = 2 * (N + 1)
+    n_u = N
+    n_sb = (N if settings.ber_slack == 'sum' else 1) if settings.ber_box else 0
+    n_sr = (N if settings.region_slack == 'sum' else 1) if settings.region else 0
+    n = n_x + n_u + n_sb + n_sr
+    i_u = n_x
+    i_sb = n_x + n_u
+    i_sr = i_sb + n_sb
+
+    # Cost (37a): OSQP minimises ½ zᵀPz + qᵀz, the paper Σ xᵀQx + uᵀRu: P = 2 diag(...).
+    diag_blocks = [sp.csc_matrix(2.0 * Q / scale)] * N + [sp.csc_matrix(2.0 * X / scale)]
+    P_states = sp.block_diag(diag_blocks, format='csc')
+    P_inputs = sp.identity(n_u, format='csc') * (2.0 * R / scale)
+    P_slack = sp.identity(n_sb + n_sr, format='csc') * (2.0 * settings.slack_quadratic_weight)
+    P = sp.block_diag([P_states, P_inputs, P_slack], format='csc')
+    q = np.zeros(n)
+    q[i_sb:] = settings.slack_weight
+
+    rows: list[sp.csc_matrix] = []
+    lows: list[np.ndarray] = []
+    highs: list[np.ndarray] = []
+
+    def add(block, low, high) -> slice:
+        start = sum(r.shape[0] for r in rows)
+        rows.append(sp.csc_matrix(block))
+        lows.append(np.broadcast_to(np.asarray(low, dtype=float), (block.shape[0],)).copy())
+        highs.append(np.broadcast_to(np.asarray(high, dtype=float), (block.shape[0],)).copy())
+        return slice(start, start + block.shape[0])
+
+    # Dynamics (37b) and initial state (37e): x̃(0) = x̃0, x̃(i+1) − A x̃(i) − B u(i) = 0.
+    dyn = sp.lil_matrix((n_x, n))
+    dyn[0, 0] = dyn[1, 1] = 1.0
+    for i in range(N):
+        for a in range(2):
+            dyn[2 * (i + 1) + a, 2 * (i + 1) + a] = 1.0
+            for b in range(2):
+                if A_CONTROLLED[a, b]:
+                    dyn[2 * (i + 1) + a, 2 * i + b] = -A_CONTROLLED[a, b]
+            if B_CONTROLLED[a, 0]:
+                dyn[2 * (i + 1) + a, i_u + i] = -B_CONTROLLED[a, 0]
+    add(dyn, 0.0, 0.0)
+
+    # Input bound (37c) on every u(i); row 0 also carries the contraction interval (37g).
+    bound = u_max if settings.input_bound else math.inf
+    inputs = sp.lil_matrix((n_u, n))
+    for i in range(N):
+        inputs[i, i_u + i] = 1.0
+    rows_input = add(inputs, -bound, bound)
+
+    rows_ber_lo = rows_ber_hi = slice(0, 0)
+    if n_sb:
+        lo = sp.lil_matrix((N, n))
+        hi = sp.lil_matrix((N, n))
+        for i in range(N):
+            lo[i, 2 * (i + 1)] = 1.0
+            lo[i, i_sb + i % n_sb] = 1.0
+            hi[i, 2 * (i + 1)] = 1.0
+            hi[i, i_sb + i % n_sb] = -1.0
+        rows_ber_lo = add(lo, -math.inf, math.inf)
+        rows_ber_hi = add(hi, -math.inf, math.inf)
+
+    rows_region = slice(0, 0)
+    if n_sr:
+        normals, shrink = polygon_normals(settings.region_facets)
+        radius = math.sqrt(2.0 * settings.region_rho)
+        M = len(normals)
+        reg = sp.lil_matrix((N * M, n))
+        for i in range(N):
+            for j in range(M):
+                reg[i * M + j, 2 * (i + 1)] = normals[j, 0]
+                reg[i * M + j, 2 * (i + 1) + 1] = normals[j, 1]
+                reg[i * M + j, i_sr + i % n_sr] = -shrink
+        rows_region = add(reg, -math.inf, shrink * radius)
+
+    rows_slack = slice(0, 0)
+    if n_sb + n_sr:
+        slack = sp.hstack([sp.csc_matrix((n_sb + n_sr, n_x + n_u)),
+                           sp.identity(n_sb + n_sr)])
+        rows_slack = add(slack, 0.0, math.inf)
+
+    A = sp.vstack(rows, format='csc')
+    low = np.clip(np.concatenate(lows), -OSQP_INFINITY, OSQP_INFINITY)
+    high = np.clip(np.concatenate(highs), -OSQP_INFINITY, OSQP_INFINITY)
+    return QpLayout(
+        P=sp.triu(P, format='csc'), q=q, A=A, l=low, u=high,
+        n_x=n_x, n_slack_ber=n_sb, n_slack_reg=n_sr,
+        slack_ber=slice(i_sb, i_sb + n_sb), slack_reg=slice(i_sr, i_sr + n_sr),
+        row_u0=rows_input.start, rows_input=rows_input, rows_ber_lo=rows_ber_lo,
+        rows_ber_hi=rows_ber_hi, rows_region=rows_region, rows_slack=rows_slack,
+        cost_scale=scale, P_full=P)
+
+
+def unconstrained_solution(layout: QpLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Primal-dual solution of the QP without inequality rows, linear in x̃(0).
+
+    With the DARE terminal cost it is the LQR closed loop u(i) = −K x̃(i) (NOTES item 5).
+    It is the exact solution of the constrained QP whenever it satisfies every inequality row
+    (all multipliers zero, slacks zero with the bound multipliers −c1), which makes it an exact
+    warm start: OSQP then certifies it in one iteration.
+
+    Returns
+    -------
+    G : ndarray, shape (n, 2)
+        z* = G x̃(0).
+    Y : ndarray, shape (m, 2)
+        Duals of the dynamics rows, y* = Y x̃(0) + y0.
+    y0 : ndarray, shape (m,)
+        The constant part (−c1 on the slack bounds).
+    """
+    n = layout.P_full.shape[0]
+    m = layout.A.shape[0]
+    n_eq = layout.n_x                                    # dynamics and initial-state rows
+    n_free = layout.n_x + (layout.slack_ber.start - layout.n_x)     # states and inputs
+    P = layout.P_full[:n_free, :n_free].toarray()
+    A_eq = layout.A[:n_eq, :n_free].toarray()
+    kkt = np.block([[P, A_eq.T], [A_eq, np.zeros((n_eq, n_eq))]])
+    rhs = np.zeros((n_free + n_eq, 2))
+    rhs[n_free, 0] = rhs[n_free + 1, 1] = 1.0            # x̃(0) = e1, e2
+    sol = np.linalg.solve(kkt, rhs)
+    G = np.zeros((n, 2))
+    G[:n_free] = sol[:n_free]
+    Y = np.zeros((m, 2))
+    Y[:n_eq] = sol[n_free:]
+    y0 = np.zeros(m)
+    y0[layout.rows_slack] = -layout.q[n_free:]
+    return G, Y, y0
+
+
+def shift_maps(layout: QpLayout, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index maps that shift a primal and a dual solution one step along the horizon.
+
+    ``new = np.append(old, 0.0)[map]``: entry i of the next problem takes entry map[i] of the
+    last solution (index len(old) selects 0); the terminal state and input are then filled
+    in by the LQR law (see :meth:`MpcController._shifted_warm_start`).
+    """
+    N = horizon
+    n = layout.P_full.shape[0]
+    m = layout.A.shape[0]
+    x_map = np.arange(n)
+    x_map[:2 * N] = np.arange(2, 2 * N + 2)                     # x(i) <- x(i+1)
+    u0 = layout.n_x
+    x_map[u0:u0 + N - 1] = np.arange(u0 + 1, u0 + N)            # u(i) <- u(i+1)
+    for block in (layout.slack_ber, layout.slack_reg):
+        size = block.stop - block.start
+        if size > 1:
+            x_map[block.start:block.stop - 1] = np.arange(block.start + 1, block.stop)
+    y_map = np.full(m, m)
+    y_map[:2 * N] = np.arange(2, 2 * N + 2)                     # costates shift
+    y_map[2 * N:2 * N + 2] = np.arange(2 * N, 2 * N + 2)
+    for rows, width in ((layout.rows_input, 1), (layout.rows_ber_lo, 1),
+                        (layout.rows_ber_hi, 1),
+                        (layout.rows_region, (layout.rows_region.stop - layout.rows_region.start)
+                         // N if layout.rows_region.stop > layout.rows_region.start else 1)):
+        if rows.stop > rows.start:
+            y_map[rows.start:rows.stop - width] = np.arange(rows.start + width, rows.stop)
+    for block_rows in _slack_row_blocks(layout):
+        if block_rows.stop - block_rows.start > 1:
+            y_map[block_rows.start:block_rows.stop - 1] = np.arange(block_rows.start + 1,
+                                                                    block_rows.stop)
+        y_map[block_rows.stop - 1] = block_rows.stop - 1
+    return x_map, y_map
+
+
+def _slack_row_blocks(layout: QpLayout) -> list[slice]:
+    start = layout.rows_slack.start
+    blocks = []
+    for size in (layout.n_slack_ber, layout.n_slack_reg):
+        if size:
+            blocks.append(slice(start, start + size))
+            start += size
+    return blocks
+
+
+def contraction_interval(x3_dev: float, h: float) -> tuple[float, float]:
+    """Interval of u(0) with |x̃3 + u(0)| ≤ |x̃3 + h| (37g reduced, NOTES item 4)."""
+    reach = abs(x3_dev + h)
+    return -x3_dev - reach, -x3_dev + reach
+
+
+class MpcController(Controller):
+    """Tracking MPC (eq. 37) on OSQP, one warm-started problem per batch row.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        ``controller.u_max``, ``controller.lqr`` (h = lqr_saturated and default weights),
+        ``controller.pid`` (h = pi), ``link`` (Vmin of 37d) and ``controller.mpc_params``.
+    batch : int
+        Number of independent loops (Monte Carlo rows).
+    overrides : mapping, optional
+        ``controller.mpc.*`` keys (without the prefix) over the scenario's.
+
+    Attributes
+    ----------
+    fallback_count : ndarray of int, shape (S,)
+        Solves replaced by the fallback h(x), per row.
+    """
+
+    name = 'mpc'
+
+    def __init__(self, scenario: Scenario, batch: int = 1,
+                 overrides: Mapping[str, Any] | None = None,
+                 solver_overrides: Mapping[str, Any] | None = None) -> None:
+        super().__init__(scenario, batch)
+        self.settings = mpc_settings(scenario, overrides)
+        s = self.settings
+        self.vmin_v = minimum_voltage_v(scenario.link)
+        self.gain_lqr, _ = lqr_gain(self.config.lqr.q_diag, self.config.lqr.r)
+        self.gain_mpc, _ = lqr_gain(s.q_diag, s.r)
+        self.closed_loop = A_CONTROLLED - B_CONTROLLED @ self.gain_mpc
+        self.pi_kp = np.asarray(self.config.pid.kp, dtype=float)
+        self.pi_ki = np.asarray(self.config.pid.ki, dtype=float)
+        layout = self.layout = build_qp(s, self.u_max)
+        self._G, self._Y, self._y0 = unconstrained_solution(layout)
+        self._rows_ineq = slice(layout.n_x, layout.A.shape[0])
+        self._AG_ineq = (layout.A[self._rows_ineq] @ self._G)
+        self._x_map, self._y_map = shift_maps(layout, s.horizon)
+        self._osqp_settings = {
+            'verbose': False, 'eps_abs': s.eps_abs, 'eps_rel': s.eps_rel,
+            'polishing': s.polish, 'max_iter': s.max_iter, 'rho': s.rho,
+            'adaptive_rho': True, 'adaptive_rho_interval': s.adaptive_rho_interval,
+            'check_termination': s.check_termination, 'scaling': s.scaling,
+            'warm_starting': True,
+        }
+        if s.time_limit_s > 0.0:
+            self._osqp_settings['time_limit'] = s.time_limit_s
+        self._osqp_settings.update(solver_overrides or {})
+        self.solvers = []
+        for _ in range(batch):
+            solver = osqp.OSQP()
+            solver.setup(layout.P, layout.q, layout.A, layout.l, layout.u,
+                         **self._osqp_settings)
+            self.solvers.append(solver)
+        self._l = np.tile(layout.l, (batch, 1))
+        self._u = np.tile(layout.u, (batch, 1))
+        self.fallback_count = np.zeros(batch, dtype=int)
+        self.solve_count = np.zeros(batch, dtype=int)
+        self._forced_failures = 0
+        self._forced_kind = 'max_iter'
+        self.last_solution: list[tuple[np.ndarray, np.ndarray] | None] = [None] * batch
+        self.reset()
+
+    # -- public hooks -------------------------------------------------------------------------
+
+    def reset(self, estimate=None, setpoint=None, last_command=None) -> None:
+        """Clear every warm start and the PI memory of h (bumpless: the QP has no memory)."""
+        self._pi_integral = np.zeros((self.batch, 2))
+        self.last_solution = [None] * self.batch
+
+    def inject_failure(self, count: int = 1, kind: str = 'max_iter') -> None:
+        """Make the next ``count`` solves fail (fault injection for reliability tests).
+
+        Parameters
+        ----------
+        count : int
+            Number of solves (over all rows) to spoil.
+        kind : str
+            ``'max_iter'`` runs OSQP with max_iter = 1 (a real solver failure);
+            ``'nonfinite'`` replaces the solution by NaN.
+        """
+        if kind not in ('max_iter', 'nonfinite'):
+            raise ValueError(f'inject_failure: kind must be max_iter or nonfinite, got {kind!r}')
+        if count < 0:
+            raise ValueError(f'inject_failure: count must be >= 0, got {count}')
+        self._forced_failures = int(count)
+        self._forced_kind = kind
+
+    def lyapunov_command(self, x_dev: np.ndarray, integral: np.ndarray) -> float:
+        """h(x̂) of 37g, saturated to ±u_max: LQR, or the PI with its integral over Δ."""
+        if self.settings.lyapunov_controller == 'pi':
+            value = -(x_dev @ self.pi_kp + integral @ self.pi_ki)
+        else:
+            value = -(x_dev @ self.gain_lqr[0])
+        return float(min(max(value, -self.u_max), self.u_max))
+
+    # -- the control law ----------------------------------------------------------------------
+
+    def raw_command(self, estimate, setpoint):
+        x_dev_all = deviation(estimate, setpoint)
+        self._pi_integral = self._pi_integral + x_dev_all * self.sample_period_s
+        raw = np.empty(self.batch)
+        status: list[str] = []
+        diag: dict[str, list] = {key: [] for key in (
+            'solve_time_s', 'iterations', 'solver_status', 'warm_start', 'active', 'slack',
+            'fallback_count', 'h')}
+        for row in range(self.batch):
+            started = time.perf_counter()
+            u0, row_status, info = self._solve_row(row, estimate[row], setpoint[row],
+                                                   x_dev_all[row])
+            raw[row] = u0
+            status.append(row_status)
+            diag['solve_time_s'].append(time.perf_counter() - started)
+            for key, value in info.items():
+                diag[key].append(value)
+            diag['fallback_count'].append(int(self.fallback_count[row]))
+        return raw, status, diag
+
+    def _bounds(self, row: int, x1_v: float, r2: float, x_dev: np.ndarray, h: float
+                ) -> tuple[float, float]:
+        layout = self.layout
+        lo_vec, hi_vec = self._l[row], self._u[row]
+        lo_vec[0:2] = hi_vec[0:2] = x_dev                                       # eq. 37e
+        bound = self.u_max if self.settings.input_bound else OSQP_INFINITY
+        u_lo, u_hi = -bound, bound                                              # eq. 37c
+        if self.settings.contraction:                                           # eq. 37g
+            c_lo, c_hi = contraction_interval(float(x_dev[1]), h)
+            u_lo, u_hi = max(u_lo, c_lo), min(u_hi, c_hi)
+        lo_vec[layout.row_u0], hi_vec[layout.row_u0] = u_lo, u_hi
+        if layout.n_slack_ber:                                                  # eq. 37d
+            box_lo, box_hi = ber_box_rad(x1_v, self.vmin_v, r2)
+            lo_vec[layout.rows_ber_lo] = max(box_lo - r2, -OSQP_INFINITY)
+            hi_vec[layout.rows_ber_hi] = min(box_hi - r2, OSQP_INFINITY)
+        return u_lo, u_hi
+
+    def _warm_start(self, row: int, x_dev: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
+        """The exact unconstrained solution when it is feasible, else the shifted last one."""
+        ax = self._AG_ineq @ x_dev
+        lo = self._l[row, self._rows_ineq]
+        hi = self._u[row, self._rows_ineq]
+        z = self._G @ x_dev
+        if np.all(ax >= lo - FEASIBILITY_TOLERANCE) and np.all(ax <= hi + FEASIBILITY_TOLERANCE):
+            return z, self._Y @ x_dev + self._y0, 'unconstrained'
+        last = self.last_solution[row]
+        if last is None:
+            return z, self._y0.copy(), 'lqr_rollout'
+        x_prev, y_prev = last
+        x_new = np.append(x_prev, 0.0)[self._x_map]
+        N = self.settings.horizon
+        x_end = x_prev[2 * N:2 * N + 2]
+        x_new[2 * N:2 * N + 2] = self.closed_loop @ x_end
+        x_new[self.layout.n_x + N - 1] = -(self.gain_mpc[0] @ x_end)
+        y_new = np.append(y_prev, 0.0)[self._y_map]
+        return x_new, y_new, 'shifted'
+
+    def _solve_row(self, row, estimate_row, setpoint_row, x_dev):
+        layout = self.layout
+        solver = self.solvers[row]
+        h = self.lyapunov_command(x_dev, self._pi_integral[row])
+        u_lo, u_hi = self._bounds(row, float(estimate_row[0]), float(setpoint_row[0]), x_dev, h)
+        solver.update(l=self._l[row], u=self._u[row])
+        x_warm, y_warm, warm_kind = self._warm_start(row, x_dev)
+        solver.warm_start(x=x_warm, y=y_warm)
+        self.solve_count[row] += 1
+        forced = None
+        every = self.settings.inject_failure_every
+        if self._forced_failures > 0:
+            forced = self._forced_kind
+            self._forced_failures -= 1
+        elif every and self.solve_count[row] % every == 0:
+            forced = 'max_iter'
+        if forced == 'max_iter':
+            solver.update_settings(max_iter=1)
+        result = solver.solve(raise_error=False)
+        if forced == 'max_iter':
+            solver.update_settings(max_iter=self.settings.max_iter)
+        info = result.info
+        solver_status = str(info.status)
+        x = result.x
+        if forced == 'nonfinite':
+            x = np.full_like(x, math.nan)
+        u0 = float(x[layout.n_x]) if x is not None else math.nan
+        out = {'iterations': int(info.iter), 'solver_status': solver_status,
+               'warm_start': warm_kind, 'h': h}
+        if info.status_val != 1 or not math.isfinite(u0):
+            reason = solver_status.replace(' ', '_') if info.status_val != 1 else 'nonfinite'
+            if reason == 'maximum_iterations_reached':
+                reason = 'max_iter'
+            self.fallback_count[row] += 1
+            self.last_solution[row] = None
+            out.update(active=(), slack=math.nan)
+            return min(max(h, u_lo), u_hi), f'fallback:{reason}', out
+        self.last_solution[row] = (x, result.y)
+        u0 = min(max(u0, u_lo), u_hi)            # solver tolerance never leaves the bounds
+        slack = 0.0
+        if layout.n_slack_ber + layout.n_slack_reg:
+            slack = float(max(0.0, np.max(x[layout.slack_ber.start:])))
+        out.update(active=self._active(result.y, u_lo, u_hi), slack=slack)
+        return u0, 'ok', out
+
+    def _active(self, y: np.ndarray, u_lo: float, u_hi: float) -> tuple[str, ...]:
+        layout = self.layout
+        tol = ACTIVE_DUAL_TOLERANCE
+        active = []
+        y_in = y[layout.rows_input]
+        u0_dual = abs(y_in[0])
+        contraction_tight = self.settings.contraction and (
+            u_lo > -self.u_max or u_hi < self.u_max)
+        if np.any(np.abs(y_in[1:]) > tol) or (u0_dual > tol and not contraction_tight):
+            active.append('input')
+        if layout.n_slack_ber and (np.any(np.abs(y[layout.rows_ber_lo]) > tol)
+                                   or np.any(np.abs(y[layout.rows_ber_hi]) > tol)):
+            active.append('ber')
+        if layout.n_slack_reg and np.any(np.abs(y[layout.rows_region]) > tol):
+            active.append('region')
+        if u0_dual > tol and contraction_tight:
+            active.append('contraction')
+        return tuple(active)
+
+
+register_controller('mpc', MpcController)
