@@ -12,6 +12,7 @@
     start_time_s: 1.0             # t_0 of sample 0 in lockstep sim time
     heartbeat_period_s: 0.25      # steady-clock timer of every node
     ack_timeout_s: 5.0            # on exit: wait for subscribers to acknowledge everything
+    executor: events              # single | events (rclpy.experimental.EventsExecutor)
     expected_nodes: [transmitter, channel, estimator, controller, recorder]
     start_timeout_s: 30.0         # wait for the expected matches before going on
     # transmitter

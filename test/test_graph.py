@@ -180,9 +180,18 @@ def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env)
             assert latest['step'] >= step, graph.log('channel')[-2000:]
 
         spin_until_step(200)
-        # only the recorder sees the truth
-        subscribers = {i.node_name for i in probe.get_subscriptions_info_by_topic(f'{ns}/truth')}
+        # only the recorder sees the truth (node names may take a moment to be discovered)
+        deadline = time.monotonic() + 10.0
+        while True:
+            subscribers = {i.node_name
+                           for i in probe.get_subscriptions_info_by_topic(f'{ns}/truth')}
+            if '_NODE_NAME_UNKNOWN_' not in subscribers or time.monotonic() > deadline:
+                break
+            executor.spin_once(timeout_sec=0.1)
         assert subscribers == {'recorder'}
+        for topic in ('estimate', 'photodiode', 'setpoint'):
+            readers = {i.node_name for i in probe.get_subscriptions_info_by_topic(f'{ns}/{topic}')}
+            assert 'recorder' in readers
         for name, value, reason in (('controller', 'foo', 'foo'),
                                     ('controller.u_max', -1.0, 'out of range'),
                                     ('controller.u_max', 0.0, 'must be > 0'),

@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Mapping
 import json
 import math
+import os
 from pathlib import Path
 import signal
 import sys
@@ -76,6 +77,9 @@ _GRAPH_WIDE = (
               '(diagnostics, signal handling)', 's', min_value=0.0, exclusive_min=True),
     ParamSpec('ack_timeout_s', 'double', 'on exit, wait at most this long until every '
               'published message is acknowledged by its subscribers', 's', min_value=0.0),
+    ParamSpec('executor', 'string', 'executor of the node: single (rclpy '
+              'SingleThreadedExecutor) or events (rclpy.experimental.EventsExecutor, faster; '
+              'the recorder always uses single)', choices=('single', 'events')),
     ParamSpec('expected_nodes', 'string_array', 'nodes of the pair (subset of transmitter, '
               'estimator, controller, recorder, channel): a node subscribes to its inputs only '
               'once its outputs are matched by the expected subscribers, and the channel starts '
@@ -442,6 +446,19 @@ class UwocNode(Node):
                 'received': dict(self.received)}
 
 
+def make_executor(node: UwocNode):
+    """The node's executor (parameter ``executor``, overridden by the environment variable
+    ``UWOC_EXECUTOR``): rclpy's SingleThreadedExecutor (``single``) or its experimental C++
+    EventsExecutor (``events``, ~1.5× the lockstep rate). The recorder always uses the
+    single-threaded one: the EventsExecutor fails on raw subscriptions in rclpy 7.1."""
+    kind = os.environ.get('UWOC_EXECUTOR') or node.get_parameter('executor').value
+    if kind == 'events' and node.node_key != 'recorder':
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
 def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
     """Standard main: init, spin until SIGINT/SIGTERM or the node finishes, drain, shut down.
 
@@ -467,7 +484,7 @@ def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
     code = 0
     try:
         node = factory()
-        executor = SingleThreadedExecutor()
+        executor = make_executor(node)
         executor.add_node(node)
         while rclpy.ok() and not stop.is_set() and not node.finished:
             executor.spin_once(timeout_sec=0.1)

@@ -49,7 +49,9 @@ class ControllerNode(UwocNode):
                          and name != 'controller.name')
         self.declare_delegated('controller.mpc.')
         initial = self.get_parameter('controller.name').value
-        self.declare_from_spec(self.own_specs['controller'], value=initial)
+        if 'controller' in self._parameter_overrides:
+            initial = self._parameter_overrides['controller'].value
+        initial = self.declare_from_spec(self.own_specs['controller'], value=initial)
         self.scn = self.scenario()
         self.ctrl = make_controller(initial, self.scn, batch=1)
         self.ctrl.reset()

@@ -21,9 +21,11 @@ import os
 from pathlib import Path
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from uwoc_ros.nodes.common import UwocNode, run
+from uwoc_ros import interfaces as itf
+from uwoc_ros.nodes.common import QOS_STREAM, UwocNode, diagnostic_array, run
 from uwoc_ros.tools.bag import BagWriter
 
 
@@ -50,6 +52,7 @@ class Recorder(UwocNode):
         self.writer = BagWriter(self.bag_dir, chunk_size=self.get_parameter('chunk_size').value,
                                 flush_interval_s=self.get_parameter('flush_interval_s').value)
         self.subscriptions_by_topic: dict[str, object] = {}
+        self.make_publisher('diagnostics', DiagnosticArray, itf.DIAGNOSTICS.name, QOS_STREAM)
         ns = self.get_namespace()
         self.prefix = '/' if ns == '/' else ns + '/'
         self.get_logger().info(f'recording {self.prefix}* into {self.bag_dir}')
@@ -93,8 +96,17 @@ class Recorder(UwocNode):
             self.writer.write(topic, data, time.time_ns(), info.get('source_timestamp'))
         return write
 
+    def heartbeat(self) -> None:
+        """Messages written so far, per topic."""
+        values = {f'written.{topic}': count for topic, count in self.writer.topic_counts().items()}
+        values['bag_dir'] = str(self.bag_dir)
+        values['published.diagnostics'] = self.published['diagnostics'] + 1
+        self.publish('diagnostics', diagnostic_array(time.time_ns(), self.diagnostics_name(),
+                                                     values, message='recording'))
+
     def drain(self, timeout_s: float | None = None) -> None:
         """Take every message still queued (quiet for 0.2 s, at most 5 s), then close."""
+        self.heartbeat_timer.cancel()
         executor = self.executor
         if executor is None:
             return

@@ -219,7 +219,9 @@ def parameter_tables_markdown() -> str:
                  '|---|---|---|---|---|---|']
         for spec in specs:
             default = defaults.get(spec.name, '')
-            text = json.dumps(default) if not isinstance(default, str) else f'`{default}`'
+            text = json.dumps(default) if not isinstance(default, str) else f"`'{default}'`"
+            if spec.name == 'controller':
+                text = '= `controller.name`'
             lines.append(f'| `{spec.name}` | {spec.type} | {spec.unit} | {rng(spec)} | '
                          f'{text} | {spec.description} |')
         return lines
@@ -233,6 +235,47 @@ def parameter_tables_markdown() -> str:
         out += ['', f'### {title} (`config/graph.yaml`)', '']
         out += table(specs, packaged_defaults(f'/{node}' if node != 'all' else '/x'))
     return '\n'.join(out) + '\n'
+
+
+DOCS_BEGIN = '<!-- BEGIN GENERATED TABLES (uwoc_graph --print-parameter-tables) -->'
+DOCS_END = '<!-- END GENERATED TABLES -->'
+
+
+def topic_table_markdown() -> str:
+    """Markdown table of the topic contract (uwoc_ros/interfaces.py) with each topic's QoS."""
+    from uwoc_ros import interfaces as itf
+
+    latched = (itf.SETPOINT.name, itf.TRANSMITTER_LINK.name)
+    lines = ['| topic | type | publisher | subscribers | QoS | content |',
+             '|---|---|---|---|---|---|']
+    for topic in itf.ALL_TOPICS:
+        subscribers = list(topic.subscribers)
+        if 'recorder' not in subscribers:
+            subscribers.append('recorder')
+        qos = ('reliable, keep_all, transient_local' if topic.name in latched
+               else 'reliable, keep_all, volatile')
+        lines.append(f'| `{topic.name}` | `{topic.type_name}` | {topic.publisher} | '
+                     f'{", ".join(subscribers)} | {qos} | {topic.units} |')
+    return '\n'.join(lines) + '\n'
+
+
+def generated_docs() -> str:
+    """The generated part of docs/graph.md (between :data:`DOCS_BEGIN` and :data:`DOCS_END`)."""
+    return ('## Topics (generated from uwoc_ros/interfaces.py)\n\n' + topic_table_markdown()
+            + '\n## Parameters (generated from the specs and config/*.yaml)\n\n'
+            + parameter_tables_markdown())
+
+
+def update_docs(path: str | Path) -> bool:
+    """Rewrite the generated part of ``path``; return whether it changed."""
+    path = Path(path)
+    text = path.read_text()
+    head, rest = text.split(DOCS_BEGIN, 1)
+    _, tail = rest.split(DOCS_END, 1)
+    new = f'{head}{DOCS_BEGIN}\n{generated_docs()}{DOCS_END}{tail}'
+    if new != text:
+        path.write_text(new)
+    return new != text
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -255,10 +298,15 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument('--timeout', type=float, default=3600.0,
                         help='stop everything after this many seconds')
     parser.add_argument('--print-parameter-tables', action='store_true',
-                        help='print the parameter tables of docs/graph.md and exit')
+                        help='print the generated topic and parameter tables and exit')
+    parser.add_argument('--update-docs', metavar='FILE',
+                        help='rewrite the generated tables of FILE (docs/graph.md) and exit')
     args = parser.parse_args(argv)
     if args.print_parameter_tables:
-        print(parameter_tables_markdown(), end='')
+        print(generated_docs(), end='')
+        return
+    if args.update_docs:
+        print('updated' if update_docs(args.update_docs) else 'up to date')
         return
     stop = {'requested': False}
 

@@ -1,0 +1,94 @@
+"""Node parameters: descriptors from the specs, start-up validation, generated docs."""
+
+from __future__ import annotations
+
+import itertools
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from uwoc_ros.core.config import SCHEMA_BY_NAME
+from uwoc_ros.core.disturbance import (
+    MotionProfile,
+    apply_bearing_change,
+    bearing_rad,
+    channel_step,
+)
+from uwoc_ros.core.plant import measure, propagate
+from uwoc_ros.nodes.common import NODE_PARAMS, descriptor, packaged_defaults
+from uwoc_ros.tools.graph import DOCS_BEGIN, DOCS_END, generated_docs
+
+ROOT = Path(__file__).resolve().parents[1]
+_counter = itertools.count()
+
+
+def test_docs_tables_are_generated_and_current():
+    """docs/graph.md holds exactly the generated topic and parameter tables."""
+    text = (ROOT / 'docs' / 'graph.md').read_text()
+    generated = text.split(DOCS_BEGIN, 1)[1].split(DOCS_END, 1)[0]
+    assert generated.strip() == generated_docs().strip(), \
+        'run: python -m uwoc_ros.tools.graph --update-docs docs/graph.md'
+
+
+def test_every_node_parameter_has_a_default_in_config():
+    """No numbers in code: every node parameter's default comes from config/graph.yaml."""
+    for node, specs in NODE_PARAMS.items():
+        defaults = packaged_defaults(f'/{node}')
+        for spec in specs:
+            if spec.name == 'controller':
+                continue  # initialised from controller.name
+            assert spec.name in defaults, (node, spec.name)
+            spec.validate(tuple(defaults[spec.name]) if isinstance(defaults[spec.name], list)
+                          else defaults[spec.name])
+
+
+def test_descriptor_carries_range_unit_and_description():
+    """u_max: a double with a range from 0, unit and description from the core schema."""
+    d = descriptor(SCHEMA_BY_NAME['controller.u_max'])
+    assert d.floating_point_range[0].from_value == 0.0
+    assert 'rad/step²' in d.description and '37c' in d.description
+    assert d.read_only is False
+    assert descriptor(SCHEMA_BY_NAME['steps'], read_only=True).integer_range[0].from_value == 1
+
+
+def test_motion_profiles_and_channel_step():
+    """Bearing schedules, and the channel step with no motion equals propagate + measure."""
+    assert bearing_rad(MotionProfile(), 50) == 0.0
+    step = MotionProfile('step', start_step=10, amplitude_rad=0.2)
+    assert bearing_rad(step, 9) == 0.0 and bearing_rad(step, 10) == 0.2
+    ramp = MotionProfile('ramp', start_step=5, rate_rad_per_step=0.01)
+    assert bearing_rad(ramp, 15) == pytest.approx(0.1)
+    sine = MotionProfile('sine', amplitude_rad=1.0, period_steps=4.0)
+    assert bearing_rad(sine, 1) == pytest.approx(1.0)
+    assert MotionProfile.from_mapping(step.as_strings()) == step
+    with pytest.raises(ValueError):
+        MotionProfile('wobble')
+    state = np.array([[5.0, 2.0, 3.0]])
+    w, v = np.array([[1e-3, -2e-3, 3e-3]]), np.array([0.01])
+    new, vd = channel_step(state, np.array([0.5]), w, v, -2.0)
+    ref = propagate(state, np.array([0.5]), w)
+    assert np.array_equal(new, ref) and np.array_equal(vd, measure(ref, -2.0, v))
+    moved, _ = channel_step(state, np.array([0.5]), w, v, -2.0, 0.25)
+    assert np.array_equal(moved, apply_bearing_change(ref, 0.25))
+    assert moved[0, 1] == ref[0, 1] + 0.25
+
+
+@pytest.mark.graph
+@pytest.mark.parametrize('args, reason', [
+    (['-p', 'controller:=foo'], 'foo'),
+    (['-p', 'controller.u_max:=-1.0'], 'controller.u_max'),
+    (['-p', 'steps:=0'], 'steps'),
+])
+def test_controller_node_rejects_bad_start_parameters(args, reason):
+    """A bad value given at start ends the node with exit code 2 and the reason."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(40 + (os.getpid() + next(_counter)) % 21),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    done = subprocess.run([sys.executable, '-m', 'uwoc_ros.nodes.controller', '--ros-args',
+                           *args], env=env, capture_output=True, text=True, timeout=30,
+                          cwd=ROOT)
+    assert done.returncode == 2, done.stderr
+    assert reason in done.stderr
