@@ -168,32 +168,41 @@ def test_discovery_across_namespaces(netns_ok, tmp_path, rng, peer, transports, 
 
 
 LOSS_CASES = [
-    # (loss %, lossy-link profile, bound on p99 round trip in ms or None, min delivery)
-    (0, False, 100.0, 1.0),
-    (0, True, 100.0, 1.0),
-    (10, False, None, 0.9),
-    (10, True, 500.0, 1.0),
-    (30, False, None, 0.85),
-    (30, True, 1000.0, 1.0),
+    # (loss %, lossy-link profile, depth (0: keep all), bound on p99 round trip in ms or None,
+    # min delivery). Keep-last 10 at 20 Hz: a sample not repaired within ~0.5 s is
+    # overwritten, which bounds the tail (~0.5 s plus the round trip) at the price of rare
+    # losses; keep-all delivers everything, and only the profile keeps its tail short (the
+    # defaults measured p99 2.9 s at 10 %, 8.9 s at 30 %). The bounds have CI margin over the
+    # measured figures (docs/networking.md).
+    (0, False, 10, 100.0, 1.0),
+    (0, True, 10, 100.0, 1.0),
+    (10, False, 10, None, 0.95),
+    (10, True, 10, 600.0, 0.99),
+    (30, False, 10, None, 0.9),
+    (30, True, 10, 750.0, 0.97),
+    (30, True, 0, 750.0, 1.0),
 ]
 
 
 @pytest.mark.netns
 @pytest.mark.graph
 @pytest.mark.slow
-@pytest.mark.parametrize(('loss', 'profile', 'p99_bound', 'min_delivery'), LOSS_CASES,
-                         ids=[f'loss{c[0]}-{"profile" if c[1] else "default"}'
+@pytest.mark.parametrize(('loss', 'profile', 'depth', 'p99_bound', 'min_delivery'), LOSS_CASES,
+                         ids=[f'loss{c[0]}-{"profile" if c[1] else "default"}-'
+                              f'{"keepall" if c[2] == 0 else f"depth{c[2]}"}'
                               for c in LOSS_CASES])
-def test_ping_pong_under_loss(netns_ok, tmp_path, loss, profile, p99_bound, min_delivery):
-    """Reliable ping-pong, 200 pings at 20 Hz, loss on rx's input; the profile bounds the tail.
+def test_ping_pong_under_loss(netns_ok, tmp_path, loss, profile, depth, p99_bound,
+                              min_delivery):
+    """Reliable ping-pong, 200 pings at 20 Hz, loss on rx's input.
 
-    The default settings (3 s heartbeat) are only reported: with keep-last 10 a sample that is
-    not repaired within ~0.5 s is overwritten, so their delivery drops below 1.
+    With the lossy-link profile (50 ms heartbeat) the median stays at a few ms and nearly
+    everything is delivered; with the defaults (3 s heartbeat) only delivery is checked (the
+    median round trip at 30 % loss is ~0.1 s and 2-3 % are overwritten before repair).
     """
-    domain = 76 + LOSS_CASES.index((loss, profile, p99_bound, min_delivery))
+    domain = 76 + LOSS_CASES.index((loss, profile, depth, p99_bound, min_delivery))
     with netns.TwoHostLink(_tag('loss'), subnet='10.231.15') as link:
         result = run_once(link, domain, loss, profile, 'LOCALHOST+peers', 'UDPv4', count=200,
-                          rate=20.0, reliability='reliable', depth=10, logdir=tmp_path,
+                          rate=20.0, reliability='reliable', depth=depth, logdir=tmp_path,
                           disc_timeout=20.0)
     print('\nPINGPONG', json.dumps(result))
     assert result['rc'] == 0 and result['completed'], result
@@ -202,6 +211,8 @@ def test_ping_pong_under_loss(netns_ok, tmp_path, loss, profile, p99_bound, min_
         assert result['dropped_packets'] > 0, 'the nftables rule dropped nothing'
     if p99_bound is not None:
         assert result['p99_ms'] <= p99_bound, result
+    if profile and loss:
+        assert result['p50_ms'] <= 80.0, result  # defaults: ~0.1 s at 30 %
     assert not math.isnan(result['p50_ms'])
 
 
@@ -276,7 +287,7 @@ def test_graph_across_two_hosts(netns_ok, tmp_path, loss, profile):
     from uwoc_ros.core.config import load_scenario
     from uwoc_ros.tools.score import score_bag
 
-    domain = 82 + GRAPH_CASES.index((loss, profile))
+    domain = 83 + GRAPH_CASES.index((loss, profile))
     with netns.TwoHostLink(_tag('graph'), subnet='10.231.16') as link:
         result = run_graph_across(link, domain, loss, tmp_path,
                                   profile=PROFILE if profile else None)

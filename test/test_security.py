@@ -82,7 +82,7 @@ def test_security_enabled_node_creation_fails(tmp_path, strategy):
     compile-time message (both strategies: the enclave exists, so Permissive does not fall
     back to an unsecured participant either).
     """
-    env = _env(85, ROS_SECURITY_KEYSTORE=str(_keystore(tmp_path)), ROS_SECURITY_ENABLE='true',
+    env = _env(87, ROS_SECURITY_KEYSTORE=str(_keystore(tmp_path)), ROS_SECURITY_ENABLE='true',
                ROS_SECURITY_STRATEGY=strategy, ROS_SECURITY_ENCLAVE_OVERRIDE='/uwoc/controller')
     proc = subprocess.run([sys.executable, '-c', CREATE_NODE], env=env, capture_output=True,
                           text=True, timeout=60, cwd=tmp_path)
@@ -96,7 +96,7 @@ def test_security_enabled_node_creation_fails(tmp_path, strategy):
 @pytest.mark.graph
 def test_security_disabled_node_creation_works(tmp_path):
     """Control: the same keystore with ROS_SECURITY_ENABLE unset creates the node."""
-    env = _env(86, ROS_SECURITY_KEYSTORE=str(_keystore(tmp_path)),
+    env = _env(88, ROS_SECURITY_KEYSTORE=str(_keystore(tmp_path)),
                ROS_SECURITY_ENCLAVE_OVERRIDE='/uwoc/controller')
     proc = subprocess.run([sys.executable, '-c', CREATE_NODE], env=env, capture_output=True,
                           text=True, timeout=60, cwd=tmp_path)
@@ -171,9 +171,9 @@ def test_xml_security_properties_are_ignored(tmp_path):
     xml.write_text(SECURE_XML.format(d=tmp_path))
     sub = subprocess.Popen([sys.executable, '-c', SUBSCRIBER], stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
-                           env=_env(87, FASTRTPS_DEFAULT_PROFILES_FILE=str(xml)))
+                           env=_env(89, FASTRTPS_DEFAULT_PROFILES_FILE=str(xml)))
     intruder = subprocess.Popen([sys.executable, '-c', INTRUDER], stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL, cwd=tmp_path, env=_env(87))
+                                stderr=subprocess.DEVNULL, cwd=tmp_path, env=_env(89))
     try:
         out, _ = sub.communicate(timeout=40)
     finally:
