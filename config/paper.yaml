@@ -35,6 +35,34 @@
         ki: [0.2, 0.5]              # per second: integral over Δ (NOTES item 7)
         kd: [0.01, 0.0]             # seconds: derivative over Δ
         anti_windup: true           # stop integrating while the command is clipped
+      mpc:                          # tracking MPC of eq. 37 (uwoc_ros/core/mpc.py, docs/mpc.md)
+        horizon: 30                 # N, steps of Δ (37a); Q_MPC, R_MPC = controller.lqr.* unless
+                                    # q_diag / r are given here
+        terminal_cost: true         # x̃(N)ᵀ X x̃(N), X = DARE solution (NOTES item 5): = LQR if
+                                    # no constraint is active
+        input_bound: true           # |u(i)| <= u_max, hard (37c)
+        ber_box: true               # x1 cos(x2) >= Vmin as a box on x2, soft (37d, NOTES item 1)
+        ber_slack: sum              # one slack per step (L1 exact penalty) | max (one, L-inf)
+        ber_when_outside: release   # outage in progress (x̂2 outside the box): release | soft
+        region: true                # V(x̃) = (x̃2² + x̃3²)/2 <= rho, soft (37f, NOTES items 2-3)
+        region_rho: 8.0             # rho, rad²: disc of radius sqrt(2 rho) = 4 rad
+        region_facets: 16           # inner M-gon of the disc (u0 error ~ 2/M rad/step² at most)
+        region_slack: sum           # sum | max
+        contraction: false          # |x̃3 + u0| <= |x̃3 + h(x̂)| (37g, NOTES item 4); off: ablation
+        lyapunov_controller: lqr_saturated   # h of 37g and of the fallback: lqr_saturated | pi
+        slack_weight: 2.0           # c1, exact penalty per rad of slack, in units of R_MPC
+        slack_quadratic_weight: 1.0 # c2 per rad², in units of R_MPC
+        eps_abs: 1.0e-3             # OSQP tolerances; polishing then makes u0 exact
+        eps_rel: 1.0e-3
+        polish: true                # OSQP polishing (skipped when warm-started at the optimum)
+        refine_eps: 1.0e-6          # continue ADMM to this tolerance when polishing fails
+        max_iter: 4000              # OSQP iteration limit; beyond it: fallback h(x̂)
+        rho: 0.1                    # OSQP initial ADMM step
+        adaptive_rho_interval: 25   # iterations between rho updates (fixed: reproducible)
+        check_termination: 1        # check every iteration (an exact warm start stops at 1)
+        scaling: 10                 # OSQP Ruiz scaling iterations
+        time_limit_s: 0.0           # s, OSQP time limit per solve (0: none, reproducible)
+        inject_failure_every: 0     # fault injection: every n-th solve gets max_iter = 1
     setpoint:
       steps: [0]                    # schedule: x2 set-point values[i] from steps[i] on
       values_rad: [0.0]

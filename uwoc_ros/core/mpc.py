@@ -43,7 +43,11 @@ CONSTRAINT_NAMES = ('input', 'ber', 'region', 'contraction')
 ACTIVE_DUAL_TOLERANCE = 1e-6
 # The unconstrained solution counts as feasible within this (round-off of G x̃0 vs −K x̃0).
 FEASIBILITY_TOLERANCE = 1e-9
+OSQP_SOLVED = 1                 # OSQP status_val of 'solved'
 OSQP_INFINITY = 1.0e30          # OSQP treats bounds beyond this as infinite
+# A released BER box gets these finite bounds (rad): an infinite bound would change the row's
+# type in OSQP (loose vs inequality) and force a refactorisation of the KKT matrix.
+RELEASED_BOUND = 1.0e6
 
 # Parameters under controller.mpc.* (validated here: the scenario delegates them).
 MPC_PARAM_SPECS: tuple[ParamSpec, ...] = (
@@ -71,12 +75,17 @@ MPC_PARAM_SPECS: tuple[ParamSpec, ...] = (
               'slacks, in units of R_MPC', '1/rad²', min_value=0.0),
     ParamSpec(PREFIX + 'ber_slack', 'string', 'slack of 37d: one per step (sum, L1 penalty) '
               'or one for the horizon (max, L-infinity)', '-', choices=('sum', 'max')),
+    ParamSpec(PREFIX + 'ber_when_outside', 'string', 'while x̂2 is outside the box (an outage '
+              'in progress): release it until x̂2 is back, or keep it soft', '-',
+              choices=('release', 'soft')),
     ParamSpec(PREFIX + 'region_slack', 'string', 'slack of 37f: sum (per step) or max',
               '-', choices=('sum', 'max')),
     ParamSpec(PREFIX + 'eps_abs', 'double', 'OSQP absolute tolerance', '-', min_value=0.0,
               exclusive_min=True),
     ParamSpec(PREFIX + 'eps_rel', 'double', 'OSQP relative tolerance', '-', min_value=0.0),
     ParamSpec(PREFIX + 'polish', 'bool', 'OSQP solution polishing'),
+    ParamSpec(PREFIX + 'refine_eps', 'double', 'tolerance of the continued ADMM when '
+              'polishing fails (0: accept the eps_abs/eps_rel solution)', '-', min_value=0.0),
     ParamSpec(PREFIX + 'max_iter', 'integer', 'OSQP iteration limit', '-', min_value=1),
     ParamSpec(PREFIX + 'rho', 'double', 'OSQP initial ADMM step rho', '-', min_value=0.0,
               exclusive_min=True),
@@ -109,11 +118,13 @@ MPC_DEFAULTS: dict[str, Any] = {
     'lyapunov_controller': 'lqr_saturated',
     'slack_weight': 2.0,
     'slack_quadratic_weight': 1.0,
-    'ber_slack': 'max',
+    'ber_slack': 'sum',
+    'ber_when_outside': 'release',
     'region_slack': 'sum',
-    'eps_abs': 1.0e-5,
-    'eps_rel': 1.0e-5,
-    'polish': False,
+    'eps_abs': 1.0e-3,
+    'eps_rel': 1.0e-3,
+    'polish': True,
+    'refine_eps': 1.0e-6,
     'max_iter': 4000,
     'rho': 0.1,
     'adaptive_rho_interval': 25,
@@ -142,10 +153,12 @@ class MpcSettings:
     slack_weight: float
     slack_quadratic_weight: float
     ber_slack: str
+    ber_when_outside: str
     region_slack: str
     eps_abs: float
     eps_rel: float
     polish: bool
+    refine_eps: float
     max_iter: int
     rho: float
     adaptive_rho_interval: int
@@ -319,8 +332,8 @@ def build_qp(settings: MpcSettings, u_max: float) -> QpLayout:
             lo[i, i_sb + i % n_sb] = 1.0
             hi[i, 2 * (i + 1)] = 1.0
             hi[i, i_sb + i % n_sb] = -1.0
-        rows_ber_lo = add(lo, -math.inf, math.inf)
-        rows_ber_hi = add(hi, -math.inf, math.inf)
+        rows_ber_lo = add(lo, -RELEASED_BOUND, math.inf)
+        rows_ber_hi = add(hi, -math.inf, RELEASED_BOUND)
 
     rows_region = slice(0, 0)
     if n_sr:
@@ -471,12 +484,18 @@ class MpcController(Controller):
         self.gain_lqr, _ = lqr_gain(self.config.lqr.q_diag, self.config.lqr.r)
         self.gain_mpc, _ = lqr_gain(s.q_diag, s.r)
         self.closed_loop = A_CONTROLLED - B_CONTROLLED @ self.gain_mpc
+        self.closed_loop_open = A_CONTROLLED
+        self.input_vector = B_CONTROLLED[:, 0]
+        self._region_shrink = polygon_normals(s.region_facets)[1]
         self.pi_kp = np.asarray(self.config.pid.kp, dtype=float)
         self.pi_ki = np.asarray(self.config.pid.ki, dtype=float)
         layout = self.layout = build_qp(s, self.u_max)
         self._G, self._Y, self._y0 = unconstrained_solution(layout)
         self._rows_ineq = slice(layout.n_x, layout.A.shape[0])
-        self._AG_ineq = (layout.A[self._rows_ineq] @ self._G)
+        self._AG_ineq = np.ascontiguousarray(layout.A[self._rows_ineq] @ self._G)
+        self._Y_dyn = np.ascontiguousarray(self._Y[:layout.n_x])
+        self._zero_x = np.zeros(layout.P.shape[0])
+        self._zero_y = np.zeros(layout.A.shape[0])
         self._x_map, self._y_map = shift_maps(layout, s.horizon)
         self._osqp_settings = {
             'verbose': False, 'eps_abs': s.eps_abs, 'eps_rel': s.eps_rel,
@@ -500,6 +519,7 @@ class MpcController(Controller):
         self.solve_count = np.zeros(batch, dtype=int)
         self._forced_failures = 0
         self._forced_kind = 'max_iter'
+        self._ber_released = False
         self.last_solution: list[tuple[np.ndarray, np.ndarray] | None] = [None] * batch
         self.reset()
 
@@ -545,7 +565,7 @@ class MpcController(Controller):
         status: list[str] = []
         diag: dict[str, list] = {key: [] for key in (
             'solve_time_s', 'iterations', 'solver_status', 'warm_start', 'active', 'slack',
-            'fallback_count', 'h')}
+            'fallback_count', 'h', 'ber_released')}
         for row in range(self.batch):
             started = time.perf_counter()
             u0, row_status, info = self._solve_row(row, estimate[row], setpoint[row],
@@ -571,8 +591,14 @@ class MpcController(Controller):
         lo_vec[layout.row_u0], hi_vec[layout.row_u0] = u_lo, u_hi
         if layout.n_slack_ber:                                                  # eq. 37d
             box_lo, box_hi = ber_box_rad(x1_v, self.vmin_v, r2)
-            lo_vec[layout.rows_ber_lo] = max(box_lo - r2, -OSQP_INFINITY)
-            hi_vec[layout.rows_ber_hi] = min(box_hi - r2, OSQP_INFINITY)
+            x2 = float(x_dev[0]) + r2
+            released = (self.settings.ber_when_outside == 'release'
+                        and not box_lo <= x2 <= box_hi)
+            self._ber_released = released or math.isinf(box_hi)
+            if self._ber_released:
+                box_lo, box_hi = r2 - RELEASED_BOUND, r2 + RELEASED_BOUND
+            lo_vec[layout.rows_ber_lo] = box_lo - r2
+            hi_vec[layout.rows_ber_hi] = box_hi - r2
         return u_lo, u_hi
 
     def _warm_start(self, row: int, x_dev: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
@@ -580,12 +606,13 @@ class MpcController(Controller):
         ax = self._AG_ineq @ x_dev
         lo = self._l[row, self._rows_ineq]
         hi = self._u[row, self._rows_ineq]
-        z = self._G @ x_dev
-        if np.all(ax >= lo - FEASIBILITY_TOLERANCE) and np.all(ax <= hi + FEASIBILITY_TOLERANCE):
-            return z, self._Y @ x_dev + self._y0, 'unconstrained'
+        if max((lo - ax).max(), (ax - hi).max()) <= FEASIBILITY_TOLERANCE:
+            y = self._y0.copy()
+            y[:self.layout.n_x] = self._Y_dyn @ x_dev
+            return self._G @ x_dev, y, 'unconstrained'
         last = self.last_solution[row]
         if last is None:
-            return z, self._y0.copy(), 'lqr_rollout'
+            return self._saturated_rollout(row, x_dev), self._y0.copy(), 'lqr_rollout'
         x_prev, y_prev = last
         x_new = np.append(x_prev, 0.0)[self._x_map]
         N = self.settings.horizon
@@ -595,49 +622,111 @@ class MpcController(Controller):
         y_new = np.append(y_prev, 0.0)[self._y_map]
         return x_new, y_new, 'shifted'
 
+    def _set(self, row: int, **values) -> None:
+        """Change OSQP settings of one row's solver, only where they differ (no refactoring)."""
+        solver = self.solvers[row]
+        changed = False
+        for key, value in values.items():
+            if getattr(solver.settings, key) != value:
+                setattr(solver.settings, key, value)
+                changed = True
+        if changed:
+            solver._solver.update_settings(solver.settings)
+
+    def _saturated_rollout(self, row: int, x_dev: np.ndarray) -> np.ndarray:
+        """A feasible point: the saturated LQR closed loop over the horizon, its slacks."""
+        layout = self.layout
+        N = self.settings.horizon
+        z = np.zeros(layout.P.shape[0])
+        state = np.array(x_dev, dtype=float)
+        u_lo = self._l[row, layout.rows_input]
+        u_hi = self._u[row, layout.rows_input]
+        for i in range(N):
+            z[2 * i:2 * i + 2] = state
+            u = min(max(-(self.gain_mpc[0] @ state), u_lo[i]), u_hi[i])
+            z[layout.n_x + i] = u
+            state = self.closed_loop_open @ state + self.input_vector * u
+        z[2 * N:2 * N + 2] = state
+        ineq = layout.A[self._rows_ineq] @ z
+        lo = self._l[row, self._rows_ineq]
+        hi = self._u[row, self._rows_ineq]
+        excess = np.maximum(ineq - hi, lo - ineq)
+        # Smallest slacks that make the rollout feasible (per step or for the horizon).
+        for block, rows_list in ((layout.slack_ber, (layout.rows_ber_lo, layout.rows_ber_hi)),
+                                 (layout.slack_reg, (layout.rows_region,))):
+            size = block.stop - block.start
+            if not size:
+                continue
+            need = np.concatenate([excess[r.start - self._rows_ineq.start:
+                                          r.stop - self._rows_ineq.start].reshape(N, -1)
+                                   for r in rows_list], axis=1).max(axis=1)
+            if block is layout.slack_reg:
+                need = need / self._region_shrink
+            need = np.maximum(need, 0.0)
+            z[block] = need if size == N else need.max()
+        return z
+
     def _solve_row(self, row, estimate_row, setpoint_row, x_dev):
         layout = self.layout
-        solver = self.solvers[row]
+        s = self.settings
+        engine = self.solvers[row]._solver        # the extension object: no per-call copies
         h = self.lyapunov_command(x_dev, self._pi_integral[row])
         u_lo, u_hi = self._bounds(row, float(estimate_row[0]), float(setpoint_row[0]), x_dev, h)
-        solver.update(l=self._l[row], u=self._u[row])
-        x_warm, y_warm, warm_kind = self._warm_start(row, x_dev)
-        solver.warm_start(x=x_warm, y=y_warm)
+        engine.update_data_vec(q=None, l=self._l[row], u=self._u[row])
         self.solve_count[row] += 1
         forced = None
-        every = self.settings.inject_failure_every
         if self._forced_failures > 0:
             forced = self._forced_kind
             self._forced_failures -= 1
-        elif every and self.solve_count[row] % every == 0:
+        elif s.inject_failure_every and self.solve_count[row] % s.inject_failure_every == 0:
             forced = 'max_iter'
-        if forced == 'max_iter':
-            solver.update_settings(max_iter=1)
-        result = solver.solve(raise_error=False)
-        if forced == 'max_iter':
-            solver.update_settings(max_iter=self.settings.max_iter)
-        info = result.info
+        if forced == 'max_iter':                 # a cold start cannot converge in 1 iteration
+            x_warm, y_warm, warm_kind = self._zero_x, self._zero_y, 'cold'
+        else:
+            x_warm, y_warm, warm_kind = self._warm_start(row, x_dev)
+        engine.warm_start(x_warm, y_warm)
+        exact = warm_kind == 'unconstrained'
+        # Polishing pays off only when ADMM starts away from the solution (docs/mpc.md).
+        self._set(row, polishing=s.polish and not exact,
+                  max_iter=1 if forced == 'max_iter' else s.max_iter)
+        engine.solve()
+        info = engine.info
+        iterations = int(info.iter)
+        if (info.status_val == OSQP_SOLVED and s.polish and not exact
+                and info.status_polish != 1 and s.refine_eps > 0.0):
+            # Polishing missed the active set: continue ADMM from here to the refine tolerance.
+            self._set(row, polishing=False, eps_abs=s.refine_eps, eps_rel=s.refine_eps)
+            engine.solve()
+            info = engine.info
+            iterations += int(info.iter)
+            self._set(row, eps_abs=s.eps_abs, eps_rel=s.eps_rel)
+        status_val = int(info.status_val)
         solver_status = str(info.status)
-        x = result.x
+        x = engine.solution.x
         if forced == 'nonfinite':
             x = np.full_like(x, math.nan)
-        u0 = float(x[layout.n_x]) if x is not None else math.nan
-        out = {'iterations': int(info.iter), 'solver_status': solver_status,
-               'warm_start': warm_kind, 'h': h}
-        if info.status_val != 1 or not math.isfinite(u0):
-            reason = solver_status.replace(' ', '_') if info.status_val != 1 else 'nonfinite'
+        u0 = float(x[layout.n_x])
+        out = {'iterations': iterations, 'solver_status': solver_status,
+               'warm_start': warm_kind, 'h': h, 'ber_released': self._ber_released}
+        if status_val != OSQP_SOLVED or not math.isfinite(u0):
+            reason = solver_status.replace(' ', '_') if status_val != OSQP_SOLVED else 'nonfinite'
             if reason == 'maximum_iterations_reached':
                 reason = 'max_iter'
             self.fallback_count[row] += 1
             self.last_solution[row] = None
             out.update(active=(), slack=math.nan)
             return min(max(h, u_lo), u_hi), f'fallback:{reason}', out
-        self.last_solution[row] = (x, result.y)
         u0 = min(max(u0, u_lo), u_hi)            # solver tolerance never leaves the bounds
+        if exact:
+            self.last_solution[row] = None       # the next warm start is recomputed anyway
+            out.update(active=(), slack=0.0)
+            return u0, 'ok', out
+        y = engine.solution.y
+        self.last_solution[row] = (x, y)
         slack = 0.0
         if layout.n_slack_ber + layout.n_slack_reg:
             slack = float(max(0.0, np.max(x[layout.slack_ber.start:])))
-        out.update(active=self._active(result.y, u_lo, u_hi), slack=slack)
+        out.update(active=self._active(y, u_lo, u_hi), slack=slack)
         return u0, 'ok', out
 
     def _active(self, y: np.ndarray, u_lo: float, u_hi: float) -> tuple[str, ...]:
