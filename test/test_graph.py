@@ -275,3 +275,98 @@ def test_realtime_run(tmp_path, graph_env):
     info = bag_info(bag)
     assert info.topics['/rt/truth'].message_count == 21
     assert '/rt/clock' not in info.topics
+
+
+def test_two_pairs_side_by_side(tmp_path, graph_env):
+    """Two pairs in one domain (/pairA lqr, /pairB mpc or pid), each equals its simulate()."""
+    from uwoc_ros.core.controllers import make_controller as make
+
+    try:
+        make('mpc', load_scenario())
+        second = 'mpc'
+    except ValueError:
+        second = 'pid'
+    runs = {'/pairA': ('lqr', 1), '/pairB': (second, 2)}
+    graphs = {ns: Graph(namespace=ns, log_dir=tmp_path / ns[1:] / 'logs',
+                        bag_dir=tmp_path / ns[1:] / 'bag', env=graph_env, mode='lockstep',
+                        controller=controller,
+                        extra=['-p', f'seed:={seed}', '-p', 'steps:=200'])
+              for ns, (controller, seed) in runs.items()}
+    try:
+        results = {ns: graph.run_to_completion(50.0) for ns, graph in graphs.items()}
+    finally:
+        for graph in graphs.values():
+            graph.stop()
+    for ns, (controller, seed) in runs.items():
+        assert results[ns].ok, results[ns].exit_codes
+        sim = simulate(load_scenario(overrides={'seed': seed, 'steps': 200}), controller)
+        truth, estimate, command = arrays(read_series(tmp_path / ns[1:] / 'bag', ns), 200)
+        assert np.abs(truth - sim.truth[0]).max() <= 1e-9
+        assert np.abs(estimate - sim.estimate[0]).max() <= 1e-9
+        assert np.abs(command - sim.command[0]).max() <= 1e-9
+
+
+def test_transmitter_motion_disturbs_the_alignment(tmp_path, graph_env):
+    """A bearing step of the transmitter at step 100 adds to x2; replayed offline exactly."""
+    from uwoc_ros.core.disturbance import MotionProfile, bearing_rad, channel_step
+    from uwoc_ros.core.plant import (
+        initial_noise,
+        measure,
+        scan_offset_rad,
+        scan_offsets_rad,
+        step_noise,
+    )
+
+    motion = MotionProfile('step', start_step=100, amplitude_rad=0.3)
+    result, bag = run_pair(tmp_path, graph_env, '/move', mode='lockstep', extra=[
+        '-p', 'steps:=200', '-p', 'motion.kind:=step', '-p', 'motion.start_step:=100',
+        '-p', 'motion.amplitude_rad:=0.3'])
+    series = read_series(bag, '/move')
+    truth, _, command = arrays(series, 200)
+    reported = {step_of(m): m.position[0] for topic, _, _, m in read_bag(bag)
+                if topic == '/move/transmitter/motion'}
+    assert all(reported[k] == bearing_rad(motion, k) for k in range(201))
+    scenario = load_scenario(overrides={'steps': 200})
+    rng = np.random.default_rng(scenario.seed)
+    offsets = scan_offsets_rad(scenario.scan)
+    x = np.array([scenario.plant.initial_state], dtype=float)
+    vd0 = measure(x, scan_offset_rad(offsets, 0), np.array([initial_noise(rng, scenario.plant)]))
+    assert series['photodiode'][0].position[0] == vd0[0]
+    for k in range(200):
+        w, v = step_noise(rng, scenario.plant)
+        applied = series['photodiode'][k + 1].position[2]
+        assert applied == command[k]
+        x, vd = channel_step(x, np.array([applied]), w[None, :], np.array([v]),
+                             scan_offset_rad(offsets, k + 1),
+                             bearing_rad(motion, k + 1) - bearing_rad(motion, k))
+        assert np.abs(x[0] - truth[k + 1]).max() <= 1e-12
+        assert abs(vd[0] - series['photodiode'][k + 1].position[0]) <= 1e-12
+    # the disturbance is really there: without it the simulator's x2 differs by about 0.3
+    sim = simulate(scenario)
+    assert abs((truth[101, 1] - sim.truth[0, 101, 1]) - 0.3) < 0.05
+
+
+def test_recorder_sigkill_loses_at_most_a_second(tmp_path, graph_env):
+    """SIGKILL of the recorder in real time: the bag is readable up to ≤ ~1 s before the kill."""
+    from uwoc_ros.tools.bag import BagReader
+
+    env = dict(graph_env, FASTDDS_BUILTIN_TRANSPORTS='UDPv4')  # no shared memory left behind
+    bag = tmp_path / 'bag'
+    graph = Graph(namespace='/kill', log_dir=tmp_path / 'logs', bag_dir=bag, env=env,
+                  mode='realtime', extra=['-p', 'steps:=100000'])
+    try:
+        deadline = time.monotonic() + 30.0
+        while 'graph ready' not in graph.log('channel') and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert 'graph ready' in graph.log('channel'), graph.log('channel')
+        time.sleep(3.0)
+        killed_ns = time.time_ns()
+        graph.send('recorder', signal.SIGKILL)
+        graph.wait_for('recorder', 10.0)
+    finally:
+        graph.stop()
+    reader = BagReader(bag)
+    times = [m.log_time_ns for m in reader.read_raw()]
+    assert reader.truncated
+    assert len(times) > 50
+    assert killed_ns - max(times) <= 1.1e9

@@ -32,6 +32,7 @@ from uwoc_ros.nodes.common import (
     QOS_STREAM,
     UwocNode,
     diagnostic_array,
+    period_ns,
     run,
     stamp_ns,
 )
@@ -66,6 +67,13 @@ class ControllerNode(UwocNode):
         self.last_setpoint = None
         self.last_command = None
         self.last_step_stamp = None
+        if 'transmitter' not in self.get_parameter('expected_nodes').value:
+            # No transmitter in this graph: the scenario's own schedule, stamped like the
+            # transmitter would (t_0 + s Δ).
+            t0, dt = period_ns(self.get_parameter('start_time_s').value), period_ns(
+                self.scn.sample_period_s)
+            self.active = [(t0 + step * dt, float(value), 0.0) for step, value in
+                           zip(self.scn.setpoint.steps, self.scn.setpoint.values_rad)]
         self.make_publisher('command', AccelStamped, itf.COMMAND.name, QOS_STREAM)
         self.make_publisher('diagnostics', DiagnosticArray, itf.DIAGNOSTICS.name, QOS_STREAM)
         self.create_subscription(JointState, itf.SETPOINT.name, self.on_setpoint, QOS_LATCHED)
