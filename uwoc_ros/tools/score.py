@@ -679,7 +679,11 @@ def align(data: BagData, sample_period_s: float | None = None,
     start_ns = int(min(s.stamps_ns.min() for s in per_step))
     steps_of = {name: step_indices(s.stamps_ns, start_ns, sample_period_s)
                 for name, s in data.series.items()}
-    n_steps = int(steps_of['command'].max()) + 1
+    # N: commands the channel applied, i.e. those followed by a sample (the controller also
+    # answers the last estimate, whose command is never applied).
+    last_sample = max(int(steps_of[name].max()) for name in ('estimate', 'truth', 'photodiode')
+                      if name in steps_of and steps_of[name].size)
+    n_steps = max(1, min(int(steps_of['command'].max()) + 1, last_sample))
     samples = n_steps + 1
     arrays = RunArrays(
         steps=n_steps, sample_period_s=sample_period_s, start_ns=start_ns,

@@ -1,0 +1,61 @@
+"""The reproduction command: table builder, claims, report (fast variants)."""
+
+from __future__ import annotations
+
+import pytest
+
+from uwoc_ros.tools import reproduce
+
+
+@pytest.fixture(scope='module')
+def lqr_cell():
+    return reproduce.run_cell([], 'lqr', 0.00025, seeds=100, steps=1200)
+
+
+def test_table_builder_gives_the_reference_numbers_for_lqr(lqr_cell):
+    rows = reproduce.table_rows([lqr_cell])
+    assert len(rows) == 1
+    row = rows[0]
+    # NOTES, "Reference numbers under this reading": LQR 0.353 / 0.113 (measured 0.3531/0.1128)
+    assert row['x2_mean'] == pytest.approx(0.3531, abs=5e-4)
+    assert row['x3_mean'] == pytest.approx(0.1128, abs=5e-4)
+    assert row['x2_std'] < 0.002
+    assert row['paper_x2'] == 0.3508 and row['paper_x3'] == 0.1080
+    assert row['x2_ratio'] == pytest.approx(row['x2_mean'] / 0.3508)
+    assert row['seeds_violating'] == 100
+    text = reproduce.format_tables_text(rows)
+    assert 'Table II' in text and '0.3508' in text
+
+
+def test_claims_with_mpc_missing(lqr_cell):
+    missing = reproduce.Cell('mpc', 0.00025, 'table', error='no mpc')
+    claims = reproduce.evaluate_claims([lqr_cell, missing], 1.5, 0.1)
+    assert claims[0].verdict == 'n/a'
+    lqr_claim = next(c for c in claims if c.claim.startswith('LQR does not fulfil'))
+    assert lqr_claim.verdict == 'holds' and '100/100' in lqr_claim.measured
+    rows = reproduce.table_rows([lqr_cell, missing])
+    assert 'not available' in reproduce.format_tables_markdown(rows)
+
+
+def test_p_does_not_violate(tmp_path):
+    cell = reproduce.run_cell([], 'p', 0.00025, seeds=3, steps=300)
+    claims = reproduce.evaluate_claims([cell], 1.5, 0.1)
+    p_claim = next(c for c in claims if c.claim.startswith('P does not fulfil'))
+    assert p_claim.verdict == 'fails'
+
+
+def test_command_writes_report_and_figures(tmp_path, capsys):
+    docs = tmp_path / 'docs'
+    code = reproduce.main(['--seeds', '3', '--steps', '300', '--setpoint-seeds', '2',
+                           '--controllers', 'lqr', 'p', '--noise', '0.00025', '0.025',
+                           '--jobs', '1', '--docs', str(docs), '--no-graph'])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert 'Table II analogue' in printed and 'Table IV analogue' in printed
+    report = (docs / 'reproduction.md').read_text()
+    assert '[interpretation.md](interpretation.md)' in report
+    assert '| LQR |' in report and 'Claims of the text' in report
+    assert 'skipped (--no-graph)' in report
+    for name in ('fig3_x2', 'fig4_x3', 'fig5_setpoint_change', 'fig6_u', 'tables_rmse'):
+        assert (docs / 'figures' / f'{name}.png').stat().st_size > 1000
+        assert f'figures/{name}.png' in report
