@@ -81,6 +81,12 @@ def test_link_rejects_bad_names():
         netns.cleanup_leftovers('other_')
 
 
+def test_skip_reason_names_root(monkeypatch):
+    monkeypatch.setattr(netns.os, 'geteuid', lambda: 1000)
+    reason = netns.skip_reason(install=False)
+    assert reason is not None and 'root' in reason
+
+
 # ------------------------------------------------------------------------- the harness
 @pytest.mark.netns
 def test_link_lifecycle_and_cleanup_on_error(netns_ok):
@@ -206,6 +212,7 @@ def test_ping_pong_under_loss(netns_ok, tmp_path, loss, profile, depth, p99_boun
                           disc_timeout=20.0)
     print('\nPINGPONG', json.dumps(result))
     assert result['rc'] == 0 and result['completed'], result
+    assert result['pong_rc'] == 0 and result['pong_echoed'] >= result['received'], result
     assert result['delivery'] >= min_delivery, result
     if loss:
         assert result['dropped_packets'] > 0, 'the nftables rule dropped nothing'

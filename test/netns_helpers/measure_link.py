@@ -21,6 +21,12 @@ from uwoc_ros.tools import netns  # noqa: E402
 PROFILE = ROOT / 'config' / 'fastdds_lossy_link.xml'
 
 
+def _echoed(output: str) -> int | None:
+    """The count of pong's final ``PONG DONE <n>`` line (None if it did not print one)."""
+    lines = [x for x in output.splitlines() if x.startswith('PONG DONE ')]
+    return int(lines[-1].split()[2]) if lines else None
+
+
 def run_once(link: netns.TwoHostLink, domain: int, loss: float, profile: bool,
              discovery: str, transports: str | None, count: int, rate: float,
              reliability: str, depth: int, logdir: Path, disc_timeout: float = 15.0) -> dict:
@@ -41,14 +47,15 @@ def run_once(link: netns.TwoHostLink, domain: int, loss: float, profile: bool,
                '--rate', str(rate), '--discovery-timeout', str(disc_timeout), *qos]
         ping = link.run('tx', cmd, env=env_tx, timeout=120, check=False)
     finally:
-        pong.stop()
+        pong_rc = pong.stop()
         dropped = netns.dropped_packets(link.rx_ns)
         link.clear_loss('rx')
     lines = [x for x in ping.stdout.splitlines() if x.startswith('RESULT ')]
     result = json.loads(lines[-1][7:]) if lines else {'error': ping.stderr[-500:]}
     result.update(loss=loss, profile=profile, discovery=discovery, transports=transports,
                   reliability=reliability, depth=depth, rc=ping.returncode,
-                  dropped_packets=dropped)
+                  dropped_packets=dropped, pong_rc=pong_rc,
+                  pong_echoed=_echoed(pong.output()))
     result.pop('env', None)
     return result
 
