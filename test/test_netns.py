@@ -327,3 +327,34 @@ def test_graph_across_two_hosts(netns_ok, tmp_path, loss, profile):
         # without the profile the 3 s heartbeat leaves the keep-all stream seconds behind, and
         # the exit drain (ack_timeout_s) can end before the recorder has it all: only reported
         assert result['motion_received'] == result['motion_sent'], summary
+
+
+@pytest.mark.graph
+def test_lossy_link_profile_parses(tmp_path):
+    """Fast DDS accepts every element of the profile (a bad one logs XMLPARSER and is dropped)."""
+    code = ('import rclpy\nrclpy.init()\nnode = rclpy.create_node("uwoc_profile_probe")\n'
+            'node.create_publisher(__import__("std_msgs.msg").msg.Header, "p", 10)\n'
+            'print("NODE_OK")\nrclpy.try_shutdown()\n')
+    env = netns.ros_env(90, profiles_file=PROFILE)
+    proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
+                          timeout=60, cwd=tmp_path)
+    assert proc.returncode == 0 and 'NODE_OK' in proc.stdout, proc.stderr
+    assert 'XMLPARSER' not in proc.stdout + proc.stderr, proc.stderr
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+def test_lossy_link_profile_keeps_localhost_graph_working(tmp_path):
+    """The profile can stay exported: a localhost graph (SHM allowed) runs as before."""
+    from uwoc_ros.tools import graph
+
+    env = netns.ros_env(90, profiles_file=PROFILE, transports=None)
+    result = graph.run_graph(timeout=50.0, namespace='/pairp', log_dir=tmp_path / 'logs',
+                             bag_dir=tmp_path / 'bag', mode='lockstep', env=env)
+    logs = {node: (result.log_dir / f'{node}.log').read_text(errors='replace')
+            for node in result.exit_codes}
+    assert result.ok and not result.killed, (result.exit_codes, logs)
+    assert result.stats['channel']['steps'] > 0
+    assert result.stats['channel']['deadline_misses'] == 0
+    for node, text in logs.items():
+        assert 'XMLPARSER' not in text, f'{node}: Fast DDS rejected the profile:\n{text[-2000:]}'
