@@ -57,10 +57,10 @@
         polish: true                # OSQP polishing (skipped when warm-started at the optimum)
         refine_eps: 1.0e-6          # continue ADMM to this tolerance when polishing fails
         max_iter: 4000              # OSQP iteration limit; beyond it: fallback h(x̂)
-        rho: 0.1                    # OSQP initial ADMM step
+        rho: 1.0                    # OSQP initial ADMM step (4x fewer cold iterations than 0.1)
         adaptive_rho_interval: 25   # iterations between rho updates (fixed: reproducible)
-        check_termination: 1        # check every iteration (an exact warm start stops at 1)
-        scaling: 10                 # OSQP Ruiz scaling iterations
+        check_termination: 5        # iterations between checks (1 after an exact warm start)
+        scaling: 0                  # Ruiz scaling off: the QP is normalised by hand (cost / R)
         time_limit_s: 0.0           # s, OSQP time limit per solve (0: none, reproducible)
         inject_failure_every: 0     # fault injection: every n-th solve gets max_iter = 1
     setpoint:

@@ -92,7 +92,8 @@ MPC_PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(PREFIX + 'adaptive_rho_interval', 'integer', 'OSQP: iterations between rho '
               'adaptations (0: OSQP chooses from timing, not reproducible)', '-', min_value=0),
     ParamSpec(PREFIX + 'check_termination', 'integer', 'OSQP: iterations between '
-              'termination checks', '-', min_value=1),
+              'termination checks (1 for an exact warm start, which stops after one)', '-',
+              min_value=1),
     ParamSpec(PREFIX + 'scaling', 'integer', 'OSQP Ruiz scaling iterations', '-',
               min_value=0),
     ParamSpec(PREFIX + 'time_limit_s', 'double', 'OSQP time limit per solve (0: none)', 's',
@@ -126,10 +127,10 @@ MPC_DEFAULTS: dict[str, Any] = {
     'polish': True,
     'refine_eps': 1.0e-6,
     'max_iter': 4000,
-    'rho': 0.1,
+    'rho': 1.0,
     'adaptive_rho_interval': 25,
-    'check_termination': 1,
-    'scaling': 10,
+    'check_termination': 5,
+    'scaling': 0,
     'time_limit_s': 0.0,
     'inject_failure_every': 0,
 }
@@ -666,6 +667,27 @@ class MpcController(Controller):
             z[block] = need if size == N else need.max()
         return z
 
+    def _polish_exact(self, row: int, engine, info) -> bool:
+        """The polished solution is a KKT point: residuals at the refine tolerance and the
+        multipliers' signs consistent. OSQP accepts a polished point that merely improves on
+        the ADMM residuals (1e-3 here), so both are checked."""
+        tol = self.settings.refine_eps
+        return (info.status_polish == 1 and info.prim_res <= tol and info.dual_res <= tol
+                and self._dual_signs_ok(row, engine))
+
+    def _dual_signs_ok(self, row: int, engine) -> bool:
+        """KKT sign conditions of a polished solution: y > 0 only on rows at their upper
+        bound, y < 0 only at their lower bound (polishing with a wrong active set passes the
+        residual tests but breaks these)."""
+        x = engine.solution.x
+        y = engine.solution.y
+        ax = self.layout.A @ x
+        slack_tol = 1e-7 * (1.0 + np.abs(ax))
+        upper_free = ax < self._u[row] - slack_tol
+        lower_free = ax > self._l[row] + slack_tol
+        tol = ACTIVE_DUAL_TOLERANCE
+        return not (np.any((y > tol) & upper_free) or np.any((y < -tol) & lower_free))
+
     def _solve_row(self, row, estimate_row, setpoint_row, x_dev):
         layout = self.layout
         s = self.settings
@@ -688,12 +710,13 @@ class MpcController(Controller):
         exact = warm_kind == 'unconstrained'
         # Polishing pays off only when ADMM starts away from the solution (docs/mpc.md).
         self._set(row, polishing=s.polish and not exact,
-                  max_iter=1 if forced == 'max_iter' else s.max_iter)
+                  max_iter=1 if forced == 'max_iter' else s.max_iter,
+                  check_termination=1 if exact else s.check_termination)
         engine.solve()
         info = engine.info
         iterations = int(info.iter)
-        if (info.status_val == OSQP_SOLVED and s.polish and not exact
-                and info.status_polish != 1 and s.refine_eps > 0.0):
+        if (info.status_val == OSQP_SOLVED and s.polish and not exact and s.refine_eps > 0.0
+                and not self._polish_exact(row, engine, info)):
             # Polishing missed the active set: continue ADMM from here to the refine tolerance.
             self._set(row, polishing=False, eps_abs=s.refine_eps, eps_rel=s.refine_eps)
             engine.solve()
