@@ -19,6 +19,7 @@ CONSOLE_SCRIPTS = [
     'uwoc_sim = uwoc_ros.tools.sim_cli:main',
     'uwoc_score = uwoc_ros.tools.score:main',
     'uwoc_replay = uwoc_ros.tools.replay:main',
+    'uwoc_ablation = uwoc_ros.tools.ablation:main',
     'uwoc_reproduce = uwoc_ros.tools.reproduce:main',
 ]
 
