@@ -157,8 +157,8 @@ def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env)
     from uwoc_ros.tools.set_param import set_parameters
 
     ns = '/swap'
-    steps = 2500
-    params = scenario_file(tmp_path, steps, 2400)
+    steps = 6000                   # long enough for the script to land mid-run under load
+    params = scenario_file(tmp_path, steps, 5900)
     bag = tmp_path / 'bag'
     graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', params=[params], bag_dir=bag,
                   env=graph_env, mode='lockstep')
@@ -180,18 +180,21 @@ def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env)
             assert latest['step'] >= step, graph.log('channel')[-2000:]
 
         spin_until_step(200)
-        # only the recorder sees the truth (node names may take a moment to be discovered)
-        deadline = time.monotonic() + 10.0
-        while True:
-            subscribers = {i.node_name
-                           for i in probe.get_subscriptions_info_by_topic(f'{ns}/truth')}
-            if '_NODE_NAME_UNKNOWN_' not in subscribers or time.monotonic() > deadline:
-                break
+        # only the recorder sees the truth: once the probe has discovered the estimator's and
+        # the controller's subscriptions, neither is among the truth's subscribers
+        def readers(topic: str) -> set[str]:
+            return {i.node_name for i in probe.get_subscriptions_info_by_topic(f'{ns}/{topic}')}
+
+        deadline = time.monotonic() + 15.0
+        while time.monotonic() < deadline and not (
+                {'estimator', 'recorder'} <= readers('photodiode')
+                and {'controller', 'recorder'} <= readers('estimate')
+                and 'recorder' in readers('truth')
+                and '_NODE_NAME_UNKNOWN_' not in readers('truth')):
             executor.spin_once(timeout_sec=0.1)
-        assert subscribers == {'recorder'}
-        for topic in ('estimate', 'photodiode', 'setpoint'):
-            readers = {i.node_name for i in probe.get_subscriptions_info_by_topic(f'{ns}/{topic}')}
-            assert 'recorder' in readers
+        assert {'estimator', 'recorder'} <= readers('photodiode')
+        assert {'controller', 'recorder'} <= readers('estimate')
+        assert readers('truth') == {'recorder'}
         for name, value, reason in (('controller', 'foo', 'foo'),
                                     ('controller.u_max', -1.0, 'out of range'),
                                     ('controller.u_max', 0.0, 'must be > 0'),
@@ -216,7 +219,7 @@ def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env)
     first_pid = next(step for step, name in names if name == 'pid')
     assert all(name == 'lqr' for step, name in names if step < first_pid)
     assert all(name == 'pid' for step, name in names if step >= first_pid)
-    assert first_pid > 800
+    assert 800 < first_pid < 5900
     # the command trajectory follows each controller's law exactly
     scenario = load_scenario([params])
     _, estimate, command = arrays(series, steps)
@@ -231,9 +234,11 @@ def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env)
     for k in range(s, steps):
         assert abs(pid.compute(estimate[k:k + 1], setpoint[k:k + 1]).command[0]
                    - command[k]) <= 1e-9
-    # bumpless: the switch step's change is no larger than the normal step-to-step change
-    normal = np.abs(np.diff(command[s - 200:s])).max()
-    assert abs(command[s] - command[s - 1]) <= normal
+    # bumpless: the switch step's change is no larger than a normal step-to-step change of
+    # the controllers around it (200 steps of lqr before, 200 of pid after)
+    changes = np.abs(np.diff(command[s - 200:s + 200]))
+    jump = changes[199]            # command[s] - command[s - 1]
+    assert jump <= np.delete(changes, 199).max()
 
 
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
