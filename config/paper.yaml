@@ -43,7 +43,7 @@
         input_bound: true           # |u(i)| <= u_max, hard (37c)
         ber_box: true               # x1 cos(x2) >= Vmin as a box on x2, soft (37d, NOTES item 1)
         ber_slack: sum              # one slack per step (L1 exact penalty) | max (one, L-inf)
-        ber_when_outside: release   # outage in progress (x̂2 outside the box): release | soft
+        ber_when_outside: release   # start or set-point change: release the box until x̂2 enters
         region: true                # V(x̃) = (x̃2² + x̃3²)/2 <= rho, soft (37f, NOTES items 2-3)
         region_rho: 8.0             # rho, rad²: disc of radius sqrt(2 rho) = 4 rad
         region_facets: 16           # inner M-gon of the disc (u0 error ~ 2/M rad/step² at most)

@@ -1,20 +1,29 @@
 """Tracking MPC of eq. 37 as one sparse QP, built once and solved by OSQP every step.
 
 Formulation (docs/mpc.md has the derivation and the measured choices). In deviation
-coordinates x̃ = [x̂2 − r2, x̂3 − r3] (x1 constant over the horizon, NOTES item 2) the decision
-vector is z = [x̃(0) … x̃(N), u(0) … u(N−1), s_ber(1) … s_ber(N), s_reg(1) … s_reg(N)] and
+coordinates x̃ = [x̂2 − r2, x̂3 − r3] (x1 = x̂1 constant over the horizon, NOTES item 2) the
+decision vector is z = [x̃(0) … x̃(N), u(0) … u(N−1), s_ber, s_reg] and, divided by R_MPC,
 
-    min  Σ_{i<N} x̃(i)ᵀ Q x̃(i) + u(i)ᵀ R u(i) + x̃(N)ᵀ X x̃(N)          (37a, X: DARE, NOTES 5)
-         + Σ_i c1 (s_ber(i) + s_reg(i)) + c2 (s_ber(i)² + s_reg(i)²)   (exact-penalty slacks)
-    s.t. x̃(0) = x̂(0) − r,  x̃(i+1) = A x̃(i) + B u(i)                  (37e, 37b)
-         |u(i)| ≤ u_max                                                 (37c, hard)
-         lo − s_ber(i) ≤ x̃2(i) ≤ hi + s_ber(i),  i = 1 … N              (37d as a box, NOTES 1)
-         a_jᵀ x̃(i) ≤ cos(π/M) (√(2ρ) + s_reg(i)),  j < M, i = 1 … N     (37f, inner M-gon)
-         |x̃3(0) + u(0)| ≤ |x̃3(0) + h(x̂(0))|                            (37g, NOTES item 4)
+    min  Σ_{i<N} x̃(i)ᵀ Q x̃(i) + R u(i)² + x̃(N)ᵀ X x̃(N)                (37a, X: DARE, NOTES 5)
+         + c1 Σ (s_ber + s_reg) + c2 Σ (s_ber² + s_reg²)              (exact-penalty slacks)
+    s.t. x̃(0) = x̂ − r,  x̃(i+1) = A x̃(i) + B u(i)                      (37e, 37b)
+         |u(i)| ≤ u_max                                               (37c, hard)
+         lo − s_ber(i) ≤ x̃2(i) ≤ hi + s_ber(i),  i = 1 … N            (37d as a box, NOTES 1)
+         a_jᵀ x̃(i) ≤ cos(π/M) (√(2ρ) + s_reg(i)),  j < M, i = 1 … N   (37f, inner M-gon)
+         |x̃3(0) + u(0)| ≤ |x̃3(0) + h(x̂)|                             (37g, NOTES 4; optional)
          s ≥ 0
 
-Only the vectors change from step to step (x̃(0), the box, the interval of u(0)); the matrices
-are set up once and OSQP is warm-started from its previous solution. A solve that does not end
+The BER box lies on the set-point's 2π branch. After a start or a set-point change it is
+released until x̂2 first enters it (the outage of the transient, which no input can avoid);
+from then on it holds, soft, until the set-point changes (:func:`ber_box_rad`, docs/mpc.md).
+
+Solving. Only the vectors change from step to step (x̃(0), the box, the interval of u(0)); the
+matrices are set up once. Each step OSQP is warm-started with, in this order of preference,
+the exact solution of the unconstrained problem (the LQR closed loop, primal and dual, linear
+in x̃(0)) when it satisfies every row, in which case OSQP certifies it in one iteration; else
+the previous solution shifted by one step; else the saturated LQR rollout. Away from the
+optimum ADMM runs to a loose tolerance and the solution is polished; a polished point that is
+not a verified KKT point is refined by ADMM to ``refine_eps``. A solve that does not end
 ``solved`` (or gives a non-finite u(0)) is replaced by h(x̂) clipped to the bounds and flagged
 ``'fallback:<reason>'``. This is the only module of the package that imports osqp.
 """
@@ -75,8 +84,8 @@ MPC_PARAM_SPECS: tuple[ParamSpec, ...] = (
               'slacks, in units of R_MPC', '1/rad²', min_value=0.0),
     ParamSpec(PREFIX + 'ber_slack', 'string', 'slack of 37d: one per step (sum, L1 penalty) '
               'or one for the horizon (max, L-infinity)', '-', choices=('sum', 'max')),
-    ParamSpec(PREFIX + 'ber_when_outside', 'string', 'while x̂2 is outside the box (an outage '
-              'in progress): release it until x̂2 is back, or keep it soft', '-',
+    ParamSpec(PREFIX + 'ber_when_outside', 'string', 'after a start or a set-point change, '
+              'until x̂2 first enters the box: release it, or keep it soft', '-',
               choices=('release', 'soft')),
     ParamSpec(PREFIX + 'region_slack', 'string', 'slack of 37f: sum (per step) or max',
               '-', choices=('sum', 'max')),
@@ -530,6 +539,8 @@ class MpcController(Controller):
         """Clear every warm start and the PI memory of h (bumpless: the QP has no memory)."""
         self._pi_integral = np.zeros((self.batch, 2))
         self.last_solution = [None] * self.batch
+        self._ber_engaged = np.zeros(self.batch, dtype=bool)
+        self._ber_setpoint = np.full(self.batch, math.nan)
 
     def inject_failure(self, count: int = 1, kind: str = 'max_iter') -> None:
         """Make the next ``count`` solves fail (fault injection for reliability tests).
@@ -592,9 +603,15 @@ class MpcController(Controller):
         lo_vec[layout.row_u0], hi_vec[layout.row_u0] = u_lo, u_hi
         if layout.n_slack_ber:                                                  # eq. 37d
             box_lo, box_hi = ber_box_rad(x1_v, self.vmin_v, r2)
-            x2 = float(x_dev[0]) + r2
+            # Released from a start or a set-point change until x̂2 first enters the box (the
+            # outage of the transient); from then on the box holds (soft) until r2 changes.
+            if r2 != self._ber_setpoint[row]:
+                self._ber_setpoint[row] = r2
+                self._ber_engaged[row] = False
+            if box_lo <= float(x_dev[0]) + r2 <= box_hi:
+                self._ber_engaged[row] = True
             released = (self.settings.ber_when_outside == 'release'
-                        and not box_lo <= x2 <= box_hi)
+                        and not self._ber_engaged[row])
             self._ber_released = released or math.isinf(box_hi)
             if self._ber_released:
                 box_lo, box_hi = r2 - RELEASED_BOUND, r2 + RELEASED_BOUND

@@ -6,7 +6,10 @@ For each variant (``controller.mpc.*`` overrides over config/paper.yaml) two Mon
   seeds of the per-seed RMSE over steps 0 … N−1), max |u|, steps with |u| > u_max, fallbacks,
   median compute time per step;
 * a set-point change 0 → 5 rad at step 600: settling steps / time (5 % band) and overshoot of
-  x̂2 after the change (means over seeds).
+  x̂2 after the change (means over seeds);
+* a set-point change 0 → 1.5 rad, beyond the BER box |x2| ≤ arccos(Vmin/x1) = 1.37 rad: the
+  final x̂2 (mean of the last 100 steps) and the fraction of steps after the change with
+  x̂1 cos(x̂2) ≥ Vmin (37d as the controller sees it).
 
 LQR, LQR clipped to u_max and PID are reference rows. Writes ``ablation.json``,
 ``ablation.csv`` and ``ablation.png`` to ``--out`` (default ``runs/ablation``).
@@ -27,6 +30,7 @@ import time
 import numpy as np
 
 from uwoc_ros.core.config import Scenario, load_scenario
+from uwoc_ros.core.link import minimum_voltage_v
 from uwoc_ros.core.scoring import score_run, summarize
 from uwoc_ros.core.simulator import simulate
 
@@ -51,7 +55,9 @@ VARIANTS: tuple[tuple[str, str, dict], ...] = (
     ('pid', 'pid', {}),
 )
 COLUMNS = ('rmse_x2', 'rmse_x3', 'max_abs_u', 'violations', 'settling_steps',
-           'settling_time_s', 'overshoot', 'fallbacks', 'median_step_us')
+           'settling_time_s', 'overshoot', 'ber_final_x2', 'ber_ok_fraction', 'fallbacks',
+           'median_step_us')
+BER_TEST_SETPOINT_RAD = 1.5
 
 
 def _scenario(base: Scenario, controller: str, overrides: dict, **extra) -> Scenario:
@@ -84,16 +90,27 @@ def run_variant(base: Scenario, controller: str, overrides: dict, seeds: int, st
     response = simulate(changed, controller, seeds=range(setpoint_seeds),
                         steps=change_step + 300)
     change = summarize(_scores(changed, response))
-    fallbacks += sum(count for status, count in response.status_counts.items()
-                     if status.startswith('fallback'))
+    beyond = _scenario(base, controller, overrides,
+                       **{'setpoint.steps': [0, change_step],
+                          'setpoint.values_rad': [0.0, BER_TEST_SETPOINT_RAD]})
+    held = simulate(beyond, controller, seeds=range(setpoint_seeds), steps=change_step + 300)
+    after = held.estimate[:, change_step:-1]
+    vmin = minimum_voltage_v(base.link)
+    for run in (response, held):
+        fallbacks += sum(count for status, count in run.status_counts.items()
+                         if status.startswith('fallback'))
     return {
         'rmse_x2': summary['tracking_rmse_x2'][0], 'rmse_x3': summary['tracking_rmse_x3'][0],
         'max_abs_u': float(np.max(np.abs(np.concatenate([result.raw_command.ravel(),
-                                                         response.raw_command.ravel()])))),
-        'violations': int(result.violated.sum() + response.violated.sum()),
+                                                         response.raw_command.ravel(),
+                                                         held.raw_command.ravel()])))),
+        'violations': int(result.violated.sum() + response.violated.sum()
+                          + held.violated.sum()),
         'settling_steps': change['change1_settling_steps'][0],
         'settling_time_s': change['change1_settling_time_s'][0],
         'overshoot': change['change1_overshoot'][0],
+        'ber_final_x2': float(np.mean(after[:, -100:, 1])),
+        'ber_ok_fraction': float(np.mean(after[..., 0] * np.cos(after[..., 1]) >= vmin)),
         'fallbacks': int(fallbacks),
         'median_step_us': float(np.median(result.compute_time_s) * 1e6),
     }
@@ -101,13 +118,15 @@ def run_variant(base: Scenario, controller: str, overrides: dict, seeds: int, st
 
 def format_table(rows: dict[str, dict[str, float]]) -> str:
     header = (f'{"variant":22s} {"RMSE x2":>8s} {"RMSE x3":>8s} {"max|u|":>7s} {"viol":>5s} '
-              f'{"settle":>6s} {"t_s":>5s} {"overshoot":>9s} {"fallb":>5s} {"µs/step":>8s}')
+              f'{"settle":>6s} {"t_s":>5s} {"overshoot":>9s} {"x2@1.5":>7s} {"BER ok":>7s} '
+              f'{"fallb":>5s} {"µs/step":>8s}')
     lines = [header, '-' * len(header)]
     for name, row in rows.items():
         lines.append(
             f'{name:22s} {row["rmse_x2"]:8.4f} {row["rmse_x3"]:8.4f} {row["max_abs_u"]:7.3f} '
             f'{row["violations"]:5d} {row["settling_steps"]:6.1f} {row["settling_time_s"]:5.2f} '
-            f'{100 * row["overshoot"]:8.2f}% {row["fallbacks"]:5d} '
+            f'{100 * row["overshoot"]:8.2f}% {row["ber_final_x2"]:7.3f} '
+            f'{100 * row["ber_ok_fraction"]:6.1f}% {row["fallbacks"]:5d} '
             f'{row["median_step_us"]:8.1f}')
     return '\n'.join(lines)
 
