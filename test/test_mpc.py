@@ -349,3 +349,14 @@ def test_pi_lyapunov_controller_is_slower(scenario):
     assert out.raw[0] == pytest.approx(h, abs=1e-6)
     assert out.diagnostics['active'][0] == ('contraction',) or 'contraction' in \
         out.diagnostics['active'][0]
+
+
+def test_ber_box_holds_against_a_setpoint_beyond_it(scenario):
+    """Set-point 1.5 rad > arccos(Vmin/x1) = 1.37 rad: the MPC stops at the box, LQR does not."""
+    beyond = scenario.with_overrides(**{'setpoint.steps': [0, 100],
+                                        'setpoint.values_rad': [0.0, 1.5]})
+    edge = math.acos(minimum_voltage_v(scenario.link) / scenario.plant.initial_state[0])
+    held = simulate(beyond, 'mpc', seeds=SEEDS[:3], steps=250)
+    free = simulate(beyond, 'lqr', seeds=SEEDS[:3], steps=250)
+    assert np.mean(held.estimate[:, -50:, 1]) == pytest.approx(edge, abs=0.01)
+    assert np.mean(free.estimate[:, -50:, 1]) == pytest.approx(1.5, abs=0.01)
