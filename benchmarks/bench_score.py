@@ -12,6 +12,7 @@ Usage: ``python benchmarks/bench_score.py [--steps 36000] [--keep DIR]``
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 import shutil
 import sys
@@ -36,6 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--steps', type=int, default=36_000)
     parser.add_argument('--keep', help='write the bag here and keep it')
     parser.add_argument('--skip-baselines', action='store_true')
+    parser.add_argument('--repeat', type=int, default=3, help='scorer runs (best is kept)')
     args = parser.parse_args(argv)
 
     from uwoc_ros.core.config import load_scenario
@@ -58,13 +60,18 @@ def main(argv: list[str] | None = None) -> int:
     print(f'wrote {bag} ({size_mb:.0f} MB) in {time.perf_counter() - started:.1f} s',
           file=sys.stderr)
 
-    started = time.perf_counter()
-    score = score_bag(bag)
-    scorer_s = time.perf_counter() - started
-    messages = sum(g['count'] for g in score.topic_gaps.values())
-    print(f'scorer: {scorer_s:.2f} s for {args.steps} steps '
-          f'(tracking RMSE x̂2 {score.figures["tracking_rmse_x2"]:.4f}); target < 5 s: '
-          f'{"ok" if scorer_s < 5 else "TOO SLOW"}')
+    walls, cpus = [], []
+    for _ in range(args.repeat):
+        started, started_cpu = time.perf_counter(), time.process_time()
+        score = score_bag(bag)
+        walls.append(time.perf_counter() - started)
+        cpus.append(time.process_time() - started_cpu)
+    scorer_s = min(walls)
+    print(f'scorer: best of {args.repeat}: {scorer_s:.2f} s wall, {min(cpus):.2f} s CPU for '
+          f'{args.steps} steps, {score.figures["steps"]:.0f} scored (tracking RMSE x̂2 '
+          f'{score.figures["tracking_rmse_x2"]:.4f}); target < 5 s: '
+          f'{"ok" if scorer_s < 5 else "TOO SLOW"} (load average '
+          f'{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)')
     if not args.skip_baselines:
         started = time.perf_counter()
         count = sum(1 for _ in read_bag(bag))
@@ -79,7 +86,6 @@ def main(argv: list[str] | None = None) -> int:
                   f'{rosbags_s:.2f} s (scorer is {rosbags_s / scorer_s:.1f}x faster)')
         except Exception as error:  # noqa: BLE001 - a baseline failing is only reported
             print(f'baseline rosbags: failed ({error})')
-    del messages
     if not args.keep:
         shutil.rmtree(work)
     return 0

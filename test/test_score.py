@@ -60,7 +60,7 @@ def fake_run(estimate_x2, setpoint, *, x3=None, command=None, truth=None, vd=Non
 
 
 def test_decoders_match_mcap_ros2(lqr_bag):
-    from uwoc_ros.tools.bag import read_bag
+    from uwoc_ros.tools.bag import read_bag, read_raw
 
     data = scorer.read_bag_data(lqr_bag)
     decoded = {}
@@ -70,6 +70,7 @@ def test_decoders_match_mcap_ros2(lqr_bag):
     reference = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
                            m.pose.pose.position.z] for m in decoded[estimate.topic]])
     np.testing.assert_array_equal(estimate.values, reference)
+    assert all(series.vectorised for series in data.series.values())
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
               for m in decoded[estimate.topic]]
     np.testing.assert_array_equal(estimate.stamps_ns, stamps)
@@ -79,10 +80,22 @@ def test_decoders_match_mcap_ros2(lqr_bag):
     diode = data.series['photodiode']
     np.testing.assert_array_equal(diode.values, [m.position for m in decoded[diode.topic]])
     assert diode.labels == ('vd', 'psi', 'applied_command')
-    diagnostics = [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, s.name,
-                    {kv.key: kv.value for kv in s.values})
-                   for m in decoded['/pair1/diagnostics'] for s in m.status]
-    assert data.diagnostics == diagnostics
+    full = [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, s.name,
+             {kv.key: kv.value for kv in s.values})
+            for m in decoded['/pair1/diagnostics'] for s in m.status]
+    raw = [d for _, _, _, d in read_raw(lqr_bag, ['/pair1/diagnostics'])]
+    assert [(stamp, statuses[0][0], statuses[0][1]) for stamp, statuses in
+            map(scorer.decode_diagnostic_array, raw)] == full
+    # per-step controller keys by the fast path, everything of each node's last status
+    controller = [entry for entry in full if entry[1].endswith('controller')]
+    fast = [entry for entry in data.diagnostics if entry[1].endswith('controller')]
+    assert len(fast) == len(controller)
+    for (stamp, _, values), (fast_stamp, _, fast_values) in zip(controller[:-1], fast[:-1]):
+        assert fast_stamp == stamp
+        assert fast_values == {k: values[k] for k in scorer.PER_STEP_KEYS if k in values}
+    assert fast[-1] == controller[-1]
+    channel = [entry for entry in full if entry[1].endswith('channel')]
+    assert channel[-1] in data.diagnostics
 
 
 def test_nonuniform_layout_falls_back_per_message():
@@ -221,6 +234,8 @@ def test_sigkilled_writer(tmp_path):
     result = scorer.score_bag(bag, scenario=load_scenario())
     assert result.truncated
     assert 100 < result.figures['steps'] <= 300
+    assert result.figures['planned_steps'] == 400
+    assert any('run incomplete' in note for note in result.notes)
 
 
 def test_multi_bag_comparison_and_outputs(tmp_path, lqr_bag, scenario, capsys):

@@ -184,10 +184,15 @@ def write_simulation_bag(bag_dir: str | Path, result: Any, scenario: Scenario, r
                     'raw': float(result.raw_command[row, k]),
                     'violated': bool(result.violated[row, k]),
                     'clipped': bool(result.clipped[row, k]), 'status': 'ok',
-                    'setpoint': float(result.setpoint_rad[k]), 'compute_time_s': solve}), k, 5)
+                    'setpoint': float(result.setpoint_rad[k]), 'compute_time_s': solve,
+                    'switches': 0, 'solve_time_s': solve, 'iterations': 25,
+                    'solver_status': 'solved', 'warm_start': 'shifted',
+                    'active': "('input',)", 'slack': 0.0, 'fallback_count': 0,
+                    'h': float(result.raw_command[row, k]), 'ber_released': False,
+                    'published.command': k + 1, 'published.diagnostics': k + 1}), k, 5)
         if diagnostics:
             put(interfaces.DIAGNOSTICS.name, _diagnostic_array(stamp, f'{node}channel', {
-                'step': k, 'deadline_misses': 0}), k, 6)
+                'step': k, 'steps': n_steps, 'deadline_misses': 0}), k, 6)
             put(interfaces.DIAGNOSTICS.name, _diagnostic_array(stamp, f'{node}estimator', {
                 'rejections': 0, 'predict_only_steps': 0}), k, 6)
         if on_step is not None:

@@ -109,13 +109,14 @@ class CdrReader:
         If the message is not little-endian CDR or ends early.
     """
 
-    __slots__ = ('data', 'pos')
+    __slots__ = ('data', 'pos', 'spans')
 
     def __init__(self, data: bytes) -> None:
         if len(data) < 4 or data[1] != 1:
             raise ValueError('not a little-endian CDR message')
         self.data = data
         self.pos = 4
+        self.spans: list[tuple[int, int]] = []   # bytes read (not padding), for layout checks
 
     def align(self, size: int) -> None:
         """Skip padding so that the payload offset is a multiple of ``size``."""
@@ -125,6 +126,7 @@ class CdrReader:
         """Read a uint32."""
         self.align(4)
         (value,) = _U32.unpack_from(self.data, self.pos)
+        self.spans.append((self.pos, self.pos + 4))
         self.pos += 4
         return value
 
@@ -141,6 +143,7 @@ class CdrReader:
         if end > len(self.data):
             raise ValueError('string runs past the end of the message')
         text = self.data[self.pos:end - 1].decode('utf-8') if length else ''
+        self.spans.append((self.pos, end))
         self.pos = end
         return text
 
@@ -176,26 +179,29 @@ class CdrReader:
         return [self.string() for _ in range(self.uint32())]
 
 
-def _joint_state(data: bytes) -> tuple[int, tuple[str, ...], np.ndarray, int]:
-    """(stamp ns, names, positions, byte offset of the positions) of a JointState."""
+Decoded = tuple[int, tuple[str, ...], np.ndarray, int, list[tuple[int, int]]]
+
+
+def _joint_state(data: bytes) -> Decoded:
+    """(stamp ns, names, positions, byte offset of the positions, layout spans) of a
+    JointState; the spans are the non-padding bytes before the positions."""
     reader = CdrReader(data)
     stamp = reader.header()
     names = tuple(reader.string_sequence())
     count = reader.uint32()
     reader.align(8)
     offset = reader.pos
-    return stamp, names, reader.float64s(count), offset
+    return stamp, names, reader.float64s(count), offset, reader.spans
 
 
-def _fixed_doubles(data: bytes, count: int, first: int = 0
-                   ) -> tuple[int, tuple[str, ...], np.ndarray, int]:
-    """(stamp, (), the doubles first … first+count−1 after the header, their offset)."""
+def _fixed_doubles(data: bytes, count: int, first: int = 0) -> Decoded:
+    """(stamp, (), the doubles first … first+count−1 after the header, their offset, spans)."""
     reader = CdrReader(data)
     stamp = reader.header()
     reader.align(8)
     reader.pos += 8 * first
     offset = reader.pos
-    return stamp, (), reader.float64s(count), offset
+    return stamp, (), reader.float64s(count), offset, reader.spans
 
 
 def decode_pose_position(data: bytes):
@@ -263,6 +269,106 @@ def decode_diagnostic_array(data: bytes) -> tuple[int, list[tuple[str, dict[str,
     return sec * NS_PER_S + nanosec, statuses
 
 
+# Keys read from every controller status (per-step figures); everything else is read from the
+# last status of each node only (the graph's counters are cumulative).
+PER_STEP_KEYS = ('raw', 'raw_command', 'solve_time_s', 'compute_time_s', 'status', 'u_max')
+_PER_STEP_PATTERNS = tuple((key, _U32.pack(len(key) + 1) + key.encode() + b'\0')
+                           for key in PER_STEP_KEYS)
+
+
+def diagnostic_head(data: bytes) -> tuple[int, int, str]:
+    """(stamp ns, number of statuses, name of the first status) of a DiagnosticArray, cheaply.
+
+    Raises
+    ------
+    ValueError
+        If the message is not little-endian CDR or ends early.
+    """
+    if len(data) < 16 or data[1] != 1:
+        raise ValueError('not a little-endian CDR message')
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    (length,) = _U32.unpack_from(data, 12)
+    pos = 16 + length
+    pos += (-(pos - 4)) % 4
+    (count,) = _U32.unpack_from(data, pos)
+    if not count:
+        return sec * NS_PER_S + nanosec, 0, ''
+    pos += 5
+    pos += (-(pos - 4)) % 4
+    (length,) = _U32.unpack_from(data, pos)
+    if pos + 4 + length > len(data):
+        raise ValueError('DiagnosticArray runs past the end of the message')
+    return sec * NS_PER_S + nanosec, count, data[pos + 4:pos + 3 + length].decode('utf-8')
+
+
+def find_key_value(data: bytes, pattern: bytes) -> str | None:
+    """The value of the KeyValue whose serialized key is ``pattern`` (length, key, NUL).
+
+    A serialized string starts 4-aligned in the payload, which rules out matches inside
+    other strings' bytes.
+    """
+    index = data.find(pattern)
+    while index != -1 and (index - 4) % 4:
+        index = data.find(pattern, index + 1)
+    if index == -1:
+        return None
+    pos = index + len(pattern)
+    pos += (-(pos - 4)) % 4
+    if pos + 4 > len(data):
+        return None
+    (length,) = _U32.unpack_from(data, pos)
+    if not length or pos + 4 + length > len(data):
+        return None
+    return data[pos + 4:pos + 3 + length].decode('utf-8')
+
+
+def read_diagnostics(topic: str, datas: Sequence[bytes]
+                     ) -> list[tuple[int, str, dict[str, str]]]:
+    """(stamp, status name, key–values) of a diagnostics topic, in the amount scoring needs.
+
+    Controller statuses give their per-step keys (:data:`PER_STEP_KEYS`) for every message
+    and all their keys for the last one; other nodes' statuses give all keys of their last
+    message (their counters are cumulative). Arrays of several statuses are decoded whole.
+
+    Raises
+    ------
+    ValueError
+        Naming the topic and message index of a malformed message.
+    """
+    out: list[tuple[int, str, dict[str, str]]] = []
+    last: dict[str, tuple[int | None, int, bytes]] = {}
+    for index, data in enumerate(datas):
+        try:
+            stamp, count, name = diagnostic_head(data)
+            if count != 1:
+                out.extend((stamp, n, v) for n, v in decode_diagnostic_array(data)[1])
+                continue
+            position = None
+            if 'controller' in name.lower():
+                values = {}
+                for key, pattern in _PER_STEP_PATTERNS:
+                    value = find_key_value(data, pattern)
+                    if value is not None:
+                        values[key] = value
+                position = len(out)
+                out.append((stamp, name, values))
+            last[name] = (position, index, data)
+        except (ValueError, struct.error, IndexError, UnicodeDecodeError) as error:
+            raise ValueError(f'topic {topic}: cannot decode DiagnosticArray {index}: '
+                             f'{error}') from error
+    for name, (position, index, data) in last.items():
+        try:
+            stamp, statuses = decode_diagnostic_array(data)
+        except (ValueError, struct.error, IndexError, UnicodeDecodeError) as error:
+            raise ValueError(f'topic {topic}: cannot decode DiagnosticArray {index}: '
+                             f'{error}') from error
+        if position is None:
+            out.append((stamp, name, statuses[0][1]))
+        else:
+            out[position] = (stamp, name, statuses[0][1])
+    return out
+
+
 @dataclass
 class TopicSeries:
     """The decoded numeric content of one per-step topic.
@@ -282,6 +388,7 @@ class TopicSeries:
     values: np.ndarray
     labels: tuple[str, ...] = ()
     log_times_ns: np.ndarray | None = None
+    vectorised: bool = False
 
 
 def decode_series(topic: str, type_name: str, datas: Sequence[bytes]) -> TopicSeries:
@@ -299,24 +406,29 @@ def decode_series(topic: str, type_name: str, datas: Sequence[bytes]) -> TopicSe
     if not datas:
         return TopicSeries(topic, np.zeros(0, np.int64), np.zeros((0, 0)))
     try:
-        _, labels, first_values, offset = decoder(datas[0])
+        _, labels, first_values, offset, spans = decoder(datas[0])
     except (ValueError, struct.error, IndexError) as error:
         raise ValueError(f'topic {topic}: cannot decode a {type_name}: {error}') from error
     width = len(first_values)
     length = len(datas[0])
     if all(len(d) == length for d in datas):
         block = np.frombuffer(b''.join(datas), np.uint8).reshape(len(datas), length)
-        prefix = block[:, 12:offset]
-        if (block[:, :4] == block[0, :4]).all() and (prefix == prefix[0]).all():
+        # Same layout: the same non-padding bytes between the stamp and the values (the
+        # serializer leaves padding bytes undefined).
+        layout = np.concatenate([np.arange(a, b) for a, b in spans if a >= 12] + [
+            np.arange(4)]).astype(np.intp)
+        prefix = block[:, layout]
+        if (prefix == prefix[0]).all():
             sec = block[:, 4:8].copy().view('<i4')[:, 0].astype(np.int64)
             nanosec = block[:, 8:12].copy().view('<u4')[:, 0].astype(np.int64)
             values = block[:, offset:offset + 8 * width].copy().view('<f8')
-            return TopicSeries(topic, sec * NS_PER_S + nanosec, values.astype(float), labels)
+            return TopicSeries(topic, sec * NS_PER_S + nanosec, values.astype(float), labels,
+                               vectorised=True)
     stamps = np.empty(len(datas), np.int64)
     values = np.full((len(datas), width), np.nan)
     for index, data in enumerate(datas):
         try:
-            stamp, names, row, _ = decoder(data)
+            stamp, names, row, _, _ = decoder(data)
         except (ValueError, struct.error, IndexError) as error:
             raise ValueError(f'topic {topic}: cannot decode message {index} ({type_name}): '
                              f'{error}') from error
@@ -447,28 +559,13 @@ def read_bag_data(path: str | Path, namespace: str | None = None) -> BagData:
         if name in topics:
             series[name] = decode_series(topics[name], types[topics[name]], raw[topics[name]])
             series[name].log_times_ns = np.asarray(log_times[topics[name]], dtype=np.int64)
-    diagnostics: list[tuple[int, str, dict[str, str]]] = []
     diag_topics = [t for t in raw if topic_matches(t, interfaces.DIAGNOSTICS.name)]
     if namespace:
         prefix = '/' + namespace.strip('/') + '/'
         diag_topics = [t for t in diag_topics if t.startswith(prefix) or t == '/diagnostics']
+    diagnostics: list[tuple[int, str, dict[str, str]]] = []
     for topic in diag_topics:
-        seen: dict[bytes, list[tuple[str, dict[str, str]]]] = {}  # same body, other stamp
-        for index, data in enumerate(raw[topic]):
-            body = data[12:]
-            statuses = seen.get(body)
-            try:
-                if statuses is None:
-                    stamp, statuses = decode_diagnostic_array(data)
-                    if len(seen) < 4096:
-                        seen[body] = statuses
-                else:
-                    sec, nanosec = _STAMP.unpack_from(data, 4)
-                    stamp = sec * NS_PER_S + nanosec
-            except (ValueError, struct.error, IndexError, UnicodeDecodeError) as error:
-                raise ValueError(f'topic {topic}: cannot decode DiagnosticArray {index}: '
-                                 f'{error}') from error
-            diagnostics.extend((stamp, name, values) for name, values in statuses)
+        diagnostics.extend(read_diagnostics(topic, raw[topic]))
     link: dict[str, str] = {}
     if interfaces.TRANSMITTER_LINK.name in topics:
         for data in raw[topics[interfaces.TRANSMITTER_LINK.name]]:
@@ -732,8 +829,8 @@ def align(data: BagData, sample_period_s: float | None = None,
 def diagnostics_health(data: BagData) -> dict[str, float]:
     """Deadline misses, estimator rejections, MPC fallbacks, solve-time median and p99.
 
-    Counters are read per status name: a non-decreasing series is cumulative (its last value
-    counts), otherwise the values are summed. Without a fallback counter, controller statuses
+    Counters are cumulative per status name (the graph's nodes count from their start): the
+    last value counts, summed over nodes. Without a fallback counter, controller statuses
     ``fallback:*`` are counted. Solve times come from the controller's statuses. Absent keys
     give NaN (printed n/a).
     """
@@ -758,8 +855,7 @@ def diagnostics_health(data: BagData) -> dict[str, float]:
             statuses[values['status']] = statuses.get(values['status'], 0) + 1
     health: dict[str, float] = {figure: math.nan for figure in HEALTH_KEYS}
     for (figure, _), values in series.items():
-        array = np.asarray(values)
-        total = float(array[-1]) if np.all(np.diff(array) >= 0) else float(array.sum())
+        total = float(values[-1])
         health[figure] = total if math.isnan(health[figure]) else health[figure] + total
     if math.isnan(health['mpc_fallbacks']) and statuses:
         health['mpc_fallbacks'] = float(sum(n for s, n in statuses.items()
@@ -770,6 +866,17 @@ def diagnostics_health(data: BagData) -> dict[str, float]:
     else:
         health['solve_time_median_ms'] = health['solve_time_p99_ms'] = math.nan
     return health
+
+
+def planned_steps(data: BagData) -> int | None:
+    """The run length the channel announced in its diagnostics (``steps``), if recorded."""
+    planned = None
+    for _, name, values in data.diagnostics:
+        if 'channel' in name.lower() and 'steps' in values:
+            number = _number(values['steps'])
+            if number is not None and number > 0:
+                planned = int(number) if planned is None else max(planned, int(number))
+    return planned
 
 
 def recorded_u_max(data: BagData) -> float | None:
@@ -920,6 +1027,10 @@ def score_bag(path: str | Path, *, u_max: float | None = None, vmin_v: float | N
     figures['duplicate_messages'] = float(sum(g['duplicates']
                                               for g in arrays.topic_gaps.values()))
     notes = list(arrays.notes)
+    planned = planned_steps(data)
+    figures['planned_steps'] = math.nan if planned is None else float(planned)
+    if planned is not None and arrays.steps < planned:
+        notes.append(f'run incomplete: {arrays.steps} of {planned} planned steps recorded')
     if data.truncated:
         notes.append(f'bag truncated ({data.reason}): scored up to step {arrays.steps} '
                      f'(t = {arrays.steps * arrays.sample_period_s:.1f} s)')
