@@ -206,6 +206,12 @@ def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env)
         switch = subprocess.run([str(ROOT / 'scripts' / 'set_controller.sh'), ns, 'pid'],
                                 env=graph_env, capture_output=True, text=True, timeout=30)
         assert switch.returncode == 0 and 'controller: set' in switch.stdout, switch
+        # the transmitter's schedule changes while running: a new revision, 1 rad from 5000
+        [(_, ok, why), _] = set_parameters(
+            probe, f'{ns}/transmitter',
+            {'setpoint.steps': [0, 5000], 'setpoint.values_rad': [0.0, 1.0]},
+            executor=executor, atomically=True)
+        assert ok, why
         result = graph.run_to_completion(50.0)
     finally:
         graph.stop()
@@ -220,8 +226,12 @@ def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env)
     assert all(name == 'lqr' for step, name in names if step < first_pid)
     assert all(name == 'pid' for step, name in names if step >= first_pid)
     assert 800 < first_pid < 5900
+    setpoints = {step: float(values['setpoint']) for name, step, values, _ in
+                 series['diagnostics'] if name.endswith('controller')}
+    assert setpoints[4999] == 0.0 and setpoints[5000] == 1.0 and setpoints[5950] == 1.0
     # the command trajectory follows each controller's law exactly
-    scenario = load_scenario([params])
+    scenario = load_scenario([params], overrides={'setpoint.steps': [0, 5000],
+                                                  'setpoint.values_rad': [0.0, 1.0]})
     _, estimate, command = arrays(series, steps)
     setpoint = np.array([[scenario.setpoint.value_at(k), 0.0] for k in range(steps + 1)])
     lqr = make_controller('lqr', scenario)
@@ -375,3 +385,30 @@ def test_recorder_sigkill_loses_at_most_a_second(tmp_path, graph_env):
     assert reader.truncated
     assert len(times) > 50
     assert killed_ns - max(times) <= 1.1e9
+
+
+def test_graph_script_sigterm_stops_the_pair(tmp_path, graph_env):
+    """scripts/graph.sh on SIGTERM stops every node in order (exit 0), the bag is closed."""
+    bag, logs = tmp_path / 'bag', tmp_path / 'logs'
+    process = subprocess.Popen(
+        [str(ROOT / 'scripts' / 'graph.sh'), '--ns', '/script', '--bag', str(bag), '--log-dir',
+         str(logs), '--', '-p', 'steps:=1000000'], env=graph_env, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 30.0
+        channel_log = logs / 'channel.log'
+        while time.monotonic() < deadline and not (
+                channel_log.is_file() and 'graph ready' in channel_log.read_text()):
+            time.sleep(0.1)
+        time.sleep(1.0)
+        process.send_signal(signal.SIGTERM)
+        output, _ = process.communicate(timeout=45)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert process.returncode == 0, output
+    for node in ('transmitter', 'channel', 'estimator', 'controller', 'recorder'):
+        assert f'{node}: exit 0' in output
+        assert 'UWOC_STATS' in (logs / f'{node}.log').read_text()
+    assert f'bag: {bag}' in output
+    assert not bag_info(bag).truncated

@@ -1,6 +1,7 @@
 """Set parameters of a running node through its standard ``<node>/set_parameters`` service.
 
-``uwoc_set_param NODE NAME:=VALUE [NAME:=VALUE ...] [--timeout S] [--ros-args ...]``
+``uwoc_set_param NODE NAME:=VALUE [NAME:=VALUE ...] [--atomically] [--timeout S]
+[--ros-args ...]``
 
 The stand-in for ``ros2 param set`` (ros2cli is not on PyPI): values are parsed as YAML
 (``controller:=pid``, ``controller.u_max:=1.2``, ``setpoint.values_rad:=[0.0, 5.0]``). Prints
@@ -15,7 +16,7 @@ from collections.abc import Mapping, Sequence
 import sys
 from typing import Any
 
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 import rclpy
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
@@ -36,12 +37,14 @@ def parse_assignment(text: str) -> tuple[str, Any]:
 
 
 def set_parameters(node: Node, target: str, values: Mapping[str, Any],
-                   timeout_s: float = 10.0, executor: Executor | None = None
-                   ) -> list[tuple[str, bool, str]]:
-    """Call ``<target>/set_parameters`` from ``node``.
+                   timeout_s: float = 10.0, executor: Executor | None = None,
+                   atomically: bool = False) -> list[tuple[str, bool, str]]:
+    """Call ``<target>/set_parameters`` (or ``set_parameters_atomically``) from ``node``.
 
     ``executor`` spins while waiting (default: a private one on the node's context; the node
-    must then not belong to another executor).
+    must then not belong to another executor). ``atomically`` sets all values in one change
+    (e.g. ``setpoint.steps`` and ``setpoint.values_rad`` together); the one result is then
+    reported for every name.
 
     Returns
     -------
@@ -52,11 +55,13 @@ def set_parameters(node: Node, target: str, values: Mapping[str, Any],
     TimeoutError
         If the service is not available or does not answer within ``timeout_s``.
     """
-    client = node.create_client(SetParameters, f'{target.rstrip("/")}/set_parameters')
+    service = SetParametersAtomically if atomically else SetParameters
+    suffix = 'set_parameters_atomically' if atomically else 'set_parameters'
+    client = node.create_client(service, f'{target.rstrip("/")}/{suffix}')
     try:
         if not client.wait_for_service(timeout_sec=timeout_s):
             raise TimeoutError(f'{target}/set_parameters is not available')
-        request = SetParameters.Request(parameters=[
+        request = service.Request(parameters=[
             Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
         future = client.call_async(request)
         own = executor is None
@@ -71,8 +76,11 @@ def set_parameters(node: Node, target: str, values: Mapping[str, Any],
                 executor.shutdown()
         if not future.done() or future.result() is None:
             raise TimeoutError(f'{target}/set_parameters did not answer in {timeout_s} s')
-        return [(name, r.successful, r.reason)
-                for name, r in zip(values, future.result().results)]
+        response = future.result()
+        if atomically:
+            return [(name, response.result.successful, response.result.reason)
+                    for name in values]
+        return [(name, r.successful, r.reason) for name, r in zip(values, response.results)]
     finally:
         node.destroy_client(client)
 
@@ -91,6 +99,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument('node', help='fully qualified node name, e.g. /pair1/controller')
     parser.add_argument('assignments', nargs='+', metavar='NAME:=VALUE')
     parser.add_argument('--timeout', type=float, default=10.0)
+    parser.add_argument('--atomically', action='store_true',
+                        help='set all values in one change (set_parameters_atomically)')
     args = parser.parse_args(argv)
     try:
         values = dict(parse_assignment(a) for a in args.assignments)
@@ -100,7 +110,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     try:
         node = rclpy.create_node('uwoc_set_param')
         try:
-            results = set_parameters(node, args.node, values, args.timeout)
+            results = set_parameters(node, args.node, values, args.timeout,
+                                     atomically=args.atomically)
         except TimeoutError as error:
             print(f'error: {error}', file=sys.stderr)
             raise SystemExit(1) from None
