@@ -81,6 +81,14 @@ def test_schedule_and_topic_selection():
     with pytest.raises(ValueError, match='topic truth'):
         replay.select_topics(topics, ['truth'])
     assert replay.message_class('sensor_msgs/msg/JointState').__name__ == 'JointState'
+    assert replay.is_latched('- durability: transient_local\n  depth: 1\n')
+    assert not replay.is_latched('- durability: volatile\n')
+    assert not replay.is_latched('')
+    assert replay.remap_topic('/pair1/estimate', [('/pair1', '/replay')]) == '/replay/estimate'
+    assert replay.remap_topic('/pair10/estimate', [('pair1', 'x')]) == '/pair10/estimate'
+    assert replay.parse_remap('/pair1:=/r') == ('/pair1', '/r')
+    with pytest.raises(ValueError, match='FROM:=TO'):
+        replay.parse_remap('/pair1')
 
 
 def test_publish_in_order_on_a_private_domain(bag):
@@ -100,7 +108,7 @@ def test_publish_in_order_on_a_private_domain(bag):
     try:
         node = rclpy.create_node('replay_test_listener', context=context)
         node.create_subscription(
-            PoseWithCovarianceStamped, '/pair1/estimate',
+            PoseWithCovarianceStamped, '/replayed/estimate',
             lambda m: received.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec),
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         executor = SingleThreadedExecutor(context=context)
@@ -108,7 +116,7 @@ def test_publish_in_order_on_a_private_domain(bag):
         env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID))
         proc = subprocess.Popen(
             [sys.executable, '-m', 'uwoc_ros.tools.replay', str(bag), '--rate', '20',
-             '--topics', 'estimate', '--wait-subscribers', '15'],
+             '--topics', 'estimate', '--wait-subscribers', '15', '--remap', '/pair1:=/replayed'],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         deadline = time.monotonic() + 40
         while time.monotonic() < deadline and len(received) < len(expected):

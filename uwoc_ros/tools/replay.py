@@ -361,15 +361,57 @@ def replay_schedule(log_times_ns: Sequence[int], rate: float) -> np.ndarray:
     return (times - times[0]) / NS_PER_S / rate
 
 
+def is_latched(offered_qos_profiles: str) -> bool:
+    """Whether every recorded publisher of a topic offered transient-local durability."""
+    try:
+        profiles = yaml.safe_load(offered_qos_profiles or '[]') or []
+    except yaml.YAMLError:
+        return False
+    return bool(profiles) and all(isinstance(p, dict) and p.get('durability') ==
+                                  'transient_local' for p in profiles)
+
+
+def replay_qos(offered_qos_profiles: str):
+    """Reliable, depth 100; transient-local when the recorded publishers were (latched)."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL
+                      if is_latched(offered_qos_profiles) else DurabilityPolicy.VOLATILE)
+
+
+def remap_topic(topic: str, remaps: Sequence[tuple[str, str]]) -> str:
+    """Apply the first matching ``(from_prefix, to_prefix)`` to a topic name."""
+    for old, new in remaps:
+        old = '/' + old.strip('/')
+        if topic == old or topic.startswith(old + '/'):
+            return '/' + (new.strip('/') + topic[len(old):]).strip('/')
+    return topic
+
+
+def parse_remap(text: str) -> tuple[str, str]:
+    """``FROM:=TO`` (topic prefixes).
+
+    Raises
+    ------
+    ValueError
+        Without ``:=``.
+    """
+    old, sep, new = text.partition(':=')
+    if not sep or not old:
+        raise ValueError(f'--remap {text!r}: expected FROM:=TO')
+    return old, new
+
+
 def publish_bag(path: str | Path, *, rate: float = 1.0, topics: Sequence[str] | None = None,
                 wait_for_subscribers_s: float = 0.0, node_name: str = 'uwoc_replay',
+                remaps: Sequence[tuple[str, str]] = (),
                 progress: Callable[[int, int], None] | None = None) -> int:
     """Publish a bag's messages (raw CDR) with their recorded types and timing; needs rclpy.
 
     Returns the number of messages published.
     """
     import rclpy
-    from rclpy.qos import QoSProfile
 
     from uwoc_ros.tools.bag import BagReader, bag_info
 
@@ -380,8 +422,9 @@ def publish_bag(path: str | Path, *, rate: float = 1.0, topics: Sequence[str] | 
     rclpy.init()
     try:
         node = rclpy.create_node(node_name)
-        publishers = {t: node.create_publisher(message_class(info.topics[t].type_name), t,
-                                               QoSProfile(depth=100)) for t in chosen}
+        publishers = {t: node.create_publisher(
+            message_class(info.topics[t].type_name), remap_topic(t, remaps),
+            replay_qos(info.topics[t].offered_qos_profiles)) for t in chosen}
         deadline = time.monotonic() + wait_for_subscribers_s
         while time.monotonic() < deadline and not all(
                 p.get_subscription_count() for p in publishers.values()):
@@ -409,6 +452,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--rate', type=float, default=1.0,
                         help='speed-up of the recorded timing (0: as fast as possible)')
     parser.add_argument('--topics', nargs='+', help='replay only these (last components)')
+    parser.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
+                        help='publish topics under FROM on TO instead (e.g. /pair1:=/replay)')
     parser.add_argument('--wait-subscribers', type=float, default=0.0, metavar='S',
                         help='wait up to S seconds for a subscriber on every topic')
     parser.add_argument('--reestimate', action='store_true',
@@ -442,7 +487,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f'  published {done}/{total}', file=sys.stderr)
 
         count = publish_bag(args.bag, rate=args.rate, topics=args.topics,
-                            wait_for_subscribers_s=args.wait_subscribers, progress=progress)
+                            wait_for_subscribers_s=args.wait_subscribers,
+                            remaps=[parse_remap(r) for r in args.remap], progress=progress)
         print(f'published {count} messages from {args.bag}', file=sys.stderr)
     except ValueError as error:
         print(f'uwoc_replay: error: {error}', file=sys.stderr)
