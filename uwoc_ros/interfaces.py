@@ -76,10 +76,12 @@ SETPOINT = Topic('setpoint', 'sensor_msgs/msg/JointState',
                  'local, the whole schedule is published at start and on every change)',
                  'transmitter', ('controller',))
 TRANSMITTER_MOTION = Topic('transmitter/motion', 'sensor_msgs/msg/JointState',
-                           'position = [bearing offset of the transmitter (rad)]',
-                           'transmitter', ('channel',))
+                           'position = [bearing b_k of the transmitter (rad)] at every step: '
+                           'a report; the channel applies the profile of transmitter/link',
+                           'transmitter', ('recorder',))
 TRANSMITTER_LINK = Topic('transmitter/link', 'diagnostic_msgs/msg/DiagnosticArray',
-                         'LED / water / link-budget parameters as key–value pairs (SI units)',
+                         'LED / water / link-budget parameters and the motion profile '
+                         '(motion.*, core/disturbance.py) as key–value pairs (SI units)',
                          'transmitter', ('channel',))
 DIAGNOSTICS = Topic('diagnostics', 'diagnostic_msgs/msg/DiagnosticArray',
                     'per-node status: counters, solve time, deadline misses',
