@@ -59,3 +59,12 @@ def test_command_writes_report_and_figures(tmp_path, capsys):
     for name in ('fig3_x2', 'fig4_x3', 'fig5_setpoint_change', 'fig6_u', 'tables_rmse'):
         assert (docs / 'figures' / f'{name}.png').stat().st_size > 1000
         assert f'figures/{name}.png' in report
+
+
+def test_clipped_lqr_reference_row():
+    cell = reproduce.run_cell([], 'lqr_clipped', 0.00025, seeds=10, steps=1200)
+    row = reproduce.table_rows([cell])[0]
+    # NOTES: LQR clipped to 1.5: 0.390 / 0.121
+    assert row['x2_mean'] == pytest.approx(0.390, abs=1e-3)
+    assert row['x3_mean'] == pytest.approx(0.121, abs=1e-3)
+    assert row['max_abs_u_all'] <= 1.5 and row['seeds_violating'] == 0

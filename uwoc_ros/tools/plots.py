@@ -17,6 +17,7 @@ CONTROLLER_STYLE = {
     'lqr': {'color': 'tab:blue', 'linestyle': '--', 'label': 'LQR'},
     'pid': {'color': 'tab:green', 'linestyle': '-.', 'label': 'PID'},
     'p': {'color': 'tab:purple', 'linestyle': ':', 'label': 'P'},
+    'lqr_clipped': {'color': 'tab:gray', 'linestyle': '--', 'label': 'LQR clipped'},
 }
 
 

@@ -33,8 +33,12 @@ from uwoc_ros.core.link import minimum_voltage_v
 from uwoc_ros.core.scoring import score_run, summarize
 
 CONTROLLERS = ('mpc', 'lqr', 'pid', 'p')
+# Reference rows that are not in the paper: LQR clipped to ±u_max (the input-bounded yardstick
+# of NOTES for the MPC).
+REFERENCE_ROWS = ('lqr_clipped',)
+ROW_ORDER = CONTROLLERS + REFERENCE_ROWS
 NOISE_LEVELS = (0.00025, 0.0025, 0.025)
-LABELS = {'mpc': 'MPC', 'lqr': 'LQR', 'pid': 'PID', 'p': 'P'}
+LABELS = {'mpc': 'MPC', 'lqr': 'LQR', 'pid': 'PID', 'p': 'P', 'lqr_clipped': 'LQR clipped'}
 TABLE_OF_NOISE = {0.00025: 'II', 0.0025: 'III', 0.025: 'IV'}
 
 # Tables II–IV of the paper: tracking RMSE of (x̂2, x̂3).
@@ -99,18 +103,25 @@ def run_cell(params_files: Sequence[str], controller: str, noise: float, seeds: 
     kind = 'table' if setpoint_change is None else 'setpoint'
     cell = Cell(controller, noise, kind, seeds, steps)
     scenario = cell_scenario(load_scenario(params_files), noise, steps, setpoint_change)
+    registry_name = controller
+    if controller == 'lqr_clipped':
+        scenario = scenario.with_overrides(**{'controller.clip_to_u_max': True})
+        registry_name = 'lqr'
     try:
         from uwoc_ros.core.simulator import simulate
 
-        result = simulate(scenario, controller, seeds=range(seeds))
+        result = simulate(scenario, registry_name, seeds=range(seeds))
     except ValueError as error:
         cell.error = str(error)
         return cell
     vmin = minimum_voltage_v(scenario.link)
+    # The clipped reference row is judged on what it applies (its requests exceed the bound).
+    requested = None if controller == 'lqr_clipped' else result.raw_command
     rows = [score_run(estimate=result.estimate[s], setpoint_rad=result.setpoint_rad,
                       command=result.command[s], sample_period_s=scenario.sample_period_s,
                       u_max=scenario.controller.u_max, truth=result.truth[s],
-                      raw_command=result.raw_command[s], vd=result.vd[s], vmin_v=vmin)
+                      raw_command=None if requested is None else requested[s],
+                      vd=result.vd[s], vmin_v=vmin)
             for s in range(seeds)]
     summary = summarize(rows)
     cell.summary = {k: summary[k] for k in CELL_FIGURES if k in summary}
@@ -140,7 +151,7 @@ def run_cells(params_files: Sequence[str], seeds: int, steps: int, setpoint_seed
     tasks = [(controller, noise, seeds, None) for controller in controllers
              for noise in noise_levels]
     tasks += [(controller, noise_levels[0], setpoint_seeds, setpoint_change)
-              for controller in controllers]
+              for controller in controllers if controller in CONTROLLERS]
     tasks.sort(key=lambda task: task[0] != 'mpc')
     cells = []
     started = time.perf_counter()
@@ -176,7 +187,7 @@ def table_rows(cells: Sequence[Cell]) -> list[dict[str, Any]]:
     """One row per (w, controller): measured mean ± std of x̂2, x̂3 RMSE, paper, ratio."""
     rows = []
     for noise in sorted({c.noise for c in cells if c.kind == 'table'}):
-        for controller in CONTROLLERS:
+        for controller in ROW_ORDER:
             cell = next((c for c in cells if c.kind == 'table' and c.noise == noise
                          and c.controller == controller), None)
             if cell is None:
@@ -218,15 +229,16 @@ def format_tables_text(rows: Sequence[Mapping[str, Any]]) -> str:
     for noise in sorted({r['noise'] for r in rows}):
         lines.append(f'Table {TABLE_OF_NOISE.get(noise, "?")} analogue: tracking RMSE, '
                      f'w = {noise:g}')
-        lines.append(f'  {"ctrl":5s} {"x̂2 mean ± std":>18s} {"paper":>7s} {"ratio":>6s}   '
+        lines.append(f'  {"ctrl":11s} {"x̂2 mean ± std":>18s} {"paper":>7s} {"ratio":>6s}   '
                      f'{"x̂3 mean ± std":>18s} {"paper":>7s} {"ratio":>6s}  {"max|u|":>7s} '
                      f'{"viol.seeds":>10s}')
         for row in (r for r in rows if r['noise'] == noise):
             if row['error']:
-                lines.append(f'  {LABELS[row["controller"]]:5s} not available: {row["error"]}')
+                lines.append(f'  {LABELS[row["controller"]]:11s} not available: '
+                             f'{row["error"]}')
                 continue
             lines.append(
-                f'  {LABELS[row["controller"]]:5s} {_f(row["x2_mean"])} ± {_f(row["x2_std"])} '
+                f'  {LABELS[row["controller"]]:11s} {_f(row["x2_mean"])} ± {_f(row["x2_std"])} '
                 f'{_f(row["paper_x2"]):>7s} {_f(row["x2_ratio"], ".3f"):>6s}   '
                 f'{_f(row["x3_mean"])} ± {_f(row["x3_std"])} {_f(row["paper_x3"]):>7s} '
                 f'{_f(row["x3_ratio"], ".3f"):>6s}  {_f(row["max_abs_u_all"], ".3f"):>7s} '
@@ -566,7 +578,7 @@ def other_figures_markdown(cells: Sequence[Cell], sample_period_s: float) -> str
              'violating steps | Σu² | convergence x̂2 / x̂3 (s) | BER met | compute ms/step |'
              ' statuses |', '|---|---|---|---|---|---|---|---|---|---|---|']
     for cell in sorted((c for c in cells if c.kind == 'table' and not c.error),
-                       key=lambda c: (c.noise, CONTROLLERS.index(c.controller))):
+                       key=lambda c: (c.noise, ROW_ORDER.index(c.controller))):
         s = cell.summary
         statuses = ', '.join(f'{k}: {v}' for k, v in sorted(cell.status_counts.items()))
         lines.append(
@@ -586,7 +598,7 @@ def setpoint_markdown(cells: Sequence[Cell]) -> str:
     lines = ['| controller | seeds | settling time (s) | overshoot | x̂2 RMSE over the run |',
              '|---|---|---|---|---|']
     for cell in sorted((c for c in cells if c.kind == 'setpoint' and not c.error),
-                       key=lambda c: CONTROLLERS.index(c.controller)):
+                       key=lambda c: ROW_ORDER.index(c.controller)):
         s = cell.summary
         settle = s.get('change1_settling_time_s', (math.nan, math.nan))
         over = s.get('change1_overshoot', (math.nan, math.nan))
@@ -632,9 +644,12 @@ def differences_markdown(rows: Sequence[Mapping[str, Any]], cells: Sequence[Cell
             'x2(2) ≥ 6.5 for any |u| ≤ 1.5, so no input-bounded controller gets below ≈ '
             f"{INPUT_BOUND_RMSE_FLOOR} × LQR (NOTES): the paper's MPC row is not achievable "
             'under its own model, and every claim built on it fails here for that reason. '
-            'Ours meets |u| ≤ u_max on every run and stays below LQR clipped to ±1.5 '
-            '(0.390 in NOTES); it is slower than unconstrained LQR because LQR uses '
-            '|u0| ≈ 1.99 at the start.')
+            'Ours meets |u| ≤ u_max on every run'
+            + (' and lands at × '
+               f'{_f(mpc["x2_mean"] / table["lqr_clipped"][low]["x2_mean"], ".3f")} of LQR '
+               'clipped to ±u_max (the input-bounded yardstick)'
+               if low in table.get('lqr_clipped', {}) else '')
+            + '; it is behind unconstrained LQR because LQR uses |u0| ≈ 1.99 at the start.')
     violators = [LABELS[c] for c in ('lqr', 'pid', 'p')
                  if c in table and low in table[c] and table[c][low]['seeds_violating']]
     clean = [LABELS[c] for c in ('lqr', 'pid', 'p')
@@ -727,8 +742,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--setpoint-change', type=float, default=5.0,
                         help='x2 set-point after mid-run (rad), Fig. 5')
     parser.add_argument('--jobs', type=int, default=2, help='worker processes')
-    parser.add_argument('--controllers', nargs='+', default=list(CONTROLLERS),
-                        choices=CONTROLLERS)
+    parser.add_argument('--controllers', nargs='+', default=list(ROW_ORDER),
+                        choices=ROW_ORDER, help='rows of the tables (lqr_clipped: reference)')
     parser.add_argument('--noise', nargs='+', type=float, default=list(NOISE_LEVELS),
                         help='process-noise std levels w')
     parser.add_argument('--params-file', action='append', default=[],
@@ -768,10 +783,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                             base.controller.u_max)
     graph_started = time.perf_counter()
     if args.no_graph:
-        graph_checks = [GraphCheck(c, 'skipped (--no-graph)') for c in args.controllers]
+        graph_checks = [GraphCheck(c, 'skipped (--no-graph)') for c in args.controllers
+                        if c in CONTROLLERS]
     else:
         progress('ROS graph cross-check ...')
-        graph_checks = run_graph_checks(args.params_file, args.controllers, args.graph_steps,
+        graph_checks = run_graph_checks(args.params_file,
+                                        [c for c in args.controllers if c in CONTROLLERS],
+                                        args.graph_steps,
                                         Path(args.work_dir or Path(os.environ.get(
                                             'ROS_HOME', '.ros')) / 'reproduce'),
                                         args.domain_id, progress)
