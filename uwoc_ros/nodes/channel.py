@@ -129,9 +129,12 @@ class Channel(UwocNode):
                     if node not in nodes(self.get_subscriptions_info_by_topic(full(topic))):
                         missing.append(f'{node} subscribed to {topic}')
         if 'recorder' in self.expected:
+            present = self.expected | {'channel'}
             for topic in itf.ALL_TOPICS:
                 if topic.name == itf.CLOCK.name and self.mode != 'lockstep':
                     continue
+                if not present & set(topic.publisher.split(', ')):
+                    continue  # its publisher is not part of this graph
                 subs = nodes(self.get_subscriptions_info_by_topic(full(topic.name)))
                 if 'recorder' not in subs:
                     missing.append(f'recorder subscribed to {topic.name}')
