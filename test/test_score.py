@@ -157,6 +157,19 @@ def test_step_response_settling_and_overshoot(tmp_path, scenario):
     assert result.figures['change1_settling_steps'] == 13
     assert result.figures['change1_settling_time_s'] == pytest.approx(1.3)
     assert result.figures['change1_overshoot'] == pytest.approx(0.2)
+    assert result.figures['setpoint_mismatch_steps'] == 0
+    # without the set-point topic: the set-point the controller reports it used
+    no_topic = write_simulation_bag(tmp_path / 'step_no_sp', run, scenario_step,
+                                    drop={'setpoint': [0]})
+    again = scorer.score_bag(no_topic, scenario=scenario)
+    assert again.figures['change1_settling_steps'] == 13
+    assert again.sources['setpoint'] == 'controller diagnostics'
+    assert math.isnan(again.figures['setpoint_mismatch_steps'])
+    bare = write_simulation_bag(tmp_path / 'step_bare', run, scenario_step,
+                                drop={'setpoint': [0]}, diagnostics=False)
+    fallback = scorer.score_bag(bare, scenario=scenario_step)
+    assert fallback.sources['setpoint'] == 'configuration'
+    assert fallback.figures['change1_settling_steps'] == 13
 
 
 def test_gaps_in_the_steps(tmp_path, lqr_run, scenario):

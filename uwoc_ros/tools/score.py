@@ -87,6 +87,7 @@ TABLE_COLUMNS = (
     ('mpc_fallbacks', 'fallb', '.0f'),
     ('solve_time_p99_ms', 'p99 ms', '.3f'),
     ('missing_messages', 'missing', '.0f'),
+    ('setpoint_mismatch_steps', 'sp≠', '.0f'),
 )
 
 
@@ -271,7 +272,8 @@ def decode_diagnostic_array(data: bytes) -> tuple[int, list[tuple[str, dict[str,
 
 # Keys read from every controller status (per-step figures); everything else is read from the
 # last status of each node only (the graph's counters are cumulative).
-PER_STEP_KEYS = ('raw', 'raw_command', 'solve_time_s', 'compute_time_s', 'status', 'u_max')
+PER_STEP_KEYS = ('raw', 'raw_command', 'solve_time_s', 'compute_time_s', 'status', 'u_max',
+                 'setpoint')
 _PER_STEP_PATTERNS = tuple((key, _U32.pack(len(key) + 1) + key.encode() + b'\0')
                            for key in PER_STEP_KEYS)
 
@@ -719,6 +721,9 @@ class RunArrays:
     applied: np.ndarray | None = None
     topic_gaps: dict[str, dict[str, int]] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    controller_setpoint: np.ndarray | None = None
+    schedule_setpoint: np.ndarray | None = None
+    setpoint_source: str = ''
 
 
 def _column(series: TopicSeries, label: str, fallback: int) -> np.ndarray:
@@ -801,16 +806,36 @@ def align(data: BagData, sample_period_s: float | None = None,
             activation = (estimate.log_times_ns, steps_of['estimate'])
         arrays.setpoint_rad = setpoint_by_step(data.series['setpoint'], steps_of['setpoint'],
                                                samples, activation)
-    else:
-        schedule = (scenario or load_scenario()).setpoint
-        arrays.setpoint_rad = np.array([schedule.value_at(k) for k in range(samples)])
-        notes.append('no set-point topic: set-point schedule from the configuration')
-    raw_steps, raw_values = [], []
+    raw_steps, raw_values, used_steps, used_values = [], [], [], []
     for stamp, values in controller_diagnostics(data):
         key = find_key(values, RAW_COMMAND_KEYS)
         if key is not None and _number(values[key]) is not None:
             raw_steps.append(stamp)
             raw_values.append(_number(values[key]))
+        if 'setpoint' in values and _number(values['setpoint']) is not None:
+            used_steps.append(stamp)
+            used_values.append(_number(values['setpoint']))
+    if used_steps:
+        arrays.controller_setpoint = place(
+            step_indices(np.array(used_steps), start_ns, sample_period_s),
+            np.array(used_values), samples)
+    # r_k: as the controller reports it used it for estimate k (exact, also across a run-time
+    # schedule change), else from the schedule topic, else from the configuration.
+    has_topic = 'setpoint' in data.series and data.series['setpoint'].stamps_ns.size
+    arrays.schedule_setpoint = arrays.setpoint_rad if has_topic else None
+    if arrays.controller_setpoint is not None and np.isfinite(
+            arrays.controller_setpoint[:n_steps]).all():
+        arrays.setpoint_rad = arrays.controller_setpoint.copy()
+        arrays.setpoint_rad[n_steps:] = arrays.setpoint_rad[n_steps - 1]
+        arrays.setpoint_source = 'controller diagnostics'
+    elif has_topic:
+        arrays.setpoint_source = 'set-point topic'
+    else:
+        schedule = (scenario or load_scenario()).setpoint
+        arrays.setpoint_rad = np.array([schedule.value_at(k) for k in range(samples)])
+        arrays.setpoint_source = 'configuration'
+        notes.append('no set-point topic nor controller diagnostics: set-point schedule from '
+                     'the configuration')
     if raw_steps:
         raw = place(step_indices(np.array(raw_steps), start_ns, sample_period_s),
                     np.array(raw_values), n_steps)
@@ -866,6 +891,17 @@ def diagnostics_health(data: BagData) -> dict[str, float]:
     else:
         health['solve_time_median_ms'] = health['solve_time_p99_ms'] = math.nan
     return health
+
+
+def setpoint_mismatches(arrays: RunArrays) -> float:
+    """Steps whose set-point from the schedule topic differs from the one the controller
+    reports it used (NaN when one of the two is not recorded)."""
+    used, schedule = arrays.controller_setpoint, arrays.schedule_setpoint
+    if used is None or schedule is None:
+        return math.nan
+    n = arrays.steps
+    both = np.isfinite(used[:n]) & np.isfinite(schedule[:n])
+    return float(np.count_nonzero(both & (np.abs(used[:n] - schedule[:n]) > 1e-12)))
 
 
 def planned_steps(data: BagData) -> int | None:
@@ -1001,7 +1037,7 @@ def score_bag(path: str | Path, *, u_max: float | None = None, vmin_v: float | N
     scenario = scenario or load_scenario()
     data = read_bag_data(path, namespace)
     arrays = align(data, sample_period_s, scenario)
-    sources = {}
+    sources = {'setpoint': arrays.setpoint_source}
     if u_max is None:
         u_max = recorded_u_max(data)
         sources['u_max'] = 'controller diagnostics' if u_max is not None else 'configuration'
@@ -1024,6 +1060,7 @@ def score_bag(path: str | Path, *, u_max: float | None = None, vmin_v: float | N
     figures['duration_s'] = arrays.steps * arrays.sample_period_s
     figures.update(diagnostics_health(data))
     figures['missing_messages'] = float(sum(g['missing'] for g in arrays.topic_gaps.values()))
+    figures['setpoint_mismatch_steps'] = setpoint_mismatches(arrays)
     figures['duplicate_messages'] = float(sum(g['duplicates']
                                               for g in arrays.topic_gaps.values()))
     notes = list(arrays.notes)
@@ -1091,7 +1128,8 @@ def format_details(score: BagScore) -> str:
     lines = [f'{run_label(score.bag)}: {score.figures["steps"]:.0f} steps, '
              f'Δ = {score.figures["sample_period_s"]:g} s, u_max = {score.figures["u_max"]:g} '
              f'({score.sources.get("u_max")}), Vmin = {_format(score.figures["vmin_v"], ".4g")} '
-             f'V ({score.sources.get("vmin_v")}), scored in {score.elapsed_s:.2f} s']
+             f'V ({score.sources.get("vmin_v")}), set-point from '
+             f'{score.sources.get("setpoint")}, scored in {score.elapsed_s:.2f} s']
     lines += [f'  note: {note}' for note in score.notes]
     for topic, gaps in score.topic_gaps.items():
         lines.append(f'  {topic}: {gaps["count"]} msgs, steps {gaps["first_step"]}–'
