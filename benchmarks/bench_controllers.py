@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from uwoc_ros.core.config import load_scenario
-from uwoc_ros.core.controllers import Controller, deviation, lqr_gain
+from uwoc_ros.core.controllers import Controller, deviation, lqr_gain, make_controller
 from uwoc_ros.core.link import minimum_voltage_v
 from uwoc_ros.core.simulator import simulate
 
@@ -88,18 +88,50 @@ class CvxpyRebuiltMpc(Controller):
         return raw, ['ok'] * len(raw), {}
 
 
+class CpuTimed(Controller):
+    """Delegates to a controller and records the CPU time of each ``compute`` (thread clock).
+
+    Wall time (``compute_time_s``) counts the time the process is descheduled; on a shared
+    2-core machine that dominates the tail, so the thread CPU time is reported next to it.
+    """
+
+    def __init__(self, inner: Controller) -> None:
+        self.inner = inner
+        self.name = inner.name
+        self.batch = inner.batch
+        self.cpu_time_s: list[float] = []
+
+    def reset(self, estimate=None, setpoint=None, last_command=None) -> None:
+        self.inner.reset(estimate, setpoint, last_command)
+
+    def raw_command(self, estimate, setpoint):
+        return self.inner.raw_command(estimate, setpoint)
+
+    def compute(self, estimate, setpoint):
+        started = time.thread_time()
+        out = self.inner.compute(estimate, setpoint)
+        self.cpu_time_s.append(time.thread_time() - started)
+        return out
+
+
 def percentile_us(times_s, q):
     return float(np.percentile(np.asarray(times_s) * 1e6, q))
 
 
 def run_controller(scenario, controller, steps):
+    if isinstance(controller, str):
+        controller = make_controller(controller, scenario, 1)
+    timed = CpuTimed(controller)
     started = time.perf_counter()
-    result = simulate(scenario, controller, seeds=[scenario.seed], steps=steps,
+    result = simulate(scenario, timed, seeds=[scenario.seed], steps=steps,
                       keep_diagnostics=True)
     wall = time.perf_counter() - started
     times = result.compute_time_s[0]
+    cpu = np.asarray(timed.cpu_time_s)
     row = {'steps': steps, 'median_us': percentile_us(times, 50),
            'p99_us': percentile_us(times, 99), 'max_us': float(times.max() * 1e6),
+           'cpu_median_us': percentile_us(cpu, 50), 'cpu_p99_us': percentile_us(cpu, 99),
+           'cpu_max_us': float(cpu.max() * 1e6),
            'mean_us': float(times.mean() * 1e6), 'run_s': wall,
            'max_abs_u': float(np.max(np.abs(result.raw_command))),
            'status': result.status_counts}
@@ -169,16 +201,20 @@ def breakdown(scenario):
 
 def print_table(rows, baseline_name, ours_name):
     header = (f'{"controller":12s} {"steps":>6s} {"median µs":>10s} {"p99 µs":>10s} '
-              f'{"max µs":>10s} {"max|u|":>7s} {"iters med/max":>14s}')
+              f'{"max µs":>10s} {"cpu med":>9s} {"cpu p99":>9s} {"cpu max":>9s} '
+              f'{"max|u|":>7s} {"iters med/max":>14s}')
     print(header)
     print('-' * len(header))
     for name, row in rows.items():
         iterations = (f'{row["iterations_median"]:.0f}/{row["iterations_max"]}'
                       if 'iterations_median' in row else '')
         print(f'{name:12s} {row["steps"]:6d} {row["median_us"]:10.1f} {row["p99_us"]:10.1f} '
-              f'{row["max_us"]:10.1f} {row["max_abs_u"]:7.3f} {iterations:>14s}')
+              f'{row["max_us"]:10.1f} {row["cpu_median_us"]:9.1f} {row["cpu_p99_us"]:9.1f} '
+              f'{row["cpu_max_us"]:9.1f} {row["max_abs_u"]:7.3f} {iterations:>14s}')
+    print('(wall time = compute_time_s of simulate; cpu = thread CPU time of the same calls)')
     ratio = rows[baseline_name]['median_us'] / rows[ours_name]['median_us']
-    print(f'\nbaseline/ours (median): {ratio:.0f}x   (paper, MATLAB: 257000 µs per MPC step)')
+    print(f'\nbaseline/ours (median wall): {ratio:.0f}x   (paper, MATLAB: 257000 µs per MPC '
+          f'step)')
     return ratio
 
 

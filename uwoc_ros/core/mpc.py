@@ -497,8 +497,9 @@ class MpcController(Controller):
         self.closed_loop_open = A_CONTROLLED
         self.input_vector = B_CONTROLLED[:, 0]
         self._region_shrink = polygon_normals(s.region_facets)[1]
-        self.pi_kp = np.asarray(self.config.pid.kp, dtype=float)
-        self.pi_ki = np.asarray(self.config.pid.ki, dtype=float)
+        self._k_lqr = tuple(float(k) for k in self.gain_lqr[0])
+        self.pi_kp = tuple(float(k) for k in self.config.pid.kp)
+        self.pi_ki = tuple(float(k) for k in self.config.pid.ki)
         layout = self.layout = build_qp(s, self.u_max)
         self._G, self._Y, self._y0 = unconstrained_solution(layout)
         self._rows_ineq = slice(layout.n_x, layout.A.shape[0])
@@ -523,6 +524,9 @@ class MpcController(Controller):
             solver.setup(layout.P, layout.q, layout.A, layout.l, layout.u,
                          **self._osqp_settings)
             self.solvers.append(solver)
+        self._applied = [{key: getattr(solver.settings, key) for key in (
+            'polishing', 'max_iter', 'check_termination', 'eps_abs', 'eps_rel')}
+            for solver in self.solvers]
         self._l = np.tile(layout.l, (batch, 1))
         self._u = np.tile(layout.u, (batch, 1))
         self.fallback_count = np.zeros(batch, dtype=int)
@@ -562,15 +566,26 @@ class MpcController(Controller):
 
     def lyapunov_command(self, x_dev: np.ndarray, integral: np.ndarray) -> float:
         """h(x̂) of 37g, saturated to ±u_max: LQR, or the PI with its integral over Δ."""
+        e2, e3 = float(x_dev[0]), float(x_dev[1])
         if self.settings.lyapunov_controller == 'pi':
-            value = -(x_dev @ self.pi_kp + integral @ self.pi_ki)
+            kp, ki = self.pi_kp, self.pi_ki
+            value = -(kp[0] * e2 + kp[1] * e3 + ki[0] * integral[0] + ki[1] * integral[1])
         else:
-            value = -(x_dev @ self.gain_lqr[0])
-        return float(min(max(value, -self.u_max), self.u_max))
+            value = -(self._k_lqr[0] * e2 + self._k_lqr[1] * e3)
+        return min(max(value, -self.u_max), self.u_max)
 
     # -- the control law ----------------------------------------------------------------------
 
     def raw_command(self, estimate, setpoint):
+        """u(0) of eq. 37 per row, its status and the diagnostics.
+
+        Diagnostics (lists, one entry per row): ``solve_time_s`` (wall time of the row),
+        ``iterations`` (ADMM iterations, refinement included), ``solver_status`` (OSQP's),
+        ``warm_start`` (unconstrained | shifted | lqr_rollout | cold), ``active`` (names of
+        the constraints with a non-zero multiplier: input, ber, region, contraction),
+        ``slack`` (largest slack, rad), ``fallback_count`` (so far), ``h`` (h(x̂) of 37g),
+        ``ber_released`` (the box of 37d is released or unbounded).
+        """
         x_dev_all = deviation(estimate, setpoint)
         self._pi_integral = self._pi_integral + x_dev_all * self.sample_period_s
         raw = np.empty(self.batch)
@@ -641,15 +656,20 @@ class MpcController(Controller):
         return x_new, y_new, 'shifted'
 
     def _set(self, row: int, **values) -> None:
-        """Change OSQP settings of one row's solver, only where they differ (no refactoring)."""
+        """Change OSQP settings of one row's solver, only where they differ (no refactoring).
+
+        The current values are mirrored in a Python dict: reading the extension's settings
+        object costs more than the comparison.
+        """
+        current = self._applied[row]
+        changed = {key: value for key, value in values.items() if current.get(key) != value}
+        if not changed:
+            return
         solver = self.solvers[row]
-        changed = False
-        for key, value in values.items():
-            if getattr(solver.settings, key) != value:
-                setattr(solver.settings, key, value)
-                changed = True
-        if changed:
-            solver._solver.update_settings(solver.settings)
+        for key, value in changed.items():
+            setattr(solver.settings, key, value)
+        current.update(changed)
+        solver._solver.update_settings(solver.settings)
 
     def _saturated_rollout(self, row: int, x_dev: np.ndarray) -> np.ndarray:
         """A feasible point: the saturated LQR closed loop over the horizon, its slacks."""
