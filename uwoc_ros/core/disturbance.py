@@ -101,6 +101,11 @@ def bearing_rad(profile: MotionProfile, step: int) -> float:
     return float(profile.amplitude_rad * math.sin(2.0 * math.pi * elapsed / profile.period_steps))
 
 
+def bearing_change_rad(profile: MotionProfile, step: int) -> float:
+    """b_{k+1} − b_k for ``step`` = k: what the channel adds to x2 between samples k, k+1."""
+    return bearing_rad(profile, step + 1) - bearing_rad(profile, step)
+
+
 def apply_bearing_change(state, bearing_change_rad: float) -> np.ndarray:
     """Add the line-of-sight bearing change to the alignment angle x2 (shape (..., 3))."""
     state = np.array(state, dtype=float)

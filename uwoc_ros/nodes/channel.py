@@ -31,7 +31,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from uwoc_ros import interfaces as itf
-from uwoc_ros.core.disturbance import MotionProfile, bearing_rad, channel_step
+from uwoc_ros.core.disturbance import MotionProfile, bearing_change_rad, channel_step
 from uwoc_ros.core.plant import (
     initial_noise,
     measure,
@@ -190,10 +190,9 @@ class Channel(UwocNode):
     def advance(self, command: float) -> None:
         """Apply u_k, publish sample k+1 (or finish after the last step)."""
         w, v = step_noise(self.rng, self.scn.plant)
-        change = bearing_rad(self.motion, self.k + 1) - bearing_rad(self.motion, self.k)
         self.truth, vd = channel_step(self.truth, np.array([command]), w[None, :],
                                       np.array([v]), scan_offset_rad(self.offsets, self.k + 1),
-                                      change)
+                                      bearing_change_rad(self.motion, self.k))
         self.last_command = command
         self.k += 1
         self.publish_sample(vd, command)

@@ -274,10 +274,14 @@ class UwocNode(Node):
         Declare the scenario parameters read-only (nodes that read them once at start).
     writable : callable, optional
         ``writable(name)`` is true for scenario parameters that stay writable anyway.
+    runtime_prefixes : tuple of str
+        Node-specific parameters under these prefixes can change while running (the node
+        applies them); the others are read-only (read once at start).
     """
 
     def __init__(self, node_name: str, scenario_read_only: bool = True,
-                 writable: Callable[[str], bool] | None = None, **kwargs) -> None:
+                 writable: Callable[[str], bool] | None = None,
+                 runtime_prefixes: tuple[str, ...] = (), **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self.node_key = node_name
         self.finished = False
@@ -294,7 +298,8 @@ class UwocNode(Node):
         for spec in node_specs(node_name):
             if spec.name == 'controller':
                 continue  # declared by the controller (default: controller.name)
-            self.declare_from_spec(spec)
+            self.declare_from_spec(spec, read_only=not spec.name.startswith(runtime_prefixes)
+                                   if runtime_prefixes else True)
         self.mode = self.get_parameter('mode').value
         if self.mode == 'lockstep' and not self.get_parameter('use_sim_time').value:
             self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])

@@ -43,7 +43,7 @@ class Transmitter(UwocNode):
     """The transmitting robot."""
 
     def __init__(self) -> None:
-        super().__init__('transmitter', scenario_read_only=False)
+        super().__init__('transmitter', scenario_read_only=False, runtime_prefixes=('motion.',))
         self.scenario_now = self.scenario()
         self.motion = self._motion_from_params()
         self.dt_ns = period_ns(self.scenario_now.sample_period_s)
