@@ -124,6 +124,11 @@ def test_lockstep_matches_simulator(lockstep_run):
     setpoints = {step: float(values['setpoint']) for name, step, values, _ in
                  read_series(bag, '/lock')['diagnostics'] if name.endswith('controller')}
     assert setpoints[149] == 0.0 and setpoints[150] == 5.0
+    # the channel's last diagnostics status says the run is complete
+    channel = [(step, message, values) for name, step, values, message in
+               read_series(bag, '/lock')['diagnostics'] if name.endswith('channel')]
+    step, message, values = channel[-1]
+    assert message == 'run complete' and step == steps and values['deadline_misses'] == '0'
 
 
 def test_bag_holds_every_message(lockstep_run):
