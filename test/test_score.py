@@ -188,6 +188,21 @@ def test_gaps_in_the_steps(tmp_path, lqr_run, scenario):
     assert result.figures['steps'] == STEPS
 
 
+def test_health_counters_and_solve_times(tmp_path, scenario):
+    samples = STEPS + 1
+    run = fake_run(np.zeros(samples), np.zeros(samples))
+    run.compute_time_s = np.tile(np.arange(1, 101) * 1e-4, 2)[None, :STEPS]  # 0.1 … 10 ms
+    bag = write_simulation_bag(tmp_path / 'health', run, scenario, events={
+        'deadline_miss': [5, 50, 150], 'late_command': [50], 'rejection': [7, 8],
+        'fallback': [3, 4, 5, 6]})
+    figures = scorer.score_bag(bag, scenario=scenario).figures
+    assert (figures['deadline_misses'], figures['late_commands'],
+            figures['estimator_rejections'], figures['mpc_fallbacks']) == (3, 1, 2, 4)
+    assert figures['solve_time_median_ms'] == pytest.approx(5.05)
+    assert figures['solve_time_p99_ms'] == pytest.approx(np.percentile(
+        np.tile(np.arange(1, 101) * 0.1, 2), 99))
+
+
 def test_gap_report_counts_duplicates():
     report = scorer.gap_report(np.array([0, 1, 1, 4, 5, 9]))
     assert report == {'count': 6, 'first_step': 0, 'last_step': 9, 'missing': 5, 'gaps': 2,

@@ -70,6 +70,7 @@ def write_simulation_bag(bag_dir: str | Path, result: Any, scenario: Scenario, r
                          = None, diagnostics: bool = True,
                          vd_override: np.ndarray | None = None,
                          writer_kwargs: dict[str, Any] | None = None,
+                         events: dict[str, Collection[int]] | None = None,
                          on_step: Callable[[int], None] | None = None) -> Path:
     """Write one run of a :class:`~uwoc_ros.core.simulator.SimResult` as the graph records it.
 
@@ -96,6 +97,9 @@ def write_simulation_bag(bag_dir: str | Path, result: Any, scenario: Scenario, r
         Vd written on ``photodiode`` instead of the simulated one.
     writer_kwargs : dict, optional
         Passed to :class:`~uwoc_ros.tools.bag.BagWriter`.
+    events : mapping, optional
+        Steps at which the diagnostics count a ``deadline_miss``, ``late_command``,
+        ``rejection`` or ``fallback`` (cumulative counters, as the graph's nodes publish).
     on_step : callable, optional
         Called with k after each sample (the tests kill the writer from there).
     """
@@ -149,8 +153,12 @@ def write_simulation_bag(bag_dir: str | Path, result: Any, scenario: Scenario, r
                             velocity=[0.0], effort=[0.0])
     estimate_msg = PoseWithCovarianceStamped()
     command_msg = AccelStamped()
+    events = {name: set(steps) for name, steps in (events or {}).items()}
+    counts = dict.fromkeys(('deadline_miss', 'late_command', 'rejection', 'fallback'), 0)
     for k in range(samples):
         stamp = start_ns + k * delta_ns
+        for name in counts:
+            counts[name] += k in events.get(name, ())
         clock = Clock()
         clock.clock.sec, clock.clock.nanosec = divmod(stamp, NS_PER_S)
         put('/clock', clock, k, 0)
@@ -187,14 +195,16 @@ def write_simulation_bag(bag_dir: str | Path, result: Any, scenario: Scenario, r
                     'setpoint': float(result.setpoint_rad[k]), 'compute_time_s': solve,
                     'switches': 0, 'solve_time_s': solve, 'iterations': 25,
                     'solver_status': 'solved', 'warm_start': 'shifted',
-                    'active': "('input',)", 'slack': 0.0, 'fallback_count': 0,
+                    'active': "('input',)", 'slack': 0.0,
+                    'fallback_count': counts['fallback'],
                     'h': float(result.raw_command[row, k]), 'ber_released': False,
                     'published.command': k + 1, 'published.diagnostics': k + 1}), k, 5)
         if diagnostics:
             put(interfaces.DIAGNOSTICS.name, _diagnostic_array(stamp, f'{node}channel', {
-                'step': k, 'steps': n_steps, 'deadline_misses': 0}), k, 6)
+                'step': k, 'steps': n_steps, 'deadline_misses': counts['deadline_miss'],
+                'late_commands': counts['late_command']}), k, 6)
             put(interfaces.DIAGNOSTICS.name, _diagnostic_array(stamp, f'{node}estimator', {
-                'rejections': 0, 'predict_only_steps': 0}), k, 6)
+                'rejections': counts['rejection'], 'predict_only_steps': 0}), k, 6)
         if on_step is not None:
             on_step(k)
     writer.close()

@@ -56,6 +56,7 @@ REQUIRED = ('estimate', 'command')
 # predict_only_steps, MPC fallback_count; counters are cumulative).
 HEALTH_KEYS = {
     'deadline_misses': ('deadline_misses', 'deadline_miss'),
+    'late_commands': ('late_commands',),
     'estimator_rejections': ('rejections', 'rejection'),
     'estimator_predict_only': ('predict_only_steps', 'predict_only'),
     'mpc_fallbacks': ('fallback_count', 'fallback'),
@@ -83,6 +84,7 @@ TABLE_COLUMNS = (
     ('ber_met_fraction', 'BER met', '.3f'),
     ('longest_outage_s', 'outage s', '.1f'),
     ('deadline_misses', 'deadl', '.0f'),
+    ('late_commands', 'late', '.0f'),
     ('estimator_rejections', 'rej', '.0f'),
     ('mpc_fallbacks', 'fallb', '.0f'),
     ('solve_time_p99_ms', 'p99 ms', '.3f'),
