@@ -289,7 +289,9 @@ class Channel(UwocNode):
     def stats(self) -> dict:
         """Counts plus the run's wall time and misses."""
         stats = super().stats()
-        stats.update({'steps': self.k, 'run_wall_s': self.run_wall_s,
+        wall = self.run_wall_s if self.done or not self.started else \
+            time.perf_counter() - self.run_started
+        stats.update({'steps': self.k, 'run_wall_s': wall,
                       'deadline_misses': self.deadline_misses,
                       'late_commands': self.late_commands, 'done': self.done})
         return stats

@@ -21,7 +21,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, PoseWithCovarianceStamped
 import numpy as np
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from sensor_msgs.msg import JointState
 
 from uwoc_ros import interfaces as itf
@@ -48,7 +48,7 @@ class ControllerNode(UwocNode):
         # Scenario parameters are read-only here, except the controller's own.
         super().__init__('controller', writable=lambda name: name.startswith('controller.')
                          and name != 'controller.name')
-        self.declare_delegated('controller.mpc.')
+        self.declare_mpc_parameters()
         initial = self.get_parameter('controller.name').value
         if 'controller' in self._parameter_overrides:
             initial = self._parameter_overrides['controller'].value
@@ -81,6 +81,36 @@ class ControllerNode(UwocNode):
             PoseWithCovarianceStamped, itf.ESTIMATE.name, self.on_estimate, QOS_STREAM))
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.get_logger().info(f'controller {initial!r}')
+
+    def declare_mpc_parameters(self) -> None:
+        """``controller.mpc.*`` with descriptors from the MPC's own specs (core/mpc.py).
+
+        Given values (params files, ``-p``) and the MPC's defaults are declared; keys the MPC
+        leaves to other sections when absent (e.g. ``q_diag`` → ``controller.lqr.q_diag``) are
+        declared only when given. Unknown keys are declared untyped, so that building the MPC
+        rejects them with its reason.
+        """
+        prefix = 'controller.mpc.'
+        try:
+            from uwoc_ros.core.mpc import MPC_DEFAULTS, MPC_PARAM_SPECS
+        except ImportError as error:  # the MPC module or osqp is missing
+            self.get_logger().warning(f'MPC parameters untyped: {error}')
+            self.declare_delegated(prefix)
+            return
+        given = {n for n in set(self._parameter_overrides) | set(self._defaults)
+                 if n.startswith(prefix)}
+        for spec in MPC_PARAM_SPECS:
+            key = spec.name[len(prefix):]
+            if spec.name in given:
+                self.declare_from_spec(spec)
+            elif key in MPC_DEFAULTS:
+                self.declare_from_spec(spec, value=MPC_DEFAULTS[key])
+            else:
+                continue
+            self.own_specs[spec.name] = spec
+        for name in sorted(given - set(self.own_specs)):
+            self.declare_parameter(name, self.override(name), ParameterDescriptor(
+                name=name, dynamic_typing=True, description='not an MPC parameter'))
 
     # ---- set-point schedule ----------------------------------------------------------------
 
