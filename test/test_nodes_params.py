@@ -82,6 +82,7 @@ def test_motion_profiles_and_channel_step():
     (['-p', 'controller:=foo'], 'foo'),
     (['-p', 'controller.u_max:=-1.0'], 'controller.u_max'),
     (['-p', 'steps:=0'], 'steps'),
+    (['-p', 'controller.mpc.horizon:=0'], 'controller.mpc.horizon'),
 ])
 def test_controller_node_rejects_bad_start_parameters(args, reason):
     """A bad value given at start ends the node with exit code 2 and the reason."""
