@@ -210,7 +210,7 @@ def print_table(rows, baseline_name, ours_name):
                       if 'iterations_median' in row else '')
         print(f'{name:12s} {row["steps"]:6d} {row["median_us"]:10.1f} {row["p99_us"]:10.1f} '
               f'{row["max_us"]:10.1f} {row["cpu_median_us"]:9.1f} {row["cpu_p99_us"]:9.1f} '
-              f'{row["cpu_max_us"]:9.1f} {row["max_abs_u"]:7.3f} {iterations:>14s}')
+              f'{row["cpu_max_us"]:9.1f} {row["max_abs_u"]:7.3f} {iterations:>14s}'.rstrip())
     print('(wall time = compute_time_s of simulate; cpu = thread CPU time of the same calls)')
     ratio = rows[baseline_name]['median_us'] / rows[ours_name]['median_us']
     print(f'\nbaseline/ours (median wall): {ratio:.0f}x   (paper, MATLAB: 257000 µs per MPC '
