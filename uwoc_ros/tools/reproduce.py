@@ -682,8 +682,20 @@ def differences_markdown(rows: Sequence[Mapping[str, Any]], cells: Sequence[Cell
     return '\n'.join(items) + '\n'
 
 
+def mpc_settings_text(scenario: Scenario) -> str:
+    """The MPC settings in effect (defaults of core/mpc.py under the scenario's overrides)."""
+    try:
+        from uwoc_ros.core.mpc import MPC_DEFAULTS
+    except ImportError as error:
+        return f'MPC not available ({error})'
+    settings = {**MPC_DEFAULTS, **dict(scenario.controller.mpc_params)}
+    keys = ('horizon', 'terminal_cost', 'input_bound', 'ber_box', 'region', 'region_rho',
+            'contraction', 'lyapunov_controller')
+    return ', '.join(f'{key} = {settings[key]}' for key in keys if key in settings)
+
+
 def build_report(*, rows, claims, cells, graph_checks, figures, args_text: str, timing: str,
-                 sample_period_s: float, docs_dir: Path) -> str:
+                 sample_period_s: float, docs_dir: Path, mpc_text: str = '') -> str:
     """The Markdown of docs/reproduction.md."""
     figure_lines = '\n'.join(f'![{p.stem}]({p.relative_to(docs_dir).as_posix()})'
                              for p in figures)
@@ -701,6 +713,9 @@ reading, stated item by item with the parameter that restores the paper's litera
 w = process-noise standard deviation on all three states, ψ used as radians, Δ = 0.1 s,
 one model step per sample, 1200 steps), and the metric of Tables II–IV is the **tracking
 RMSE of x̂ against the set-point** over steps 0 … N−1 (`core/scoring.py`).
+MPC settings (`controller.mpc.*`): {mpc_text}. "LQR clipped" is LQR with its commands clipped
+to ±u_max, the input-bounded yardstick for the MPC (not in the paper). Compute times are per
+step and seed (the simulator solves a batch of seeds per step and divides).
 
 ## Tables II–IV: tracking RMSE of x̂2 and x̂3 (in-process simulator)
 
@@ -810,10 +825,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                      f'{check.max_abs_difference:.3g}')
         print(line)
     print(timing)
-    argv_text = ' '.join(argv if argv is not None else sys.argv[1:])
+    argv_text = ' '.join(argv if argv is not None else sys.argv[1:]) or '(defaults)'
     report = build_report(rows=rows, claims=claims, cells=cells, graph_checks=graph_checks,
                           figures=figures, args_text=argv_text, timing=timing,
-                          sample_period_s=base.sample_period_s, docs_dir=docs_dir)
+                          sample_period_s=base.sample_period_s, docs_dir=docs_dir,
+                          mpc_text=mpc_settings_text(base))
     docs_dir.mkdir(parents=True, exist_ok=True)
     (docs_dir / 'reproduction.md').write_text(report)
     progress(f'wrote {docs_dir / "reproduction.md"} and {len(figures)} figures')

@@ -37,7 +37,7 @@ import numpy as np
 from uwoc_ros import interfaces
 from uwoc_ros.core.config import Scenario, load_scenario
 from uwoc_ros.core.link import minimum_voltage_v
-from uwoc_ros.core.scoring import score_run
+from uwoc_ros.core.scoring import longest_run, score_run
 
 NS_PER_S = 1_000_000_000
 
@@ -661,8 +661,6 @@ def gap_report(steps: np.ndarray, first: int = 0, last: int | None = None) -> di
     present = np.zeros(last - first + 1, dtype=bool)
     present[inside - first] = True
     absent = ~present
-    from uwoc_ros.core.scoring import longest_run
-
     runs = int(np.count_nonzero(np.diff(np.concatenate([[0], absent.astype(np.int8)])) == 1))
     return {'count': int(steps.size), 'first_step': int(unique[0]), 'last_step': int(unique[-1]),
             'missing': int(absent.sum()), 'gaps': runs, 'longest_gap': longest_run(absent),
