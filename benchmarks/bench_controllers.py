@@ -5,7 +5,9 @@ per-step time is its ``compute_time_s``, i.e. ``Controller.compute`` including t
 around the solver), then the typical-user baseline: the same MPC (eq. 37 as in
 ``uwoc_ros.core.mpc``) written in cvxpy and rebuilt and solved every step, over fewer steps.
 Prints a table, the baseline/ours ratio and a breakdown of one MPC step; writes
-``benchmarks/results/bench_controllers.json`` and ``.png``.
+``benchmarks/results/bench_controllers.json`` and ``.png``. Before each run the objects alive
+are frozen out of the garbage collector (``gc.freeze``), as a real-time node should do after
+start-up.
 
 Usage: ``python benchmarks/bench_controllers.py [--steps 1200] [--baseline-steps 100]``
 """
@@ -13,6 +15,7 @@ Usage: ``python benchmarks/bench_controllers.py [--steps 1200] [--baseline-steps
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import os
@@ -122,10 +125,16 @@ def run_controller(scenario, controller, steps):
     if isinstance(controller, str):
         controller = make_controller(controller, scenario, 1)
     timed = CpuTimed(controller)
+    # As a real-time node does after start-up: collect, then exclude every object that exists
+    # now from later collections; otherwise one full collection of this process (tens of ms
+    # on this machine, every module imported) lands in a single step's time.
+    gc.collect()
+    gc.freeze()
     started = time.perf_counter()
     result = simulate(scenario, timed, seeds=[scenario.seed], steps=steps,
                       keep_diagnostics=True)
     wall = time.perf_counter() - started
+    gc.unfreeze()
     times = result.compute_time_s[0]
     cpu = np.asarray(timed.cpu_time_s)
     row = {'steps': steps, 'median_us': percentile_us(times, 50),

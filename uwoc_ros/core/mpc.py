@@ -216,7 +216,8 @@ def ber_box_rad(x1_v: float, vmin_v: float, setpoint_rad: float) -> tuple[float,
     cos(x2) ≥ Vmin/x1 holds on every [2πk − a, 2πk + a], a = arccos(Vmin/x1). The box is the
     branch k = round(r/2π) nearest to the set-point r (for r = 5 rad: k = 1, [4.91, 7.65] rad
     with the defaults), so that the set-point is reachable; crossing from one branch to another
-    (the 0 → 5 rad change of Fig. 5) is an unavoidable outage that the slack measures. When
+    (the 0 → 5 rad change of Fig. 5) is an unavoidable outage, during which the controller
+    releases the box (``ber_when_outside``). When
     Vmin > x1 no angle meets the BER: the box shrinks to the branch centre (where cos is
     largest) and stays soft. When Vmin ≤ 0 there is no bound.
 
