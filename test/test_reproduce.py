@@ -68,3 +68,16 @@ def test_clipped_lqr_reference_row():
     assert row['x2_mean'] == pytest.approx(0.390, abs=1e-3)
     assert row['x3_mean'] == pytest.approx(0.121, abs=1e-3)
     assert row['max_abs_u_all'] <= 1.5 and row['seeds_violating'] == 0
+
+
+def test_graph_cross_check_equals_in_process(tmp_path):
+    available, why = reproduce.graph_runner_available()
+    if not available:
+        pytest.skip(why)
+    [check] = reproduce.run_graph_checks([], ['lqr'], steps=100, work_dir=tmp_path,
+                                         domain_id=65)
+    assert check.status == 'ok', check.status
+    assert check.max_abs_difference <= 1e-9
+    assert check.graph['tracking_rmse_x2'] == pytest.approx(
+        check.in_process['tracking_rmse_x2'], abs=1e-12)
+    assert '| LQR | ok |' in reproduce.format_graph_markdown([check])
