@@ -31,6 +31,8 @@ def test_claims_with_mpc_missing(lqr_cell):
     missing = reproduce.Cell('mpc', 0.00025, 'table', error='no mpc')
     claims = reproduce.evaluate_claims([lqr_cell, missing], 1.5, 0.1)
     assert claims[0].verdict == 'n/a'
+    markdown = reproduce.format_claims_markdown(claims)
+    assert all(line.replace('\\|', '').count('|') == 4 for line in markdown.splitlines())
     lqr_claim = next(c for c in claims if c.claim.startswith('LQR does not fulfil'))
     assert lqr_claim.verdict == 'holds' and '100/100' in lqr_claim.measured
     rows = reproduce.table_rows([lqr_cell, missing])

@@ -407,7 +407,10 @@ def format_claims_text(claims: Sequence[Claim]) -> str:
 def format_claims_markdown(claims: Sequence[Claim]) -> str:
     """The claims as a Markdown table."""
     lines = ['| claim of the paper | measured | verdict |', '|---|---|---|']
-    lines += [f'| {c.claim} | {c.measured} | **{c.verdict}** |' for c in claims]
+    def cell(text: str) -> str:
+        return text.replace('|', '\\|')
+
+    lines += [f'| {cell(c.claim)} | {cell(c.measured)} | **{c.verdict}** |' for c in claims]
     return '\n'.join(lines)
 
 
