@@ -360,3 +360,14 @@ def test_ber_box_holds_against_a_setpoint_beyond_it(scenario):
     free = simulate(beyond, 'lqr', seeds=SEEDS[:3], steps=250)
     assert np.mean(held.estimate[:, -50:, 1]) == pytest.approx(edge, abs=0.01)
     assert np.mean(free.estimate[:, -50:, 1]) == pytest.approx(1.5, abs=0.01)
+
+
+def test_deterministic_and_batch_rows_equal_single_runs(scenario):
+    """Fixed rho-adaptation interval, one OSQP problem per row: reruns and rows reproduce."""
+    changed = scenario.with_overrides(**{'setpoint.steps': [0, 60],
+                                         'setpoint.values_rad': [0.0, 5.0]})
+    batch = simulate(changed, 'mpc', seeds=[0, 1, 2], steps=100)
+    again = simulate(changed, 'mpc', seeds=[0, 1, 2], steps=100)
+    single = simulate(changed, 'mpc', seeds=[1], steps=100)
+    assert np.array_equal(batch.command, again.command)
+    assert np.array_equal(batch.command[1], single.command[0])
