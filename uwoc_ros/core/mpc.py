@@ -495,7 +495,7 @@ class MpcController(Controller):
         self.gain_lqr, _ = lqr_gain(self.config.lqr.q_diag, self.config.lqr.r)
         self.gain_mpc, _ = lqr_gain(s.q_diag, s.r)
         self.closed_loop = A_CONTROLLED - B_CONTROLLED @ self.gain_mpc
-        self.closed_loop_open = A_CONTROLLED
+        self.open_loop = A_CONTROLLED
         self.input_vector = B_CONTROLLED[:, 0]
         self._region_shrink = polygon_normals(s.region_facets)[1]
         self._k_lqr = tuple(float(k) for k in self.gain_lqr[0])
@@ -684,7 +684,7 @@ class MpcController(Controller):
             z[2 * i:2 * i + 2] = state
             u = min(max(-(self.gain_mpc[0] @ state), u_lo[i]), u_hi[i])
             z[layout.n_x + i] = u
-            state = self.closed_loop_open @ state + self.input_vector * u
+            state = self.open_loop @ state + self.input_vector * u
         z[2 * N:2 * N + 2] = state
         ineq = layout.A[self._rows_ineq] @ z
         lo = self._l[row, self._rows_ineq]
