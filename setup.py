@@ -13,6 +13,7 @@ CONSOLE_SCRIPTS = [
     'uwoc_estimator = uwoc_ros.nodes.estimator:main',
     'uwoc_controller = uwoc_ros.nodes.controller:main',
     'uwoc_recorder = uwoc_ros.nodes.recorder:main',
+    'uwoc_container = uwoc_ros.nodes.container:main',   # single-process mode (issue 7)
     # tools
     'uwoc_graph = uwoc_ros.tools.graph:main',
     'uwoc_set_param = uwoc_ros.tools.set_param:main',

@@ -3,6 +3,7 @@
 #   scripts/graph.sh [--ns /pair1] [--controller mpc|lqr|pid|p] [--params FILE]... \
 #       [--bag DIR] [--mode lockstep|realtime] [--log-dir DIR] [-- extra ros args]
 # e.g. scripts/graph.sh --ns /pair1 --controller pid -- -p steps:=600
+# --single-process: the five nodes in one process on one executor (uwoc_container).
 # Several pairs run side by side under different namespaces (/pair1, /pair2, ...). Defaults
 # live in config/paper.yaml and config/graph.yaml. The runner (uwoc_ros/tools/graph.py) waits
 # for the channel to finish, then stops the nodes in order (recorder last) and prints where the

@@ -63,6 +63,18 @@ _SUBSCRIBED_BY = {
 }
 
 
+def latency_summary(latencies_ns) -> dict:
+    """Median, p99 and maximum (s) of the loop latencies in nanoseconds (NaN when none)."""
+    if not len(latencies_ns):
+        return {'latency_count': 0, 'latency_p50_s': float('nan'),
+                'latency_p99_s': float('nan'), 'latency_max_s': float('nan')}
+    seconds = np.asarray(latencies_ns, dtype=float) * 1e-9
+    return {'latency_count': int(seconds.size),
+            'latency_p50_s': float(np.percentile(seconds, 50)),
+            'latency_p99_s': float(np.percentile(seconds, 99)),
+            'latency_max_s': float(seconds.max())}
+
+
 class Channel(UwocNode):
     """Water channel + photodiode simulator."""
 
@@ -92,6 +104,10 @@ class Channel(UwocNode):
         self.wait_started = time.monotonic()
         self.run_started = 0.0
         self.run_wall_s = 0.0
+        # Loop latency (issue 7): steady-clock time from publishing photodiode k to the arrival
+        # of the command stamped t_k; reported in diagnostics and stats (latency_summary).
+        self.sample_sent_ns: list[int] = []
+        self.latencies_ns: list[int] = []
 
         if self.mode == 'lockstep':
             self.make_publisher('clock', ClockMsg, itf.CLOCK.name, QOS_STREAM)
@@ -186,6 +202,7 @@ class Channel(UwocNode):
         psi = scan_offset_rad(self.offsets, self.k)
         self.publish('photodiode', joint_state(stamp, itf.PHOTODIODE_FIELDS,
                                                [vd[0], psi, applied]))
+        self.sample_sent_ns.append(time.monotonic_ns())   # index k (loop latency)
 
     def advance(self, command: float) -> None:
         """Apply u_k, publish sample k+1 (or finish after the last step)."""
@@ -209,6 +226,8 @@ class Channel(UwocNode):
         self.commands_received += 1
         step = itf.step_of_stamp(stamp_ns(msg.header.stamp), self.t0_ns,
                                  self.scn.sample_period_s)
+        if 0 <= step < len(self.sample_sent_ns):
+            self.latencies_ns.append(time.monotonic_ns() - self.sample_sent_ns[step])
         if step < self.k:
             self.late_commands += 1
             return
@@ -254,6 +273,7 @@ class Channel(UwocNode):
         values = {'step': self.k, 'steps': self.steps, 'mode': self.mode,
                   'deadline_misses': self.deadline_misses, 'late_commands': self.late_commands,
                   'commands_received': self.commands_received}
+        values.update(latency_summary(self.latencies_ns))
         values.update({f'published.{k}': v for k, v in self.published.items()})
         return values
 
@@ -294,6 +314,7 @@ class Channel(UwocNode):
         stats.update({'steps': self.k, 'run_wall_s': wall,
                       'deadline_misses': self.deadline_misses,
                       'late_commands': self.late_commands, 'done': self.done})
+        stats.update(latency_summary(self.latencies_ns))
         return stats
 
 

@@ -301,7 +301,20 @@ def main(argv: Sequence[str] | None = None) -> None:
                         help='print the generated topic and parameter tables and exit')
     parser.add_argument('--update-docs', metavar='FILE',
                         help='rewrite the generated tables of FILE (docs/graph.md) and exit')
+    parser.add_argument('--single-process', action='store_true',
+                        help='run the five nodes in this one process on one executor '
+                        '(uwoc_ros.nodes.container); output on stdout, --log-dir unused')
     args = parser.parse_args(argv)
+    if args.single_process:  # issue 7: single-process mode (uwoc_container), same arguments
+        from uwoc_ros.nodes.container import main as container_main
+
+        argv = ['--ns', args.ns, '--timeout', str(args.timeout)]
+        for flag, value in (('--controller', args.controller), ('--mode', args.mode)):
+            argv += [flag, value] if value else []
+        for path in args.params:
+            argv += ['--params', path]
+        bag = ['-p', f'bag_dir:={args.bag}'] if args.bag else []
+        raise SystemExit(container_main([*argv, '--', *bag, *extra]))
     if args.print_parameter_tables:
         print(generated_docs(), end='')
         return

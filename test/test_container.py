@@ -1,0 +1,102 @@
+"""Single-process mode (``uwoc_container``): the nodes of two pairs in one process, one executor.
+
+The container instantiates the same node classes with the same ``--ros-args`` as the process
+runner; in lockstep each pair's recorded truth, estimate and command must equal the in-process
+simulator (which the separate-process graph equals too, test_graph.py) to 1e-9.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from uwoc_ros.core.config import load_scenario
+from uwoc_ros.core.simulator import simulate
+from uwoc_ros.nodes.container import node_specs, pair_namespaces, per_pair
+from uwoc_ros.tools.bag import read_bag
+from uwoc_ros.tools.graph import graph_ros_args
+
+START_NS = 1_000_000_000       # start_time_s in config/graph.yaml
+DT_NS = 100_000_000            # sample_period_s in config/paper.yaml
+STEPS = 200
+
+
+def step_of(msg) -> int:
+    """Step index of a stamped message."""
+    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return round((stamp - START_NS) / DT_NS)
+
+
+def recorded_arrays(bag: Path, ns: str, steps: int):
+    """truth (N+1, 3), estimate (N+1, 3), command (N,) of a pair's bag."""
+    series: dict[str, dict] = {'truth': {}, 'estimate': {}, 'command': {}}
+    for topic, _, _, msg in read_bag(bag):
+        name = topic[len(ns) + 1:]
+        if name in series:
+            series[name][step_of(msg)] = msg
+    truth = np.array([series['truth'][k].position for k in range(steps + 1)])
+    estimate = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
+                          m.pose.pose.position.z]
+                         for m in (series['estimate'][k] for k in range(steps + 1))])
+    command = np.array([series['command'][k].accel.angular.z for k in range(steps)])
+    return truth, estimate, command
+
+
+def test_pair_namespaces_and_per_pair_values():
+    """Pure helpers: default namespaces, comma lists cycled over the pairs."""
+    assert pair_namespaces(3) == ['/pair1', '/pair2', '/pair3']
+    assert pair_namespaces(5, ['a', '/b']) == ['/a', '/b']
+    assert per_pair('lqr,mpc', 3) == ['lqr', 'mpc', 'lqr']
+    assert per_pair(None, 2) == [None, None]
+
+
+def test_node_specs_use_the_process_runners_arguments(tmp_path):
+    """Each contained node gets exactly the --ros-args of its separate process."""
+    specs = node_specs(['/pA', '/pB'], controllers=['lqr', 'mpc'], bag_root=tmp_path,
+                       mode='lockstep', extra=['-p', 'steps:=5'])
+    assert len(specs) == 10
+    by_key = {(s.namespace, s.node): s.ros_args for s in specs}
+    assert by_key[('/pB', 'controller')] == tuple(graph_ros_args(
+        'controller', '/pB', (), 'lockstep', 'mpc', None, ['-p', 'steps:=5']))
+    assert by_key[('/pA', 'recorder')] == tuple(graph_ros_args(
+        'recorder', '/pA', (), 'lockstep', 'lqr', tmp_path / 'pA', ['-p', 'steps:=5']))
+
+
+@pytest.mark.graph
+def test_container_runs_two_pairs_in_lockstep_like_the_simulator(tmp_path, ros_domain_id):
+    """Two pairs (lqr, mpc) in one process run to completion; each equals simulate()."""
+    params = tmp_path / 'scenario.yaml'
+    params.write_text('/**:\n  ros__parameters:\n'
+                      f'    steps: {STEPS}\n'
+                      '    setpoint:\n      steps: [0, 100]\n      values_rad: [0.0, 5.0]\n')
+    bags = tmp_path / 'bags'
+    env = dict(os.environ, UWOC_SKIP_SETUP='1', PYTHONUNBUFFERED='1')
+    command = [sys.executable, '-m', 'uwoc_ros.nodes.container', '--ns', '/cA', '--ns', '/cB',
+               '--controller', 'lqr,mpc', '--params', str(params), '--mode', 'lockstep',
+               '--bag-root', str(bags), '--timeout', '120']
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    stats = {}
+    for line in done.stdout.splitlines():
+        if line.startswith('UWOC_STATS '):
+            entry = json.loads(line[len('UWOC_STATS '):])
+            stats[entry['node']] = entry
+    assert len(stats) == 10                       # five nodes per pair, one process
+    scenario = load_scenario([params])
+    for ns, controller in (('/cA', 'lqr'), ('/cB', 'mpc')):
+        channel = stats[f'{ns}/channel']
+        assert channel['done'] and channel['steps'] == STEPS
+        assert channel['deadline_misses'] == 0
+        assert stats[f'{ns}/controller']['controller'] == controller
+        assert stats[f'{ns}/recorder']['closed']
+        sim = simulate(scenario, controller, steps=STEPS)
+        truth, estimate, command_u = recorded_arrays(bags / ns[1:], ns, STEPS)
+        assert np.abs(truth - sim.truth[0]).max() <= 1e-9
+        assert np.abs(estimate - sim.estimate[0]).max() <= 1e-9
+        assert np.abs(command_u - sim.command[0]).max() <= 1e-9

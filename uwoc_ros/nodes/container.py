@@ -1,0 +1,316 @@
+"""Single-process mode: the nodes of one or many pairs in one process, on one executor.
+
+Like a ROS 2 component container: ``uwoc_container --pairs 8`` (pairs ``/pair1`` …
+``/pair8``) or ``uwoc_container --ns /pairA --ns /pairB --controller lqr,mpc`` instantiates the
+existing node classes (:class:`~uwoc_ros.nodes.channel.Channel`, …) of every pair, each with
+exactly the ``--ros-args`` the process runner gives it (namespace, ``/clock`` remap, params
+files, ``-p`` overrides: :func:`uwoc_ros.tools.graph.graph_ros_args`) as its *local* arguments,
+and spins them all on one executor. Nothing of the nodes' logic is copied: a node class only
+gets a thin mixin that passes its arguments to :class:`rclpy.node.Node`.
+
+The run ends when every channel has finished (``exit_when_done``) or on SIGINT/SIGTERM; then
+transmitters, estimators, controllers and channels drain (every message acknowledged), the
+recorders take what is still queued and close their bags, and each node prints its
+``UWOC_STATS`` line, as in separate processes. Exit code 0 on a clean stop, 2 on a
+configuration error, 1 otherwise.
+
+Executors (``--executor``): ``events`` (default) spins every transmitter, channel, estimator and
+controller on one rclpy EventsExecutor in the main thread; the recorders, whose raw
+subscriptions rclpy 7.1's EventsExecutor cannot take, share one SingleThreadedExecutor in a
+second thread. ``single`` puts every node on one SingleThreadedExecutor (slow: rclpy rebuilds
+the wait set of all entities on every callback).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from dataclasses import dataclass
+import json
+from pathlib import Path
+import signal
+import sys
+import threading
+import time
+import traceback
+
+from uwoc_ros.tools.graph import NODES, STOP_ORDER, graph_ros_args
+
+EXECUTORS = ('events', 'single')
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node to instantiate: its graph name, the pair's namespace and its ``--ros-args``."""
+
+    node: str
+    namespace: str
+    ros_args: tuple[str, ...]
+
+
+def pair_namespaces(pairs: int | None = None, namespaces: Sequence[str] = ()) -> list[str]:
+    """The namespaces of the pairs: the given ones, else ``/pair1`` … ``/pairN``."""
+    if namespaces:
+        return [ns if ns.startswith('/') else '/' + ns for ns in namespaces]
+    return [f'/pair{i}' for i in range(1, (pairs or 1) + 1)]
+
+
+def per_pair(values: str | None, count: int) -> list[str | None]:
+    """A comma-separated list (e.g. ``lqr,mpc``) spread over ``count`` pairs, cycled."""
+    if not values:
+        return [None] * count
+    items = [v.strip() for v in values.split(',') if v.strip()]
+    return [items[i % len(items)] for i in range(count)]
+
+
+def bag_dir_of(bag_root: str | Path | None, namespace: str) -> Path | None:
+    """The recorder's bag directory of a pair: ``<bag_root>/<label>`` (None: its default)."""
+    if not bag_root:
+        return None
+    return Path(bag_root) / (namespace.strip('/').replace('/', '_') or 'root')
+
+
+def node_specs(namespaces: Sequence[str], nodes: Sequence[str] = NODES,
+               params: Sequence[str | Path] = (), mode: str | None = None,
+               controllers: Sequence[str | None] = (), bag_root: str | Path | None = None,
+               extra: Sequence[str] = ()) -> list[NodeSpec]:
+    """Every node of every pair with the same ``--ros-args`` as a separate process gets."""
+    controllers = list(controllers) or [None] * len(namespaces)
+    specs = []
+    for ns, controller in zip(namespaces, controllers):
+        for node in nodes:
+            args = graph_ros_args(node, ns, params, mode, controller,
+                                  bag_dir_of(bag_root, ns), extra)
+            specs.append(NodeSpec(node, ns, tuple(args)))
+    return specs
+
+
+def node_class(node: str):
+    """The node class of a graph node name (imported lazily: rclpy only when running)."""
+    if node == 'transmitter':
+        from uwoc_ros.nodes.transmitter import Transmitter
+        return Transmitter
+    if node == 'channel':
+        from uwoc_ros.nodes.channel import Channel
+        return Channel
+    if node == 'estimator':
+        from uwoc_ros.nodes.estimator import Estimator
+        return Estimator
+    if node == 'controller':
+        from uwoc_ros.nodes.controller import ControllerNode
+        return ControllerNode
+    if node == 'recorder':
+        from uwoc_ros.nodes.recorder import Recorder
+        return Recorder
+    raise ValueError(f'unknown node {node!r} (one of {", ".join(NODES)})')
+
+
+def instantiate(spec: NodeSpec, context=None):
+    """An instance of the node class of ``spec`` with its own (local) ``--ros-args``.
+
+    The node classes take no arguments; a mixin placed between :class:`UwocNode` and
+    :class:`rclpy.node.Node` in the method resolution order adds ``cli_args`` (and
+    ``use_global_arguments=False``, so one pair's arguments never reach another's nodes).
+    """
+    from rclpy.node import Node
+
+    base = node_class(spec.node)
+    cli_args = ['--ros-args', *spec.ros_args]
+
+    class _LocalArgs(Node):
+        def __init__(self, node_name: str, **kwargs) -> None:
+            kwargs.setdefault('cli_args', cli_args)
+            kwargs.setdefault('use_global_arguments', False)
+            if context is not None:
+                kwargs.setdefault('context', context)
+            super().__init__(node_name, **kwargs)
+
+    contained = type(base.__name__, (base, _LocalArgs), {'__doc__': base.__doc__})
+    return contained()
+
+
+def make_executors(kind: str, has_recorder: bool):
+    """``(loop, recorders)`` executors: the one of the loop nodes and the recorders' one.
+
+    ``single``: one SingleThreadedExecutor for everything (``recorders`` is None). ``events``
+    (and ``auto``): rclpy's EventsExecutor for every node but the recorders; rclpy 7.1's
+    EventsExecutor fails on raw subscriptions ("SystemError: null argument to internal
+    routine"), so the recorders, if any, get a SingleThreadedExecutor spun by a second thread.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    if kind == 'single':
+        return SingleThreadedExecutor(), None
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor(), SingleThreadedExecutor() if has_recorder else None
+
+
+def stop_groups(instances: Sequence) -> list[list]:
+    """Nodes in stopping order: per entry of :data:`STOP_ORDER` (recorders last)."""
+    return [[n for n in instances if n.node_key == node] for node in STOP_ORDER]
+
+
+def settle(executor, nodes: Sequence, quiet_s: float = 0.2, timeout_s: float = 5.0) -> None:
+    """Spin until the nodes received nothing for ``quiet_s`` (at most ``timeout_s``): what a
+    separate process does between the channel's exit and the runner's SIGINT (e.g. the
+    estimator answers the last sample)."""
+    deadline = time.monotonic() + timeout_s
+    last, quiet_since = -1, time.monotonic()
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+        count = sum(sum(n.received.values()) for n in nodes)
+        if count != last:
+            last, quiet_since = count, time.monotonic()
+        elif time.monotonic() - quiet_since > quiet_s:
+            break
+
+
+class _Spinner(threading.Thread):
+    """Spins one executor in a thread until :meth:`stop`."""
+
+    def __init__(self, executor) -> None:
+        super().__init__(name='uwoc_recorders', daemon=True)
+        self.executor = executor
+        self.stopping = threading.Event()
+
+    def run(self) -> None:
+        import rclpy
+
+        while rclpy.ok() and not self.stopping.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def stop(self) -> None:
+        self.stopping.set()
+        self.join(timeout=5.0)
+
+
+def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
+                  timeout_s: float = 3600.0) -> int:
+    """Instantiate ``specs`` in this process, spin until every channel finished, stop.
+
+    Returns
+    -------
+    int
+        0 on a clean stop, 2 on a configuration error, 1 on any other error.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
+
+    from uwoc_ros.nodes.common import STATS_PREFIX
+
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+
+    def request_stop(signum, frame) -> None:  # noqa: ARG001
+        stop.set()
+
+    signal.signal(signal.SIGINT, request_stop)
+    signal.signal(signal.SIGTERM, request_stop)
+    instances = []
+    added = []
+    loop, side, spinner = None, None, None
+    code = 0
+    try:
+        loop, side = make_executors(executor_kind, any(s.node == 'recorder' for s in specs))
+        for spec in specs:
+            node = instantiate(spec)
+            instances.append(node)
+            executor = side if side is not None and node.node_key == 'recorder' else loop
+            executor.add_node(node)
+            added.append((executor, node))
+        if side is not None:
+            spinner = _Spinner(side)
+            spinner.start()
+        channels = [n for n in instances if n.node_key == 'channel']
+        deadline = time.monotonic() + timeout_s
+        while (rclpy.ok() and not stop.is_set() and time.monotonic() < deadline
+               and not all(c.finished for c in channels)):
+            loop.spin_once(timeout_sec=0.1)
+        if rclpy.ok():
+            settle(loop, [n for n in instances if n.node_key != 'recorder'])
+            for group in stop_groups(instances):
+                if group and group[0].node_key == 'recorder' and spinner is not None:
+                    spinner.stop()        # the recorders' drain spins their executor here
+                    spinner = None
+                for node in group:
+                    node.drain()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as error:
+        print(f'configuration error: {error}', file=sys.stderr)
+        code = 2
+    except Exception as error:  # noqa: BLE001 - reported, then a non-zero exit
+        print(f'error: {type(error).__name__}: {error}', file=sys.stderr)
+        traceback.print_exc()
+        code = 1
+    finally:
+        if spinner is not None:
+            spinner.stop()
+        for group in stop_groups(instances):
+            for node in group:
+                try:
+                    node.close()
+                finally:
+                    print(STATS_PREFIX + json.dumps(node.stats(), sort_keys=True), flush=True)
+        for executor, node in added:
+            executor.remove_node(node)
+        for node in instances:
+            node.destroy_node()
+        for executor in (loop, side):
+            if executor is not None:
+                executor.shutdown()
+        rclpy.try_shutdown()
+    return code
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``uwoc_container``."""
+    parser = argparse.ArgumentParser(prog='uwoc_container',
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument('--pairs', type=int, help='run /pair1 … /pairN (default 1)')
+    parser.add_argument('--ns', action='append', default=[],
+                        help='namespace of a pair (repeat for several; overrides --pairs)')
+    parser.add_argument('--controller', help='initial controller(s): mpc | lqr | pid | p, or a '
+                        'comma-separated list, one per pair (cycled)')
+    parser.add_argument('--params', action='append', default=[],
+                        help='extra params file (after config/paper.yaml, config/graph.yaml)')
+    parser.add_argument('--mode', choices=('lockstep', 'realtime'))
+    parser.add_argument('--bag-root', help='bags in <bag-root>/<pair> (default: each '
+                        "recorder's $ROS_HOME/bags/<ns>_<date>)")
+    parser.add_argument('--nodes', default=','.join(NODES),
+                        help='comma-separated nodes of every pair (default: all five)')
+    parser.add_argument('--executor', choices=EXECUTORS, default='events',
+                        help='events: one EventsExecutor (recorders: one SingleThreadedExecutor '
+                        'in a second thread); single: one SingleThreadedExecutor for all')
+    parser.add_argument('--timeout', type=float, default=3600.0,
+                        help='stop everything after this many seconds')
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI: ``uwoc_container [options] [-- extra ros args for every node]``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    extra: list[str] = []
+    if '--' in argv:
+        index = argv.index('--')
+        argv, extra = argv[:index], argv[index + 1:]
+        if extra[:1] == ['--ros-args']:
+            extra = extra[1:]
+    args = build_parser().parse_args(argv)
+    nodes = [n.strip() for n in args.nodes.split(',') if n.strip()]
+    for node in nodes:
+        if node not in NODES:
+            print(f'configuration error: unknown node {node!r}', file=sys.stderr)
+            return 2
+    if set(nodes) != set(NODES):
+        extra = ['-p', f'expected_nodes:=[{", ".join(nodes)}]', *extra]
+    namespaces = pair_namespaces(args.pairs, args.ns)
+    specs = node_specs(namespaces, nodes, args.params, args.mode,
+                       per_pair(args.controller, len(namespaces)), args.bag_root, extra)
+    return run_container(specs, args.executor, args.timeout)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
