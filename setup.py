@@ -17,6 +17,7 @@ CONSOLE_SCRIPTS = [
     # tools
     'uwoc_graph = uwoc_ros.tools.graph:main',
     'uwoc_set_param = uwoc_ros.tools.set_param:main',
+    'uwoc_main = uwoc_ros.tools.main_job:main',
     'uwoc_sim = uwoc_ros.tools.sim_cli:main',
     'uwoc_score = uwoc_ros.tools.score:main',
     'uwoc_replay = uwoc_ros.tools.replay:main',
@@ -31,7 +32,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [os.path.join('resource', PACKAGE)]),
         (os.path.join('share', PACKAGE), ['package.xml']),
-        (os.path.join('share', PACKAGE, 'config'), glob('config/*.yaml')),
+        (os.path.join('share', PACKAGE, 'config'), glob('config/*.yaml') + glob('config/*.xml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -1,0 +1,109 @@
+"""``uwoc_main``: the main job. The paper scenario through the ROS graph, once per controller.
+
+Each controller runs as a full lockstep graph (transmitter, channel, estimator, controller,
+recorder as separate processes, :mod:`uwoc_ros.tools.graph`), records a bag under
+``runs/<date>/<controller>``, and the score table is read back from the bags
+(:mod:`uwoc_ros.tools.score`). A last column checks every run against the in-process
+simulator: the graph reproduces it to 1e-9. ``--in-process`` skips the graph and prints the
+simulator's table (``uwoc_sim``).
+
+The ROS domain is ``ROS_DOMAIN_ID`` (as for every node); discovery stays on localhost unless
+``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from datetime import datetime
+from pathlib import Path
+import sys
+import time
+
+import numpy as np
+
+from uwoc_ros.core.config import CONTROLLER_NAMES, load_scenario
+from uwoc_ros.core.simulator import simulate
+
+
+def graph_matches_simulator(arrays, scenario, controller: str) -> float:
+    """Largest |x̂_graph − x̂_sim| over the recorded steps (NaN when nothing to compare)."""
+    reference = simulate(scenario, controller, seeds=[scenario.seed]).estimate[0]
+    recorded = np.asarray(arrays.estimate, dtype=float)
+    samples = min(len(recorded), len(reference))
+    if samples == 0:
+        return float('nan')
+    return float(np.nanmax(np.abs(recorded[:samples] - reference[:samples])))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='uwoc_main', description=__doc__.split('\n')[0])
+    parser.add_argument('-c', '--controller', action='append', choices=CONTROLLER_NAMES,
+                        help='controller(s) to run (default: all four)')
+    parser.add_argument('--params', action='append', default=[], metavar='FILE',
+                        help='ROS 2 params file(s) over config/paper.yaml')
+    parser.add_argument('--runs-dir', type=Path, default=Path('runs'),
+                        help='bags go to RUNS_DIR/<date>/<controller> (default: runs)')
+    parser.add_argument('--timeout', type=float, default=600.0,
+                        help='wall-clock limit of one graph run in seconds')
+    parser.add_argument('--in-process', action='store_true',
+                        help='run the in-process simulator instead of the ROS graph')
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    names = args.controller or list(CONTROLLER_NAMES)
+    if args.in_process:
+        from uwoc_ros.tools import sim_cli
+
+        return sim_cli.main([*(f'--params={p}' for p in args.params),
+                             *(f'--controller={n}' for n in names)])
+    from uwoc_ros.tools.graph import run_graph
+    from uwoc_ros.tools.score import format_table, score_bag, write_outputs
+
+    try:
+        scenario = load_scenario(args.params)
+    except ValueError as error:
+        print(f'uwoc_main: {error}', file=sys.stderr)
+        return 2
+    params = [str(Path(p).resolve()) for p in args.params]
+    run_dir = (args.runs_dir / f'{datetime.now():%Y%m%d_%H%M%S}').resolve()
+    scores, failures, matches = [], [], {}
+    for index, name in enumerate(names):
+        bag_dir = run_dir / name
+        print(f'[{index + 1}/{len(names)}] {name}: lockstep graph, {scenario.steps} steps ...',
+              file=sys.stderr)
+        started = time.perf_counter()
+        outcome = run_graph(timeout=args.timeout, namespace='/uwoc', params=params,
+                            mode='lockstep', controller=name, bag_dir=bag_dir,
+                            log_dir=run_dir / f'{name}_logs')
+        wall_s = time.perf_counter() - started
+        if not outcome.ok:
+            failures.append(f'{name}: node exit codes {outcome.exit_codes}, logs in '
+                            f'{outcome.log_dir}')
+        try:
+            score = score_bag(bag_dir, scenario=scenario)
+        except ValueError as error:
+            failures.append(f'{name}: {error}')
+            continue
+        scores.append(score)
+        matches[name] = graph_matches_simulator(score.arrays, scenario, name)
+        print(f'    {wall_s:.1f} s wall ({scenario.steps / wall_s:.0f} steps/s), bag {bag_dir}',
+              file=sys.stderr)
+    if scores:
+        print(f'scenario: {", ".join(args.params) or "config/paper.yaml (embedded default)"}, '
+              f'seed {scenario.seed}, {scenario.steps} steps, lockstep ROS graph')
+        print(format_table(scores))
+        print('graph vs in-process simulator, max |x̂_graph − x̂_sim|: ' + ', '.join(
+            f'{name} {value:.1e}' for name, value in matches.items()))
+        written = write_outputs(scores, run_dir)
+        print('bags and scores: ' + str(run_dir) + ' (' + ', '.join(p.name for p in written)
+              + ')')
+    for failure in failures:
+        print(f'uwoc_main: {failure}', file=sys.stderr)
+    return 1 if failures or not scores else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
