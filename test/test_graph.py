@@ -285,16 +285,30 @@ def test_signal_stops_every_node_cleanly(tmp_path, graph_env, signum):
 
 
 def test_realtime_run(tmp_path, graph_env):
-    """Real-time mode: a 20-step run at Δ = 0.1 s completes; every sample is recorded."""
-    result, bag = run_pair(tmp_path, graph_env, '/rt', mode='realtime',
-                           extra=['-p', 'steps:=20'])
+    """Real-time mode: a 40-step run at Δ = 0.1 s completes; every sample is recorded; stamps
+    are wall-clock times and the set-point change of the transmitter's schedule takes effect."""
+    params = scenario_file(tmp_path, 40, 30)
+    started_ns = time.time_ns()
+    result, bag = run_pair(tmp_path, graph_env, '/rt', params=[params], mode='realtime')
     channel = result.stats['channel']
-    assert channel['steps'] == 20 and channel['done']
-    assert channel['run_wall_s'] >= 1.9
-    assert channel['deadline_misses'] <= 2
+    assert channel['steps'] == 40 and channel['done']
+    assert channel['run_wall_s'] >= 3.9
+    assert channel['deadline_misses'] <= 3
     info = bag_info(bag)
-    assert info.topics['/rt/truth'].message_count == 21
+    assert info.topics['/rt/truth'].message_count == 41
     assert '/rt/clock' not in info.topics
+    stamps, setpoints = [], []
+    for topic, _, _, msg in read_bag(bag, topics=['/rt/truth', '/rt/diagnostics']):
+        if topic == '/rt/truth':
+            stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        elif msg.status[0].name == '/rt/controller':
+            setpoints.append(float({kv.key: kv.value for kv in msg.status[0].values}
+                                   ['setpoint']))
+    assert started_ns < stamps[0] < time.time_ns()
+    assert np.all(np.diff(stamps) == DT_NS)
+    # the transmitter anchored its schedule at the channel's t_0: the change lands at 30
+    assert setpoints[0] == 0.0 and setpoints[-1] == 5.0
+    assert setpoints.index(5.0) == 30 - (41 - len(setpoints))  # minus commands missed, if any
 
 
 def test_two_pairs_side_by_side(tmp_path, graph_env):

@@ -5,7 +5,8 @@ Owns the true state x_k and ``numpy.random.default_rng(seed)``, drawn in the sim
 
 Sample k is published as ``/clock`` (lockstep), ``truth`` and ``photodiode`` (Vd_k, ψ_k and the
 command u_{k−1} it applied, so the estimator never has to pair two topics), all stamped
-t_k = t_0 + k Δ. Step k → k+1 applies u_k:
+t_k = t_0 + k Δ (t_0 = ``start_time_s`` in lockstep, the wall-clock time of step 0 in real
+time). Step k → k+1 applies u_k:
 
 * lockstep: from the ``command`` callback as soon as the command stamped t_k arrives (no sleep);
   if it does not arrive within ``command_timeout_s`` (wall clock) the last command is applied
@@ -174,12 +175,16 @@ class Channel(UwocNode):
         self.destroy_timer(self.start_timer)
         self.started = True
         self.run_started = time.perf_counter()
+        if self.mode == 'realtime':
+            # wall-clock stamps, the frame of the transmitter's schedule in real time
+            self.t0_ns = self.get_clock().now().nanoseconds
         self.get_logger().info(f'graph ready after {waited:.2f} s; running {self.steps} steps '
                                f'({self.mode})')
         v0 = initial_noise(self.rng, self.scn.plant)
         vd = measure(self.truth, scan_offset_rad(self.offsets, 0), np.array([v0]))
         self.k = 0
         self.publish_sample(vd, float('nan'))
+        self.publish_diagnostics('run started')   # carries start_time_ns (real time: t_0)
         if self.mode == 'lockstep':
             self.step_timer = self.create_timer(self.timeout_s, self.on_deadline,
                                                 clock=self.steady_clock)
@@ -271,6 +276,7 @@ class Channel(UwocNode):
     def diag_values(self) -> dict:
         """Counters of the run."""
         values = {'step': self.k, 'steps': self.steps, 'mode': self.mode,
+                  'start_time_ns': self.t0_ns,
                   'deadline_misses': self.deadline_misses, 'late_commands': self.late_commands,
                   'commands_received': self.commands_received}
         values.update(latency_summary(self.latencies_ns))

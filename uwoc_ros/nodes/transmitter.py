@@ -11,7 +11,9 @@ Publishes (relative names, see :mod:`uwoc_ros.interfaces`):
 * ``transmitter/motion``: the bearing b_k at every step (lockstep: on every /clock tick,
   step = round((t − t_0) / Δ); real time: on a Δ wall-clock timer).
 
-In real time t_0 is the transmitter's own start time (it does not see the receiver's samples).
+In real time the schedule is published once the channel's ``run started`` diagnostics status
+gives its t_0 (the controller holds its first estimates until then), so set-point changes fall
+on the scheduled samples.
 """
 
 from __future__ import annotations
@@ -58,7 +60,11 @@ class Transmitter(UwocNode):
         self.make_publisher('motion', JointState, itf.TRANSMITTER_MOTION.name, QOS_STREAM)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.publish_link()
-        self.publish_schedule()
+        # lockstep: t_0 is known (start_time_s); real time: once the channel announces it
+        self.t0_known = self.mode == 'lockstep'
+        self.schedule_published = False
+        if self.t0_known:
+            self.publish_schedule()
         self.when_outputs_matched(self.start_motion)
 
     def start_motion(self) -> None:
@@ -68,6 +74,24 @@ class Transmitter(UwocNode):
         else:
             self.create_timer(self.scenario_now.sample_period_s, self.on_tick,
                               clock=self.steady_clock)
+            self.start_sub = self.create_subscription(
+                DiagnosticArray, itf.DIAGNOSTICS.name, self.on_diagnostics, QOS_STREAM)
+
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """Real time: anchor the schedule at the channel's t_0 (its 'run started' status)."""
+        channel = self.get_namespace().rstrip('/') + '/channel'
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if status.name != channel or 'start_time_ns' not in values:
+                continue
+            self.destroy_subscription(self.start_sub)
+            self.t0_ns = int(values['start_time_ns'])
+            self.t0_known = True
+            self.last_step = round((self.get_clock().now().nanoseconds - self.t0_ns)
+                                   / self.dt_ns)
+            self.publish_schedule()
+            self.publish_link()
+            return
 
     def _motion_from_params(self, changes=()) -> MotionProfile:
         values = {name: self.get_parameter(name).value for name in self.own_specs
@@ -93,8 +117,7 @@ class Transmitter(UwocNode):
             return SetParametersResult(successful=False, reason=str(error))
         schedule_changed = scenario.setpoint != self.scenario_now.setpoint
         self.scenario_now, self.motion = scenario, motion
-        if schedule_changed:
-            self.revision += 1
+        if schedule_changed and self.t0_known:
             self.publish_schedule()
         self.publish_link()
         return SetParametersResult(successful=True)
@@ -119,6 +142,9 @@ class Transmitter(UwocNode):
 
     def publish_schedule(self) -> None:
         """Every entry of the set-point schedule, stamped with its step's time."""
+        if self.schedule_published:
+            self.revision += 1
+        self.schedule_published = True
         schedule = self.scenario_now.setpoint
         count = len(schedule.steps)
         for index, (step, value) in enumerate(zip(schedule.steps, schedule.values_rad)):
