@@ -1,0 +1,481 @@
+"""Scale and speed of the ROS graph (issue 7): latency, lockstep throughput, pairs, Monte Carlo.
+
+Sections (``--sections``, default all):
+
+* ``latency``: loop latency (the channel's steady-clock time from publishing photodiode k to
+  the arrival of command k, reported in its stats) median and p99 with deadline misses, per
+  controller (p, pid, lqr, mpc), five nodes as processes, real time at Δ = 0.1 s and 0.01 s;
+* ``lockstep``: steps per second of a whole pair in lockstep (processes, and the single-process
+  container), against the in-process simulator ``simulate`` in the same run (ratio);
+* ``pairs``: how many pairs (each a full graph under /pairN, recorder included) run at 10 Hz
+  real time with zero deadline misses, as separate processes and in one process
+  (``uwoc_container``); RSS per pair (peak sum of the processes' VmRSS / pairs, /proc);
+* ``montecarlo``: closed-loop steps per second of the vectorised simulator over S = 1000 seeds,
+  per controller, against one seed (ratio).
+
+Progress goes to stderr; one table to stdout (target, measured, pass/fail, with ``nproc``, the
+CPU model and the load average per row); JSON and a PNG plot to ``benchmarks/results/``.
+No timed assertions anywhere: this script only measures.
+
+Usage: ``python benchmarks/bench_graph.py [--quick] [--sections lockstep,pairs]`` (after
+``source scripts/env.sh``), or ``bash benchmarks/run.sh``. ROS_DOMAIN_IDs 91–101, discovery on
+localhost.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Sequence
+import itertools
+import json
+import os
+from pathlib import Path
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Any
+
+import numpy as np
+
+from uwoc_ros.core.config import load_scenario
+from uwoc_ros.core.simulator import simulate
+from uwoc_ros.tools.graph import Graph
+
+RESULTS_DIR = Path(__file__).resolve().parent / 'results'
+SECTIONS = ('latency', 'lockstep', 'pairs', 'montecarlo')
+CONTROLLERS = ('p', 'pid', 'lqr', 'mpc')
+EXPLICIT = ('p', 'pid', 'lqr')
+DOMAINS = itertools.cycle(range(91, 102))
+STATS_PREFIX = 'UWOC_STATS '
+
+# Targets of issue 7 on the 2-core machine.
+TARGET_P99_MPC_10HZ_S = 5e-3
+TARGET_LOCKSTEP_STEPS_PER_S = 300.0
+TARGET_PAIRS_SINGLE_PROCESS = 8
+TARGET_MC_STEPS_PER_S = 50_000.0
+
+
+def log(message: str) -> None:
+    """Progress on stderr."""
+    print(f'[bench_graph {time.strftime("%H:%M:%S")}] {message}', file=sys.stderr, flush=True)
+
+
+def load_average() -> float:
+    """1-minute load average."""
+    return round(os.getloadavg()[0], 2)
+
+
+def machine_info() -> dict[str, Any]:
+    """nproc, CPU model, memory, Python and load average."""
+    model = ''
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                model = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    mem_kb = 0
+    try:
+        for line in Path('/proc/meminfo').read_text().splitlines():
+            if line.startswith('MemTotal:'):
+                mem_kb = int(line.split()[1])
+    except OSError:
+        pass
+    return {'nproc': os.cpu_count(), 'cpu_model': model, 'mem_total_gib': round(mem_kb / 2**20,
+                                                                                1),
+            'python': platform.python_version(), 'kernel': platform.release(),
+            'rmw': os.environ.get('RMW_IMPLEMENTATION', ''), 'load_average_start':
+            [round(v, 2) for v in os.getloadavg()]}
+
+
+def rss_kib(pid: int) -> int:
+    """VmRSS of a process in KiB (0 when it is gone)."""
+    try:
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if line.startswith('VmRSS:'):
+                return int(line.split()[1])
+    except (OSError, ValueError):
+        pass
+    return 0
+
+
+def graph_env(domain: int) -> dict[str, str]:
+    """Environment of the nodes: private domain, localhost discovery, no set-up re-run."""
+    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                UWOC_SKIP_SETUP='1', PYTHONUNBUFFERED='1')
+
+
+def percentile_row(values: Sequence[float]) -> dict[str, float]:
+    """Median and p99 of a list (NaN when empty)."""
+    if not len(values):
+        return {'p50': float('nan'), 'p99': float('nan')}
+    return {'p50': float(np.percentile(values, 50)), 'p99': float(np.percentile(values, 99))}
+
+
+# ---- running graphs ------------------------------------------------------------------------
+
+def wait_sampling(alive: Callable[[], bool], pids: Callable[[], list[int]], timeout: float,
+                  period: float = 0.5) -> int:
+    """Wait while ``alive()``; return the peak of the summed RSS (KiB) of ``pids()``."""
+    peak = 0
+    deadline = time.monotonic() + timeout
+    while alive() and time.monotonic() < deadline:
+        peak = max(peak, sum(rss_kib(pid) for pid in pids()))
+        time.sleep(period)
+    return peak
+
+
+def run_processes(namespaces: Sequence[str], work: Path, mode: str, extra: Sequence[str],
+                  controller: str | None = None, timeout: float = 300.0) -> dict[str, Any]:
+    """Pairs as separate processes (five per pair, :class:`Graph`), one domain; channel stats,
+    peak RSS."""
+    env = graph_env(next(DOMAINS))
+    graphs = []
+    try:
+        for ns in namespaces:
+            graphs.append(Graph(namespace=ns, log_dir=work / ns.strip('/') / 'logs',
+                                bag_dir=work / ns.strip('/') / 'bag', mode=mode,
+                                controller=controller, extra=extra, env=env))
+        peak = wait_sampling(
+            lambda: any(g.poll()['channel'] is None for g in graphs),
+            lambda: [p.pid for g in graphs for p in g.processes.values()], timeout)
+    finally:
+        for g in graphs:
+            g.stop()
+    channels = [g.result().stats.get('channel', {}) for g in graphs]
+    return {'channels': channels, 'peak_rss_kib': peak, 'processes': 5 * len(graphs)}
+
+
+def run_container(namespaces: Sequence[str], work: Path, mode: str, extra: Sequence[str],
+                  controller: str | None = None, timeout: float = 300.0) -> dict[str, Any]:
+    """Pairs in one process (``uwoc_container``); channel stats, peak RSS."""
+    env = graph_env(next(DOMAINS))
+    command = [sys.executable, '-m', 'uwoc_ros.nodes.container', '--mode', mode,
+               '--bag-root', str(work / 'bags'), '--timeout', str(timeout)]
+    for ns in namespaces:
+        command += ['--ns', ns]
+    if controller:
+        command += ['--controller', controller]
+    command += ['--', *extra]
+    work.mkdir(parents=True, exist_ok=True)
+    out_path = work / 'container.log'
+    with open(out_path, 'w') as out:
+        process = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=env)
+        try:
+            peak = wait_sampling(lambda: process.poll() is None, lambda: [process.pid],
+                                 timeout + 30)
+        finally:
+            if process.poll() is None:
+                process.terminate()
+            process.wait(timeout=30)
+    stats = []
+    for line in out_path.read_text(errors='replace').splitlines():
+        if line.startswith(STATS_PREFIX):
+            stats.append(json.loads(line[len(STATS_PREFIX):]))
+    channels = [s for s in stats if s.get('node', '').endswith('/channel')]
+    return {'channels': channels, 'peak_rss_kib': peak, 'processes': 1,
+            'exit_code': process.returncode}
+
+
+# ---- sections --------------------------------------------------------------------------------
+
+def bench_latency(work: Path, quick: bool) -> list[dict[str, Any]]:
+    """Loop latency per controller at Δ = 0.1 s and 0.01 s (real time, processes)."""
+    rows = []
+    for dt, seconds in ((0.1, 3.0 if quick else 10.0), (0.01, 3.0 if quick else 10.0)):
+        steps = int(round(seconds / dt))
+        for name in CONTROLLERS:
+            log(f'latency: {name} at Δ = {dt} s, {steps} steps (real time)')
+            load = load_average()
+            out = run_processes(['/lat'], work / f'lat_{name}_{dt}', 'realtime',
+                                ['-p', f'steps:={steps}', '-p', f'sample_period_s:={dt}'],
+                                controller=name)
+            ch = out['channels'][0] if out['channels'] else {}
+            rows.append({'controller': name, 'dt_s': dt, 'steps': ch.get('steps'),
+                         'p50_s': ch.get('latency_p50_s', float('nan')),
+                         'p99_s': ch.get('latency_p99_s', float('nan')),
+                         'max_s': ch.get('latency_max_s', float('nan')),
+                         'deadline_misses': ch.get('deadline_misses'),
+                         'late_commands': ch.get('late_commands'),
+                         'done': ch.get('done', False), 'load': load,
+                         'load_after': load_average()})
+            log(f'  p50 {rows[-1]["p50_s"] * 1e3:.2f} ms, p99 {rows[-1]["p99_s"] * 1e3:.2f} ms,'
+                f' misses {rows[-1]["deadline_misses"]}')
+    return rows
+
+
+def time_simulate(steps: int, controller: str, repeats: int) -> float:
+    """Best steps/s of ``simulate`` (one seed) over ``repeats`` runs."""
+    scenario = load_scenario()
+    best = 0.0
+    for _ in range(repeats):
+        started = time.perf_counter()
+        simulate(scenario, controller, steps=steps)
+        best = max(best, steps / (time.perf_counter() - started))
+    return best
+
+
+def bench_lockstep(work: Path, quick: bool) -> list[dict[str, Any]]:
+    """Lockstep steps/s of a pair (processes, one process) against ``simulate``."""
+    steps = 300 if quick else 1200
+    rows = []
+    for name in ('lqr', 'mpc'):
+        log(f'lockstep: simulate() {name}, {steps} steps')
+        load = load_average()
+        sim = time_simulate(steps, name, 2 if quick else 3)
+        for kind, runner in (('processes', run_processes), ('single process', run_container)):
+            log(f'lockstep: graph ({kind}) {name}, {steps} steps')
+            load = load_average()
+            out = runner(['/lock'], work / f'lock_{name}_{kind[0]}', 'lockstep',
+                         ['-p', f'steps:={steps}'], controller=name)
+            ch = out['channels'][0] if out['channels'] else {}
+            rate = ch.get('steps', 0) / max(ch.get('run_wall_s', 0.0), 1e-9) if ch else 0.0
+            rows.append({'controller': name, 'kind': kind, 'steps': ch.get('steps'),
+                         'steps_per_s': rate, 'simulate_steps_per_s': sim,
+                         'ratio_to_simulate': rate / sim if sim else float('nan'),
+                         'deadline_misses': ch.get('deadline_misses'),
+                         'done': ch.get('done', False), 'load': load,
+                         'load_after': load_average()})
+            log(f'  {rate:.0f} steps/s (simulate {sim:.0f} steps/s)')
+    return rows
+
+
+def bench_pairs(work: Path, quick: bool, max_pairs: int) -> list[dict[str, Any]]:
+    """Pairs at 10 Hz real time with zero deadline misses: processes and one process."""
+    steps = 30 if quick else 60
+    extra = ['-p', f'steps:={steps}', '-p', 'sample_period_s:=0.1',
+             '-p', 'start_timeout_s:=180.0']
+    counts = {'processes': [1, 2, 4, 6, 8], 'single process': [1, 2, 4, 8, 12, 16, 20, 24]}
+    if quick:
+        counts = {'processes': [1, 2, 4], 'single process': [1, 4, 8]}
+    rows = []
+    for kind, runner in (('processes', run_processes), ('single process', run_container)):
+        for n in [c for c in counts[kind] if c <= max_pairs]:
+            namespaces = [f'/pair{i}' for i in range(1, n + 1)]
+            log(f'pairs: {n} pair(s) as {kind}, 10 Hz, {steps} steps')
+            load = load_average()
+            started = time.monotonic()
+            out = runner(namespaces, work / f'pairs_{kind[0]}_{n}', 'realtime', extra,
+                         timeout=steps * 0.1 + 240)
+            misses = [c.get('deadline_misses') for c in out['channels']]
+            complete = len(out['channels']) == n and all(c.get('done') for c in out['channels'])
+            total = sum(m or 0 for m in misses) if complete else None
+            p99 = max((c.get('latency_p99_s', float('nan')) for c in out['channels']),
+                      default=float('nan'))
+            rows.append({'kind': kind, 'pairs': n, 'complete': complete,
+                         'deadline_misses': total, 'misses_per_pair': misses,
+                         'worst_p99_latency_s': p99,
+                         'rss_mib_per_pair': out['peak_rss_kib'] / 1024 / n,
+                         'peak_rss_mib': out['peak_rss_kib'] / 1024,
+                         'processes': out['processes'], 'wall_s': time.monotonic() - started,
+                         'load': load, 'load_after': load_average()})
+            log(f'  complete {complete}, misses {total}, worst p99 {p99 * 1e3:.1f} ms, '
+                f'RSS/pair {rows[-1]["rss_mib_per_pair"]:.0f} MiB')
+            if not complete or total:
+                break                      # the next count would fail as well
+    return rows
+
+
+def bench_montecarlo(quick: bool) -> list[dict[str, Any]]:
+    """Closed-loop steps/s of simulate() over S = 1000 seeds against one seed."""
+    scenario = load_scenario()
+    seeds = range(1000)
+    rows = []
+    for name in CONTROLLERS:
+        steps = (50 if quick else 300) if name in EXPLICIT else (3 if quick else 10)
+        log(f'montecarlo: {name}, S = {len(seeds)}, {steps} steps')
+        load = load_average()
+        one = time_simulate(steps * 10 if name in EXPLICIT else steps * 20, name, 2)
+        started = time.perf_counter()
+        simulate(scenario, name, seeds=seeds, steps=steps)
+        wall = time.perf_counter() - started
+        rate = len(seeds) * steps / wall
+        rows.append({'controller': name, 'seeds': len(seeds), 'steps': steps,
+                     'steps_per_s': rate, 'one_seed_steps_per_s': one,
+                     'ratio_to_one_seed': rate / one, 'wall_s': wall, 'load': load,
+                     'load_after': load_average()})
+        log(f'  {rate:.0f} steps/s ({rate / one:.0f}× one seed)')
+    return rows
+
+
+# ---- report ----------------------------------------------------------------------------------
+
+def ms(value: float) -> str:
+    """Seconds as milliseconds text."""
+    return 'n/a' if value is None or value != value else f'{value * 1e3:.2f} ms'
+
+
+def verdict(ok: bool | None) -> str:
+    """pass / FAIL / info."""
+    return 'info' if ok is None else ('pass' if ok else 'FAIL')
+
+
+def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
+    """(measurement, target, measured, pass/fail, load) per row."""
+    rows = []
+    for r in results.get('latency', []):
+        hz = f'{1 / r["dt_s"]:.0f} Hz'
+        target, ok = '-', None
+        if r['controller'] == 'mpc' and r['dt_s'] == 0.1:
+            target, ok = '≤ 5 ms', r['p99_s'] <= TARGET_P99_MPC_10HZ_S
+        rows.append((f'loop latency p50 / p99, {r["controller"]}, {hz}', target,
+                     f'{ms(r["p50_s"])} / {ms(r["p99_s"])} (max {ms(r["max_s"])})',
+                     verdict(ok), f'{r["load"]:.2f}'))
+        target, ok = '-', None
+        if r['dt_s'] == 0.01 and r['controller'] in ('lqr', 'mpc'):
+            target, ok = '0', r['done'] and r['deadline_misses'] == 0
+        rows.append((f'deadline misses, {r["controller"]}, {hz}', target,
+                     f'{r["deadline_misses"]} of {r["steps"]}', verdict(ok), f'{r["load"]:.2f}'))
+    for r in results.get('lockstep', []):
+        target, ok = '-', None
+        if r['kind'] == 'processes' and r['controller'] == 'lqr':
+            target, ok = '≥ 300 steps/s', r['steps_per_s'] >= TARGET_LOCKSTEP_STEPS_PER_S
+        rows.append((f'lockstep, {r["controller"]}, {r["kind"]}', target,
+                     f'{r["steps_per_s"]:.0f} steps/s = {r["ratio_to_simulate"]:.3f} × '
+                     f'simulate() ({r["simulate_steps_per_s"]:.0f})', verdict(ok),
+                     f'{r["load"]:.2f}'))
+    for kind in ('processes', 'single process'):
+        trials = [r for r in results.get('pairs', []) if r['kind'] == kind]
+        if not trials:
+            continue
+        good = [r for r in trials if r['complete'] and r['deadline_misses'] == 0]
+        best = max((r['pairs'] for r in good), default=0)
+        tried = max(r['pairs'] for r in trials)
+        capped = best == tried
+        target, ok = '-', None
+        if kind == 'single process':
+            target, ok = f'≥ {TARGET_PAIRS_SINGLE_PROCESS}', best >= TARGET_PAIRS_SINGLE_PROCESS
+        rss = next((r['rss_mib_per_pair'] for r in trials if r['pairs'] == best),
+                   trials[0]['rss_mib_per_pair'])
+        tried_text = ', '.join(str(r['pairs']) for r in trials)
+        rows.append((f'pairs at 10 Hz, 0 misses, {kind}', target,
+                     f'{best}{"+" if capped else ""} (tried {tried_text}); RSS {rss:.0f} '
+                     'MiB/pair', verdict(ok), f'{trials[-1]["load"]:.2f}'))
+    for r in results.get('montecarlo', []):
+        target, ok = '-', None
+        if r['controller'] in EXPLICIT:
+            target, ok = '≥ 50 000 steps/s', r['steps_per_s'] >= TARGET_MC_STEPS_PER_S
+        rows.append((f'Monte Carlo S={r["seeds"]}, {r["controller"]} ({r["steps"]} steps)',
+                     target, f'{r["steps_per_s"]:,.0f} steps/s = {r["ratio_to_one_seed"]:.0f} × '
+                     'one seed', verdict(ok), f'{r["load"]:.2f}'))
+    return rows
+
+
+def format_table(results: dict[str, Any]) -> str:
+    """The printed table (Markdown) with the machine line."""
+    m = results['machine']
+    lines = [f'machine: nproc {m["nproc"]}, {m["cpu_model"]}, {m["mem_total_gib"]} GiB, '
+             f'Python {m["python"]}, {m["rmw"]}; load average at start '
+             f'{m["load_average_start"]}, at end {results.get("load_average_end")}',
+             '', '| measurement | target | measured | result | load |', '|---|---|---|---|---|']
+    for row in table_rows(results):
+        lines.append('| ' + ' | '.join(row) + ' |')
+    return '\n'.join(lines)
+
+
+def plot(results: dict[str, Any], path: Path) -> None:
+    """Latency, lockstep, pairs and Monte Carlo panels."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8))
+    ax = axes[0, 0]
+    lat = results.get('latency', [])
+    for i, dt in enumerate((0.1, 0.01)):
+        rows = [r for r in lat if r['dt_s'] == dt]
+        x = np.arange(len(rows)) + i * 0.4
+        ax.bar(x, [r['p99_s'] * 1e3 for r in rows], 0.4, label=f'p99, Δ = {dt} s')
+        ax.scatter(x, [r['p50_s'] * 1e3 for r in rows], color='k', zorder=3,
+                   label='median' if i == 0 else None)
+        ax.set_xticks(np.arange(len(rows)) + 0.2, [r['controller'] for r in rows])
+    ax.axhline(TARGET_P99_MPC_10HZ_S * 1e3, color='r', ls='--', label='target (mpc, 10 Hz)')
+    ax.set_ylabel('loop latency (ms)')
+    ax.set_title('loop latency (real time)')
+    ax.legend(fontsize=8)
+    ax = axes[0, 1]
+    lock = results.get('lockstep', [])
+    ax.bar([f'{r["controller"]}\n{r["kind"]}' for r in lock], [r['steps_per_s'] for r in lock])
+    ax.axhline(TARGET_LOCKSTEP_STEPS_PER_S, color='r', ls='--', label='target')
+    ax.set_ylabel('steps/s')
+    ax.set_title('lockstep throughput')
+    ax.legend(fontsize=8)
+    ax = axes[1, 0]
+    for kind in ('processes', 'single process'):
+        rows = [r for r in results.get('pairs', []) if r['kind'] == kind]
+        if rows:
+            ax.plot([r['pairs'] for r in rows],
+                    [r['deadline_misses'] if r['deadline_misses'] is not None else np.nan
+                     for r in rows], 'o-', label=f'{kind}: misses')
+    ax.set_xlabel('pairs at 10 Hz')
+    ax.set_ylabel('deadline misses (sum)')
+    ax.set_title('pairs')
+    ax.legend(fontsize=8)
+    ax = axes[1, 1]
+    mc = results.get('montecarlo', [])
+    ax.bar([r['controller'] for r in mc], [r['steps_per_s'] for r in mc])
+    ax.set_yscale('log')
+    ax.axhline(TARGET_MC_STEPS_PER_S, color='r', ls='--', label='target (explicit)')
+    ax.set_ylabel('steps/s (S = 1000)')
+    ax.set_title('Monte Carlo')
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run the selected sections, print the table, write JSON and PNG."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--quick', action='store_true', help='short runs (about 3 minutes)')
+    parser.add_argument('--sections', default=','.join(SECTIONS),
+                        help=f'comma-separated subset of {",".join(SECTIONS)}')
+    parser.add_argument('--max-pairs', type=int, default=24, help='largest pair count tried')
+    parser.add_argument('--out', default=str(RESULTS_DIR / 'bench_graph'),
+                        help='output path without extension (.json, .png, .md)')
+    parser.add_argument('--keep', action='store_true', help='keep the logs and bags')
+    args = parser.parse_args(argv)
+    sections = [s.strip() for s in args.sections.split(',') if s.strip()]
+    unknown = set(sections) - set(SECTIONS)
+    if unknown:
+        parser.error(f'unknown sections: {", ".join(sorted(unknown))}')
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    work = Path(tempfile.mkdtemp(prefix='bench_graph_'))
+    results: dict[str, Any] = {'machine': machine_info(), 'quick': args.quick,
+                               'started': time.strftime('%Y-%m-%d %H:%M:%S')}
+    log(f'machine: {results["machine"]}; work dir {work}')
+    started = time.monotonic()
+    try:
+        if 'latency' in sections:
+            results['latency'] = bench_latency(work, args.quick)
+        if 'lockstep' in sections:
+            results['lockstep'] = bench_lockstep(work, args.quick)
+        if 'pairs' in sections:
+            results['pairs'] = bench_pairs(work, args.quick, args.max_pairs)
+        if 'montecarlo' in sections:
+            results['montecarlo'] = bench_montecarlo(args.quick)
+    finally:
+        if not args.keep:
+            shutil.rmtree(work, ignore_errors=True)
+    results['load_average_end'] = [round(v, 2) for v in os.getloadavg()]
+    results['wall_s'] = time.monotonic() - started
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    table = format_table(results)
+    out.with_suffix('.json').write_text(json.dumps(results, indent=1, default=float))
+    out.with_suffix('.md').write_text(table + '\n')
+    try:
+        plot(results, out.with_suffix('.png'))
+    except Exception as error:  # noqa: BLE001 - the table matters more than the plot
+        log(f'plot failed: {error}')
+    log(f'done in {results["wall_s"]:.0f} s; wrote {out}.json/.md/.png')
+    print(table)
+
+
+if __name__ == '__main__':
+    main()
