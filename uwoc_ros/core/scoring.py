@@ -216,3 +216,25 @@ def summarize(rows: Sequence[dict[str, float]]) -> dict[str, tuple[float, float]
         summary[key] = ((float(finite.mean()), float(finite.std()))
                         if finite.size else (math.nan, math.nan))
     return summary
+
+
+def reacquire_steps(estimate_x2, truth_x2, setpoint_rad, fault_end: int, band_rad: float,
+                    stop: int | None = None) -> int | None:
+    """Steps from ``fault_end`` until the alignment is re-acquired (issue 6).
+
+    Re-acquired at the first step from which both |x̂2 − r| and |x2 − r| stay within
+    ``band_rad`` up to ``stop`` (a missing sample, NaN, counts as outside). Returns ``None``
+    when it never happens inside the segment.
+    """
+    estimate_x2 = np.asarray(estimate_x2, dtype=float)
+    truth_x2 = np.asarray(truth_x2, dtype=float)
+    n = min(len(estimate_x2), len(truth_x2))
+    setpoint = np.asarray(setpoint_rad, dtype=float)
+    setpoint = np.full(n, float(setpoint)) if setpoint.ndim == 0 else setpoint[:n]
+    with np.errstate(invalid='ignore'):
+        deviation = np.maximum(np.abs(estimate_x2[:n] - setpoint),
+                               np.abs(truth_x2[:n] - setpoint))
+    deviation = np.where(np.isfinite(estimate_x2[:n]) & np.isfinite(truth_x2[:n]), deviation,
+                         np.inf)
+    settle = settling_step(deviation, 0.0, band_rad, fault_end, stop)
+    return settle

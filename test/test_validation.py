@@ -1,0 +1,151 @@
+"""Reliability rules without ROS: sample plausibility, scan phase, safe command, restart prior,
+fault injection, re-acquisition time (uwoc_ros/core/validation.py, core/scoring.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from uwoc_ros.core.config import load_scenario
+from uwoc_ros.core.ekf import ScanningEkf
+from uwoc_ros.core.plant import measure, scan_offsets_rad
+from uwoc_ros.core.scoring import reacquire_steps
+from uwoc_ros.core.validation import (
+    REJECT_REASONS,
+    FaultPlan,
+    SampleLimits,
+    ScanPhase,
+    check_sample,
+    inject_vd,
+    restart_prior,
+    safe_command,
+    stale_command_stamp,
+)
+
+DT = 100_000_000
+T0 = 1_000_000_000
+OFFSETS = scan_offsets_rad(load_scenario().scan)
+
+
+@pytest.mark.parametrize('vd, psi, stamp, last, reason', [
+    (math.nan, OFFSETS[3], T0 + 3 * DT, T0 + 2 * DT, 'vd_nonfinite'),
+    (math.inf, OFFSETS[3], T0 + 3 * DT, T0 + 2 * DT, 'vd_nonfinite'),
+    (-math.inf, OFFSETS[3], T0 + 3 * DT, T0 + 2 * DT, 'vd_nonfinite'),
+    (-3.0, OFFSETS[3], T0 + 3 * DT, T0 + 2 * DT, 'vd_negative'),
+    (1e6, OFFSETS[3], T0 + 3 * DT, T0 + 2 * DT, 'vd_too_large'),
+    (1.0, None, T0 + 3 * DT, T0 + 2 * DT, 'psi_missing'),
+    (1.0, math.nan, T0 + 3 * DT, T0 + 2 * DT, 'psi_missing'),
+    (1.0, OFFSETS[4], T0 + 3 * DT, T0 + 2 * DT, 'psi_mismatch'),
+    (1.0, OFFSETS[3], T0 + 2 * DT, T0 + 2 * DT, 'stamp_duplicate'),
+    (1.0, OFFSETS[3], T0 + 1 * DT, T0 + 2 * DT, 'stamp_out_of_order'),
+    (1.0, OFFSETS[3], T0 + 3 * DT, T0 + 2 * DT, None),
+    (-0.1, OFFSETS[3], T0 + 3 * DT, None, None),        # slightly negative: noise, accepted
+])
+def test_check_sample_reasons(vd, psi, stamp, last, reason):
+    """Each implausible sample is rejected with its own reason; plausible ones pass."""
+    phase = ScanPhase(OFFSETS, DT, t0_ns=T0)
+    assert check_sample(vd, psi, stamp, last, SampleLimits(), phase) == reason
+    assert reason is None or reason in REJECT_REASONS
+
+
+def test_scan_phase_learnt_without_t0():
+    """Without t_0, the phase is learnt from accepted samples and then catches a wrong ψ."""
+    phase = ScanPhase(OFFSETS, DT)
+    start = T0 + 7 * DT
+    assert phase.matches(start, OFFSETS[7])
+    phase.accept(start, OFFSETS[7])
+    assert len(phase.candidates) >= 1
+    phase.accept(start + DT, OFFSETS[8])
+    assert phase.candidates == {7}
+    assert phase.matches(start + 5 * DT, OFFSETS[12])
+    assert not phase.matches(start + 5 * DT, OFFSETS[13])
+    assert phase.matches(start + 25 * DT, OFFSETS[12])   # cycles with the sequence length 20
+
+
+def test_limits_are_validated():
+    with pytest.raises(ValueError, match='vd_min_v'):
+        SampleLimits(vd_min_v=1.0, vd_max_v=0.5)
+    with pytest.raises(ValueError, match='dt_ns'):
+        ScanPhase(OFFSETS, 0)
+
+
+@pytest.mark.parametrize('x3, u_expected', [(0.3, -0.3), (-0.2, 0.2), (4.0, -1.5), (-9.0, 1.5),
+                                            (math.nan, 0.0)])
+def test_safe_command_damps_velocity_within_bounds(x3, u_expected):
+    """u = −clip(x̂3, ±u_max): finite, within ±u_max; repeated, the velocity goes to 0."""
+    u, x_next = safe_command([5.0, 0.1, x3], 1.5)
+    assert u == pytest.approx(u_expected) and abs(u) <= 1.5 and math.isfinite(u)
+    x = np.array([5.0, 0.1, 4.0])
+    for _ in range(5):
+        u, x = safe_command(x, 1.5)
+        assert abs(u) <= 1.5
+    assert x[2] == pytest.approx(0.0, abs=1e-12)
+    assert np.isfinite(x_next).all()
+    with pytest.raises(ValueError):
+        safe_command([0, 0, 0], 0.0)
+
+
+def test_stale_command_stamp():
+    """Lockstep: t_{k+n} of the n-th safe command; real time: the sample current now."""
+    assert stale_command_stamp(T0, 1, DT) == T0 + DT
+    assert stale_command_stamp(T0, 3, DT) == T0 + 3 * DT
+    assert stale_command_stamp(T0, 1, DT, now_ns=T0 + 7 * DT + 10) == T0 + 7 * DT
+    assert stale_command_stamp(T0, 1, DT, now_ns=T0) == T0 + DT
+
+
+def test_restart_prior_grows_the_covariance():
+    """The checkpoint predicted over the gap: trace of P grows with the gap."""
+    cfg = load_scenario().estimator
+    Q = np.diag(cfg.process_noise_cov_diag)
+    P = np.eye(3) * 1e-3
+    x0, P0 = restart_prior([5.0, 0.1, 0.01], P, 0, Q)
+    assert np.array_equal(x0, [5.0, 0.1, 0.01]) and np.allclose(P0, P)
+    x, P10 = restart_prior([5.0, 0.1, 0.01], P, 10, Q)
+    assert x[1] == pytest.approx(0.2) and x[2] == pytest.approx(0.01)
+    assert np.trace(P10) > np.trace(P) + 10 * np.trace(Q) * 0.99
+    assert np.all(np.linalg.eigvalsh(P10) > 0)
+    with pytest.raises(ValueError):
+        restart_prior([math.nan, 0, 0], P, 1, Q)
+
+
+def test_ekf_predict_only_step_grows_covariance():
+    """The filter's predict-only step (both rows invalid) grows P and stays finite."""
+    scenario = load_scenario()
+    ekf = ScanningEkf(scenario.estimator)
+    x = np.array([[5.0, 2.0, 3.0]])
+    ekf.first_sample(measure(x, OFFSETS[0])[0], OFFSETS[0])
+    for k in range(1, 40):
+        ekf.step(0.0, measure(x, OFFSETS[k % 20])[0], OFFSETS[k % 20])
+        x = np.array([[5.0, 2.0 + 3.0 * k, 3.0]])   # x2 advances by x3 = 3 rad per step
+    before = np.trace(ekf.P[0])
+    ekf.prev_vd[:] = np.nan       # what the estimator node does for a rejected sample
+    report = ekf.step(0.0, math.nan, math.nan)
+    assert report.predict_only[0] and np.trace(ekf.P[0]) > before
+    assert np.isfinite(ekf.x).all()
+
+
+def test_fault_plan_and_inject_vd():
+    plan = FaultPlan(vd_nan_steps=(5,), fade_start_step=10, fade_steps=3, fade_gain=0.01)
+    assert plan.active
+    assert math.isnan(inject_vd(2.0, 5, plan)[0]) and inject_vd(2.0, 5, plan)[1] == 'nan'
+    assert inject_vd(2.0, 11, plan) == (pytest.approx(0.02), 'fade')
+    assert inject_vd(2.0, 13, plan) == (2.0, None)
+    assert not FaultPlan().active
+    with pytest.raises(ValueError, match='fade_gain'):
+        FaultPlan(fade_gain=-1.0)
+
+
+def test_reacquire_steps():
+    """Both x̂2 and x2 must be back in the band and stay; NaN (a gap) counts as outside."""
+    e = np.r_[np.zeros(10), np.ones(5), np.zeros(10)]
+    assert reacquire_steps(e, e, 0.0, 10, 0.1) == 5
+    truth = e.copy()
+    truth[16] = 0.5
+    assert reacquire_steps(e, truth, 0.0, 10, 0.1) == 7
+    gap = e.copy()
+    gap[18] = math.nan
+    assert reacquire_steps(gap, e, 0.0, 10, 0.1) == 9
+    assert reacquire_steps(e, e, np.zeros(25), 0, 0.1) == 15
+    assert reacquire_steps(np.r_[e, 1.0], np.r_[e, 1.0], 0.0, 10, 0.1) is None

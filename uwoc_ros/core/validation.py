@@ -1,0 +1,269 @@
+"""Reliability rules of the loop as pure functions (no ROS): input plausibility, the safe
+command for a stale estimate, the estimator's restart prior, channel fault injection.
+
+* :func:`check_sample` decides whether a photodiode sample is usable and, if not, why (one of
+  :data:`REJECT_REASONS`). Stamps that are not newer than the last accepted one are dropped
+  altogether (no estimate is published for them); a sample with a new stamp but an unusable
+  Vd or ψ still advances the filter by a predict-only step.
+* :class:`ScanPhase` knows which ψ the receiver's scan sequence prescribes at a stamp, from a
+  known t_0 (lockstep) or, without one, from the samples seen so far (real time, restarts).
+* :func:`safe_command` is what the controller sends while its estimate is stale: it damps the
+  angular velocity, u = −clip(x̂3, ±u_max), on the last estimate propagated with the safe
+  commands already sent (the receiver stops turning instead of chasing an old error).
+* :func:`restart_prior` re-initialises a restarted estimator from its last checkpoint: the
+  checkpointed (x̂, P) predicted over the missed steps (unknown commands taken as 0), so the
+  covariance grows with the gap.
+* :class:`FaultPlan` / :func:`inject_vd` are the channel's fault injection (NaN samples,
+  a multiplicative fade window).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from uwoc_ros.core.plant import A_MATRIX, propagate
+
+#: Why a sample was rejected (the estimator counts each in its diagnostics).
+REJECT_REASONS = ('vd_nonfinite', 'vd_negative', 'vd_too_large', 'psi_missing',
+                  'psi_mismatch', 'stamp_out_of_order', 'stamp_duplicate')
+#: Reasons for which the message is dropped without any filter step.
+DROP_REASONS = ('stamp_out_of_order', 'stamp_duplicate')
+
+
+@dataclass(frozen=True)
+class SampleLimits:
+    """Plausible range of a photodiode sample.
+
+    Attributes
+    ----------
+    vd_min_v : float
+        Lowest plausible Vd (V); below is "negative beyond noise" (Vd = x1 cos(·) + v ≥ −|v|).
+    vd_max_v : float
+        Highest plausible Vd (V).
+    psi_tolerance_rad : float
+        Allowed difference between the reported ψ and the scan sequence's.
+    """
+
+    vd_min_v: float = -0.5
+    vd_max_v: float = 100.0
+    psi_tolerance_rad: float = 1e-9
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.vd_min_v) and math.isfinite(self.vd_max_v)):
+            raise ValueError('SampleLimits: vd_min_v and vd_max_v must be finite')
+        if self.vd_min_v >= self.vd_max_v:
+            raise ValueError(f'SampleLimits: vd_min_v ({self.vd_min_v}) must be < vd_max_v '
+                             f'({self.vd_max_v})')
+        if not self.psi_tolerance_rad >= 0.0:
+            raise ValueError('SampleLimits: psi_tolerance_rad must be >= 0')
+
+
+class ScanPhase:
+    """Which scan offset ψ belongs to a stamp.
+
+    Parameters
+    ----------
+    offsets_rad : sequence of float
+        The cycled scan sequence (ψ_k = offsets[k mod L]).
+    dt_ns : int
+        Δ in nanoseconds.
+    t0_ns : int, optional
+        Stamp of sample 0 when known (lockstep); otherwise the phase is learnt from the first
+        accepted samples (every index whose offset matches stays a candidate).
+    tolerance_rad : float
+    """
+
+    def __init__(self, offsets_rad: Sequence[float], dt_ns: int, t0_ns: int | None = None,
+                 tolerance_rad: float = 1e-9) -> None:
+        if dt_ns <= 0:
+            raise ValueError(f'ScanPhase: dt_ns must be > 0, got {dt_ns}')
+        self.offsets = np.asarray(offsets_rad, dtype=float)
+        if self.offsets.size == 0:
+            raise ValueError('ScanPhase: empty scan sequence')
+        self.dt_ns = int(dt_ns)
+        self.tolerance = float(tolerance_rad)
+        self.anchor_ns = t0_ns
+        self.candidates: set[int] | None = None if t0_ns is None else {0}
+
+    def _steps(self, stamp_ns: int) -> int:
+        return int(round((stamp_ns - self.anchor_ns) / self.dt_ns))
+
+    def expected(self, stamp_ns: int) -> set[float] | None:
+        """The ψ values possible at ``stamp_ns`` (None while nothing is known)."""
+        if self.candidates is None:
+            return None
+        n = self._steps(stamp_ns)
+        size = self.offsets.size
+        return {float(self.offsets[(j + n) % size]) for j in self.candidates}
+
+    def matches(self, stamp_ns: int, psi: float) -> bool:
+        """True when ψ is one the sequence allows at ``stamp_ns`` (always, while unknown)."""
+        allowed = self.expected(stamp_ns)
+        if allowed is None:
+            return True
+        return any(abs(psi - value) <= self.tolerance for value in allowed)
+
+    def accept(self, stamp_ns: int, psi: float) -> None:
+        """Narrow the phase with an accepted sample."""
+        size = self.offsets.size
+        if self.candidates is None:
+            self.anchor_ns = int(stamp_ns)
+            self.candidates = {j for j in range(size)
+                               if abs(self.offsets[j] - psi) <= self.tolerance}
+            return
+        n = self._steps(stamp_ns)
+        kept = {j for j in self.candidates
+                if abs(self.offsets[(j + n) % size] - psi) <= self.tolerance}
+        self.candidates = kept or self.candidates
+
+
+def check_sample(vd: float, psi: float | None, stamp_ns: int, last_stamp_ns: int | None,
+                 limits: SampleLimits, phase: ScanPhase | None = None) -> str | None:
+    """Why a photodiode sample is unusable, or None when it is plausible.
+
+    Parameters
+    ----------
+    vd : float
+        Vd_k (V).
+    psi : float or None
+        ψ_k (rad); None or NaN when the message does not carry it.
+    stamp_ns : int
+        The sample's stamp.
+    last_stamp_ns : int or None
+        Stamp of the last sample taken (accepted or predict-only), None before the first.
+    limits : SampleLimits
+    phase : ScanPhase, optional
+        The scan sequence's phase (ψ mismatch check).
+
+    Returns
+    -------
+    str or None
+        One of :data:`REJECT_REASONS` (stamp first, then ψ, then Vd), or None.
+    """
+    if last_stamp_ns is not None:
+        if stamp_ns == last_stamp_ns:
+            return 'stamp_duplicate'
+        if stamp_ns < last_stamp_ns:
+            return 'stamp_out_of_order'
+    if psi is None or not math.isfinite(psi):
+        return 'psi_missing'
+    if phase is not None and not phase.matches(stamp_ns, psi):
+        return 'psi_mismatch'
+    if not math.isfinite(vd):
+        return 'vd_nonfinite'
+    if vd < limits.vd_min_v:
+        return 'vd_negative'
+    if vd > limits.vd_max_v:
+        return 'vd_too_large'
+    return None
+
+
+def safe_command(estimate: Sequence[float], u_max: float) -> tuple[float, np.ndarray]:
+    """The command for a stale estimate and the estimate it leads to.
+
+    u = −clip(x̂3, −u_max, u_max): damp the angular velocity (with h = 1, x3 ← x3 + u, so a
+    velocity within ±u_max stops in one step, a larger one decreases by u_max per step); the
+    bearing is held where it is. Always finite and within ±u_max.
+
+    Parameters
+    ----------
+    estimate : sequence of 3 floats
+        x̂ = [x1, x2, x3], the last estimate propagated with the safe commands sent since.
+    u_max : float
+        Input bound (> 0).
+
+    Returns
+    -------
+    u : float
+    next_estimate : ndarray, shape (3,)
+        x̂ propagated one step with u (the model of eq. 18 without noise).
+    """
+    if not u_max > 0.0 or not math.isfinite(u_max):
+        raise ValueError(f'safe_command: u_max must be finite and > 0, got {u_max}')
+    x = np.asarray(estimate, dtype=float).reshape(3)
+    x = np.where(np.isfinite(x), x, 0.0)
+    u = -float(np.clip(x[2], -u_max, u_max))
+    return u, propagate(x[None, :], np.array([u]))[0]
+
+
+def stale_command_stamp(last_stamp_ns: int, issued: int, dt_ns: int,
+                        now_ns: int | None = None) -> int:
+    """Stamp of the ``issued``-th safe command (1, 2, …) after the estimate ``last_stamp_ns``.
+
+    Lockstep (``now_ns`` None): t_{k+issued}, the sample the channel waits for. Real time: the
+    sample current at ``now_ns`` (stamps are wall-clock t_0 + k Δ), at least t_{k+1}.
+    """
+    if now_ns is None:
+        return last_stamp_ns + issued * dt_ns
+    steps = max(1, int(round((now_ns - last_stamp_ns) / dt_ns)))
+    return last_stamp_ns + steps * dt_ns
+
+
+def restart_prior(estimate: Sequence[float], covariance, gap_steps: int,
+                  process_cov) -> tuple[np.ndarray, np.ndarray]:
+    """Prior of a restarted estimator from its checkpoint (x̂_c, P_c) ``gap_steps`` ago.
+
+    Predict-only steps with an unknown (zero) command: x̂ ← A x̂, P ← A P Aᵀ + Q per step.
+    """
+    if gap_steps < 0:
+        raise ValueError(f'restart_prior: gap_steps must be >= 0, got {gap_steps}')
+    x = np.asarray(estimate, dtype=float).reshape(3)
+    P = np.asarray(covariance, dtype=float).reshape(3, 3)
+    Q = np.asarray(process_cov, dtype=float).reshape(3, 3)
+    if not (np.isfinite(x).all() and np.isfinite(P).all()):
+        raise ValueError('restart_prior: non-finite checkpoint')
+    for _ in range(int(gap_steps)):
+        x = A_MATRIX @ x
+        P = A_MATRIX @ P @ A_MATRIX.T + Q
+    return x, 0.5 * (P + P.T)
+
+
+@dataclass(frozen=True)
+class FaultPlan:
+    """Faults the channel injects into Vd (fault injection for the reliability tests).
+
+    Attributes
+    ----------
+    vd_nan_steps : tuple of int
+        Samples whose Vd is replaced by NaN.
+    fade_start_step, fade_steps : int
+        Fade window [start, start + steps) (0 steps: no fade).
+    fade_gain : float
+        Multiplicative attenuation of Vd inside the window (turbulence, a passing object).
+    """
+
+    vd_nan_steps: tuple[int, ...] = ()
+    fade_start_step: int = 0
+    fade_steps: int = 0
+    fade_gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.fade_steps < 0 or self.fade_start_step < 0:
+            raise ValueError('FaultPlan: fade_start_step and fade_steps must be >= 0')
+        if not (math.isfinite(self.fade_gain) and self.fade_gain >= 0.0):
+            raise ValueError(f'FaultPlan: fade_gain must be finite and >= 0, got '
+                             f'{self.fade_gain}')
+        if any(step < 0 for step in self.vd_nan_steps):
+            raise ValueError('FaultPlan: vd_nan_steps must be >= 0')
+
+    def in_fade(self, step: int) -> bool:
+        """Whether ``step`` lies in the fade window."""
+        return self.fade_start_step <= step < self.fade_start_step + self.fade_steps
+
+    @property
+    def active(self) -> bool:
+        """Any fault configured."""
+        return bool(self.vd_nan_steps) or (self.fade_steps > 0 and self.fade_gain != 1.0)
+
+
+def inject_vd(vd: float, step: int, plan: FaultPlan) -> tuple[float, str | None]:
+    """Vd of sample ``step`` after the plan's faults, and which fault (``nan``/``fade``)."""
+    if step in plan.vd_nan_steps:
+        return math.nan, 'nan'
+    if plan.in_fade(step):
+        return vd * plan.fade_gain, 'fade'
+    return vd, None
