@@ -297,18 +297,20 @@ def test_realtime_run(tmp_path, graph_env):
     info = bag_info(bag)
     assert info.topics['/rt/truth'].message_count == 41
     assert '/rt/clock' not in info.topics
-    stamps, setpoints = [], []
+    stamps, answers = [], []
     for topic, _, _, msg in read_bag(bag, topics=['/rt/truth', '/rt/diagnostics']):
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if topic == '/rt/truth':
-            stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+            stamps.append(stamp)
         elif msg.status[0].name == '/rt/controller':
-            setpoints.append(float({kv.key: kv.value for kv in msg.status[0].values}
-                                   ['setpoint']))
+            values = {kv.key: kv.value for kv in msg.status[0].values}
+            if values.get('status') == 'ok':      # commands computed from estimates
+                answers.append((stamp, float(values['setpoint'])))
     assert started_ns < stamps[0] < time.time_ns()
     assert np.all(np.diff(stamps) == DT_NS)
     # the transmitter anchored its schedule at the channel's t_0: the change lands at 30
-    assert setpoints[0] == 0.0 and setpoints[-1] == 5.0
-    assert setpoints.index(5.0) == 30 - (41 - len(setpoints))  # minus commands missed, if any
+    setpoint = {round((stamp - stamps[0]) / DT_NS): value for stamp, value in answers}
+    assert setpoint[0] == 0.0 and setpoint[29] == 0.0 and setpoint[30] == 5.0
 
 
 def test_two_pairs_side_by_side(tmp_path, graph_env):

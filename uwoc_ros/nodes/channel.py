@@ -124,6 +124,14 @@ class Channel(UwocNode):
 
     # ---- start -----------------------------------------------------------------------------
 
+    def required_matches(self, key: str) -> int:
+        """``/clock`` is also read by every node's time source (all use sim time in lockstep),
+        so the transmitter's and recorder's own subscriptions come on top of those."""
+        required = super().required_matches(key)
+        if key == 'clock':
+            required += len(self.expected | {'channel'})
+        return required
+
     def _missing(self) -> list[str]:
         """What is not matched yet (empty when the graph is ready)."""
         missing = []
