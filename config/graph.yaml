@@ -25,6 +25,22 @@
     # channel
     command_timeout_s: 2.0        # lockstep deadline for command k (wall clock)
     exit_when_done: true
+    fault:                        # fault injection (tests, docs/reliability.md); 0 steps: off
+      vd_nan_start_step: 0        # first sample whose Vd is NaN
+      vd_nan_steps: 0             # number of NaN samples [step]
+      fade_start_step: 0          # first sample of a signal fade
+      fade_steps: 0               # fade length [step] (10 = 1 s at Δ = 0.1 s)
+      fade_gain: 1.0              # factor on Vd inside the fade [-]
+    # estimator
+    validation:                   # photodiode plausibility (core/validation.py)
+      vd_min_v: -10.0             # [V] Vd = x1 cos(x2 + ψ) + v is signed, ≥ −x1 ≈ −5 V: below
+                                  # -10 V it is negative beyond amplitude + noise (σ_v 0.03 V)
+      vd_max_v: 100.0             # [V] above: absurd (x1 = 5 V in the paper)
+      psi_tolerance_rad: 1.0e-9   # [rad] ψ must be the scan sequence's for that stamp
+    checkpoint_path: ''           # '' -> restart from the prior; else a file for (x̂, P)
+    checkpoint_max_gap_steps: 200 # [step] a restart older than this starts from the prior
+    # controller
+    stale_estimate_timeout_s: 1.5 # [s] steady clock; < command_timeout_s (lockstep)
     # recorder
     bag_dir: ''                   # '' -> $ROS_HOME/bags/<namespace>_<date>
     discovery_period_s: 0.1

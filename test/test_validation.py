@@ -33,7 +33,7 @@ OFFSETS = scan_offsets_rad(load_scenario().scan)
     (math.nan, OFFSETS[3], T0 + 3 * DT, T0 + 2 * DT, 'vd_nonfinite'),
     (math.inf, OFFSETS[3], T0 + 3 * DT, T0 + 2 * DT, 'vd_nonfinite'),
     (-math.inf, OFFSETS[3], T0 + 3 * DT, T0 + 2 * DT, 'vd_nonfinite'),
-    (-3.0, OFFSETS[3], T0 + 3 * DT, T0 + 2 * DT, 'vd_negative'),
+    (-50.0, OFFSETS[3], T0 + 3 * DT, T0 + 2 * DT, 'vd_negative'),
     (1e6, OFFSETS[3], T0 + 3 * DT, T0 + 2 * DT, 'vd_too_large'),
     (1.0, None, T0 + 3 * DT, T0 + 2 * DT, 'psi_missing'),
     (1.0, math.nan, T0 + 3 * DT, T0 + 2 * DT, 'psi_missing'),
@@ -41,7 +41,7 @@ OFFSETS = scan_offsets_rad(load_scenario().scan)
     (1.0, OFFSETS[3], T0 + 2 * DT, T0 + 2 * DT, 'stamp_duplicate'),
     (1.0, OFFSETS[3], T0 + 1 * DT, T0 + 2 * DT, 'stamp_out_of_order'),
     (1.0, OFFSETS[3], T0 + 3 * DT, T0 + 2 * DT, None),
-    (-0.1, OFFSETS[3], T0 + 3 * DT, None, None),        # slightly negative: noise, accepted
+    (-4.9, OFFSETS[3], T0 + 3 * DT, None, None),        # signed cos model: accepted
 ])
 def test_check_sample_reasons(vd, psi, stamp, last, reason):
     """Each implausible sample is rejected with its own reason; plausible ones pass."""

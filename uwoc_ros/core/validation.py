@@ -41,14 +41,16 @@ class SampleLimits:
     Attributes
     ----------
     vd_min_v : float
-        Lowest plausible Vd (V); below is "negative beyond noise" (Vd = x1 cos(·) + v ≥ −|v|).
+        Lowest plausible Vd (V). The model's Vd = x1 cos(x2 + ψ) + v is signed (the scan's
+        cosine), down to −x1 − |v|; below ``vd_min_v`` it is negative beyond any amplitude
+        plus noise.
     vd_max_v : float
         Highest plausible Vd (V).
     psi_tolerance_rad : float
         Allowed difference between the reported ψ and the scan sequence's.
     """
 
-    vd_min_v: float = -0.5
+    vd_min_v: float = -10.0
     vd_max_v: float = 100.0
     psi_tolerance_rad: float = 1e-9
 
@@ -267,3 +269,15 @@ def inject_vd(vd: float, step: int, plan: FaultPlan) -> tuple[float, str | None]
     if plan.in_fade(step):
         return vd * plan.fade_gain, 'fade'
     return vd, None
+
+
+def rejected_step(ekf, command) -> None:
+    """The filter step for a rejected sample with a new stamp: predict only.
+
+    The stored Vd_{k−1} is dropped too (it was already used as Vd_k in the previous update),
+    so no row of the stacked measurement is left and the covariance grows by A P Aᵀ + Q.
+    ``ekf`` is a :class:`~uwoc_ros.core.ekf.ScanningEkf` (batch rows all rejected).
+    """
+    ekf.prev_vd[:] = np.nan
+    ekf.prev_psi[:] = np.nan
+    return ekf.step(command, np.nan, np.nan)

@@ -19,6 +19,10 @@ Before step 0 the channel waits until every expected node is matched on its topi
 transmitter's latched link message, which carries the motion profile, has arrived). After
 ``steps`` steps it publishes a final diagnostics status ``run complete`` and, with
 ``exit_when_done``, exits after its subscribers acknowledged everything.
+
+Fault injection (``fault.*``, :class:`uwoc_ros.core.validation.FaultPlan`): NaN samples and a
+multiplicative fade window on the published Vd (the truth is untouched); the diagnostics count
+the injected samples (``faults.nan``, ``faults.fade``).
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ from uwoc_ros.core.plant import (
     scan_offsets_rad,
     step_noise,
 )
+from uwoc_ros.core.validation import FaultPlan, inject_vd
 from uwoc_ros.nodes.common import (
     QOS_LATCHED,
     QOS_STREAM,
@@ -91,6 +96,13 @@ class Channel(UwocNode):
         self.expected = set(self.get_parameter('expected_nodes').value)
         self.exit_when_done = self.get_parameter('exit_when_done').value
         self.rng = np.random.default_rng(self.scn.seed)
+        nan_start, nan_steps = (self.get_parameter(f'fault.vd_nan_{n}').value
+                                for n in ('start_step', 'steps'))
+        self.faults = FaultPlan(tuple(range(nan_start, nan_start + nan_steps)),
+                                self.get_parameter('fault.fade_start_step').value,
+                                self.get_parameter('fault.fade_steps').value,
+                                self.get_parameter('fault.fade_gain').value)
+        self.faults_injected = {'nan': 0, 'fade': 0}
         self.truth = np.asarray(plant.initial_state, dtype=float)[None, :].copy()
         self.motion = MotionProfile()
         self.link_received = False
@@ -213,8 +225,11 @@ class Channel(UwocNode):
             self.publish('clock', ClockMsg(clock=time_msg(stamp)))
         self.publish('truth', joint_state(stamp, itf.TRUTH_FIELDS, self.truth[0]))
         psi = scan_offset_rad(self.offsets, self.k)
+        measured, fault = inject_vd(float(vd[0]), self.k, self.faults)
+        if fault is not None:
+            self.faults_injected[fault] += 1
         self.publish('photodiode', joint_state(stamp, itf.PHOTODIODE_FIELDS,
-                                               [vd[0], psi, applied]))
+                                               [measured, psi, applied]))
         self.sample_sent_ns.append(time.monotonic_ns())   # index k (loop latency)
 
     def advance(self, command: float) -> None:
@@ -287,6 +302,13 @@ class Channel(UwocNode):
                   'start_time_ns': self.t0_ns,
                   'deadline_misses': self.deadline_misses, 'late_commands': self.late_commands,
                   'commands_received': self.commands_received}
+        if self.faults.active:
+            values.update({f'faults.{kind}': n for kind, n in self.faults_injected.items()})
+            nan_steps, fade = self.faults.vd_nan_steps, self.faults
+            values['faults.nan_start_step'] = min(nan_steps, default=0)
+            values['faults.nan_end_step'] = max(nan_steps, default=-1) + 1
+            values['faults.fade_start_step'] = fade.fade_start_step
+            values['faults.fade_end_step'] = fade.fade_start_step + fade.fade_steps
         values.update(latency_summary(self.latencies_ns))
         values.update({f'published.{k}': v for k, v in self.published.items()})
         return values

@@ -120,11 +120,39 @@ NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
                   min_value=0.0, exclusive_min=True),
         ParamSpec('exit_when_done', 'bool', 'exit after the last step (the graph runner then '
                   'stops the other nodes)'),
+        # fault injection (issue 6, core/validation.py FaultPlan); 0 steps: off
+        ParamSpec('fault.vd_nan_start_step', 'integer', 'fault injection: first sample whose '
+                  'Vd is replaced by NaN', min_value=0),
+        ParamSpec('fault.vd_nan_steps', 'integer', 'fault injection: number of NaN samples '
+                  '(0: none)', 'step', min_value=0),
+        ParamSpec('fault.fade_start_step', 'integer', 'fault injection: first sample of a '
+                  'signal fade', min_value=0),
+        ParamSpec('fault.fade_steps', 'integer', 'fault injection: fade length (0: none)',
+                  'step', min_value=0),
+        ParamSpec('fault.fade_gain', 'double', 'fault injection: factor on Vd inside the fade',
+                  '-', min_value=0.0),
     ),
-    'estimator': (),
+    'estimator': (
+        ParamSpec('validation.vd_min_v', 'double', 'lowest plausible Vd (more negative: '
+                  'rejected as negative beyond noise)', 'V'),
+        ParamSpec('validation.vd_max_v', 'double', 'highest plausible Vd (above: rejected)',
+                  'V', min_value=0.0, exclusive_min=True),
+        ParamSpec('validation.psi_tolerance_rad', 'double', 'allowed difference of ψ from the '
+                  'scan sequence', 'rad', min_value=0.0),
+        ParamSpec('checkpoint_path', 'string', "file of the estimator's last (x̂, P), written "
+                  'every heartbeat; a restarted estimator starts from it (empty: from the '
+                  'prior)'),
+        ParamSpec('checkpoint_max_gap_steps', 'integer', 'use the checkpoint only if the first '
+                  'sample after a restart is at most this many steps newer', 'step',
+                  min_value=0),
+    ),
     'controller': (
         ParamSpec('controller', 'string', 'active controller, switchable at run time '
                   '(initialised from controller.name)', choices=('mpc', 'lqr', 'pid', 'p')),
+        ParamSpec('stale_estimate_timeout_s', 'double', 'no estimate for this long (steady '
+                  'clock): send the safe command u = −clip(x̂3, ±u_max) on the propagated '
+                  'last estimate, once per timeout, until estimates return', 's',
+                  min_value=0.0, exclusive_min=True),
     ),
     'recorder': (
         ParamSpec('bag_dir', 'string', 'bag directory to create (empty: '

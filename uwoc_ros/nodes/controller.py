@@ -12,6 +12,12 @@ switches the controller; ``controller.*`` gains and bounds may change too. A cha
 validated by building the new controller from the core (unknown names, ``u_max <= 0`` … are
 rejected with the core's reason and the running controller stays) and is bumpless: the new
 controller starts with ``reset(x̂, r, u_last)`` from the current loop state.
+
+Stale estimate: when no estimate arrived for ``stale_estimate_timeout_s`` (steady clock), the
+node sends the safe command of :func:`uwoc_ros.core.validation.safe_command` (damp the angular
+velocity, u = −clip(x̂3, ±u_max), on the last estimate propagated with the safe commands sent),
+once per timeout, stamped for the sample the channel waits for (lockstep: t_{k+n}; real time:
+the current sample), with a WARN diagnostics status; the next estimate ends it.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from sensor_msgs.msg import JointState
 from uwoc_ros import interfaces as itf
 from uwoc_ros.core.config import scenario_from_params
 from uwoc_ros.core.controllers import make_controller
+from uwoc_ros.core.validation import safe_command, stale_command_stamp
 from uwoc_ros.nodes.common import (
     QOS_LATCHED,
     QOS_STREAM,
@@ -35,6 +42,7 @@ from uwoc_ros.nodes.common import (
     period_ns,
     run,
     stamp_ns,
+    time_msg,
 )
 
 _R2, _R3, _REV, _INDEX, _COUNT = (itf.SETPOINT_FIELDS.index(f) for f in (
@@ -67,6 +75,18 @@ class ControllerNode(UwocNode):
         self.last_setpoint = None
         self.last_command = None
         self.last_step_stamp = None
+        self.dt_ns = period_ns(self.scn.sample_period_s)
+        # lockstep: the stamp of the last sample of the run (no safe command after it)
+        self.last_run_stamp = period_ns(self.get_parameter('start_time_s').value) \
+            + self.scn.steps * self.dt_ns if self.mode == 'lockstep' else None
+        self.stale_timeout_s = self.get_parameter('stale_estimate_timeout_s').value
+        self.last_activity = time.monotonic()
+        self.stale_estimate = None        # propagated last estimate while stale
+        self.stale_issued = 0
+        self.stale_events = 0
+        self.safe_commands = 0
+        self.stale_timer = self.create_timer(self.stale_timeout_s / 4.0, self.check_stale,
+                                             clock=self.steady_clock)
         if 'transmitter' not in self.get_parameter('expected_nodes').value:
             # No transmitter in this graph: the scenario's own schedule, stamped like the
             # transmitter would (t_0 + s Δ).
@@ -142,6 +162,10 @@ class ControllerNode(UwocNode):
     def on_estimate(self, msg: PoseWithCovarianceStamped) -> None:
         """Estimate k → command k (deferred until the schedule is known)."""
         self.count_received('estimate')
+        self.last_activity = time.monotonic()
+        if self.stale_estimate is not None:
+            self.get_logger().info(f'estimates resumed after {self.stale_issued} safe commands')
+            self.stale_estimate = None
         if self.active is None:
             self.pending.append(msg)
             return
@@ -165,11 +189,14 @@ class ControllerNode(UwocNode):
         values = {'controller': self.name, 'command': command, 'raw': float(out.raw[0]),
                   'violated': bool(out.violated[0]), 'clipped': bool(out.clipped[0]),
                   'status': out.status[0], 'setpoint': float(setpoint[0, 0]),
-                  'compute_time_s': elapsed, 'switches': self.switches}
+                  'compute_time_s': elapsed, 'switches': self.switches,
+                  'safe_commands': self.safe_commands, 'stale_events': self.stale_events}
         for key, value in out.diagnostics.items():
             is_row = isinstance(value, (list, tuple, np.ndarray)) and len(value)
             item = value[0] if is_row else value
             values[key] = float(item) if isinstance(item, (np.floating, np.integer)) else item
+            if isinstance(values[key], float) and not np.isfinite(values[key]):
+                values[key] = 'n/a'   # e.g. the slack of a failed solve: nothing non-finite
         if self.switch_note:
             values['switched'] = self.switch_note
             self.switch_note = ''
@@ -179,6 +206,43 @@ class ControllerNode(UwocNode):
         self.publish('diagnostics', diagnostic_array(
             stamp, self.diagnostics_name(), values, message=out.status[0],
             level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN))
+
+    def check_stale(self) -> None:
+        """Steady-clock watchdog: a safe command per timeout while no estimate arrives."""
+        if self.last_estimate is None or \
+                time.monotonic() - self.last_activity < self.stale_timeout_s:
+            return
+        if self.last_run_stamp is not None and self.last_step_stamp >= self.last_run_stamp:
+            return  # the run is over (lockstep), nothing is waiting for a command
+        if not any(info.node_name == 'channel' and info.node_namespace == self.get_namespace()
+                   for info in self.get_subscriptions_info_by_topic(
+                       self.resolve_topic_name(itf.COMMAND.name))):
+            return  # no channel (it finished or is not up): nobody waits for a command
+        if self.stale_estimate is None:
+            self.stale_estimate, self.stale_issued = self.last_estimate[0], 0
+            self.stale_events += 1
+        u, self.stale_estimate = safe_command(self.stale_estimate, self.scn.controller.u_max)
+        self.stale_issued += 1
+        self.safe_commands += 1
+        now = None if self.mode == 'lockstep' else self.get_clock().now().nanoseconds
+        stamp = stale_command_stamp(self.last_step_stamp, self.stale_issued, self.dt_ns, now)
+        self.last_activity = time.monotonic()
+        self.last_command = u
+        self.get_logger().warn(f'stale estimate (none for {self.stale_timeout_s} s since '
+                               f'stamp {self.last_step_stamp}): safe command u = {u:.4f}',
+                               throttle_duration_sec=1.0)
+        cmd = AccelStamped()
+        cmd.header.stamp = time_msg(stamp)
+        cmd.accel.angular.z = u
+        self.publish('command', cmd)
+        self.publish('diagnostics', diagnostic_array(stamp, self.diagnostics_name(), {
+            'controller': self.name, 'command': u, 'raw': u, 'status': 'stale_estimate',
+            'setpoint': float(self.setpoint_at(stamp)[0, 0]),
+            'safe_commands': self.safe_commands, 'stale_events': self.stale_events,
+            'stale_since_stamp': self.last_step_stamp,
+            'published.command': self.published['command'],
+            'published.diagnostics': self.published['diagnostics'] + 1},
+            message='stale estimate: safe command', level=DiagnosticStatus.WARN))
 
     # ---- parameters ------------------------------------------------------------------------
 
@@ -219,7 +283,8 @@ class ControllerNode(UwocNode):
     def stats(self) -> dict:
         """Counts and the controller in use."""
         stats = super().stats()
-        stats.update({'controller': self.name, 'switches': self.switches})
+        stats.update({'controller': self.name, 'switches': self.switches,
+                      'safe_commands': self.safe_commands, 'stale_events': self.stale_events})
         return stats
 
 

@@ -5,9 +5,21 @@ one message, so the filter predicts with exactly what was applied (a repeated co
 deadline miss included). The first sample primes the filter (``first_sample``), every later one
 is one ``step``. Publishes ``estimate`` (x̂_k and P_k, stamped t_k) and ``diagnostics``
 (rejections, predict-only steps, stamp gaps) on the heartbeat.
+
+Every sample is checked first (:func:`uwoc_ros.core.validation.check_sample`): an implausible
+Vd or ψ is rejected (counted per reason, logged with throttling) and the filter does a
+predict-only step (an estimate is still published, so the loop goes on); a stamp that is not
+newer than the last one is dropped without any step. With ``checkpoint_path`` the last (x̂, P)
+is written at every step and a restarted estimator starts from it (predicted over the gap,
+:func:`uwoc_ros.core.validation.restart_prior`), else from the prior.
 """
 
 from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseWithCovarianceStamped
@@ -15,7 +27,24 @@ from sensor_msgs.msg import JointState
 
 from uwoc_ros import interfaces as itf
 from uwoc_ros.core.ekf import ScanningEkf
-from uwoc_ros.nodes.common import QOS_STREAM, UwocNode, diagnostic_array, run, stamp_ns
+from uwoc_ros.core.plant import scan_offsets_rad
+from uwoc_ros.core.validation import (
+    DROP_REASONS,
+    REJECT_REASONS,
+    SampleLimits,
+    ScanPhase,
+    check_sample,
+    rejected_step,
+    restart_prior,
+)
+from uwoc_ros.nodes.common import (
+    QOS_STREAM,
+    UwocNode,
+    diagnostic_array,
+    period_ns,
+    run,
+    stamp_ns,
+)
 
 _VD, _PSI, _APPLIED = (itf.PHOTODIODE_FIELDS.index(f) for f in ('vd', 'psi', 'applied_command'))
 
@@ -30,6 +59,17 @@ class Estimator(UwocNode):
         self.primed = False
         self.last_stamp = None
         self.samples = 0
+        tolerance = self.get_parameter('validation.psi_tolerance_rad').value
+        self.limits = SampleLimits(self.get_parameter('validation.vd_min_v').value,
+                                   self.get_parameter('validation.vd_max_v').value, tolerance)
+        self.dt_ns = period_ns(self.scn.sample_period_s)
+        t0_ns = period_ns(self.get_parameter('start_time_s').value) \
+            if self.mode == 'lockstep' else None
+        self.phase = ScanPhase(scan_offsets_rad(self.scn.scan), self.dt_ns, t0_ns, tolerance)
+        self.rejected = dict.fromkeys(REJECT_REASONS, 0)
+        path = self.get_parameter('checkpoint_path').value
+        self.checkpoint = Path(path) if path else None
+        self.restored = 'prior'
         self.make_publisher('estimate', PoseWithCovarianceStamped, itf.ESTIMATE.name,
                             QOS_STREAM)
         self.make_publisher('diagnostics', DiagnosticArray, itf.DIAGNOSTICS.name, QOS_STREAM)
@@ -39,14 +79,32 @@ class Estimator(UwocNode):
     def on_photodiode(self, msg: JointState) -> None:
         """One sample → one EKF call → one estimate."""
         self.count_received('photodiode')
-        vd, psi, applied = msg.position[_VD], msg.position[_PSI], msg.position[_APPLIED]
+        position, stamp = msg.position, stamp_ns(msg.header.stamp)
+        vd = position[_VD] if len(position) > _VD else math.nan
+        psi = position[_PSI] if len(position) > _PSI and (
+            not msg.name or 'psi' in msg.name) else None
+        applied = position[_APPLIED] if len(position) > _APPLIED else math.nan
+        reason = check_sample(vd, psi, stamp, self.last_stamp, self.limits, self.phase)
+        if reason is not None:
+            self.rejected[reason] += 1
+            self.get_logger().warn(f'rejected sample stamped {stamp}: {reason} (Vd {vd!r}, '
+                                   f'ψ {psi!r}); {sum(self.rejected.values())} so far',
+                                   throttle_duration_sec=1.0)
+            if reason in DROP_REASONS:
+                return
+            vd, psi = math.nan, math.nan
+        else:
+            self.phase.accept(stamp, psi)
         if not self.primed:
+            self.restore(stamp)
             self.ekf.first_sample(vd, psi)
             self.primed = True
+        elif reason is not None:
+            rejected_step(self.ekf, applied)
         else:
             self.ekf.step(applied, vd, psi)
         self.samples += 1
-        self.last_stamp = stamp_ns(msg.header.stamp)
+        self.last_stamp = stamp
         out = PoseWithCovarianceStamped()
         out.header = msg.header
         x = self.ekf.x[0]
@@ -59,17 +117,50 @@ class Estimator(UwocNode):
                 covariance[6 * row + col] = float(P[row, col])
         out.pose.covariance = covariance
         self.publish('estimate', out)
+        if self.checkpoint is not None:
+            self.write_checkpoint(stamp, x, P)
+
+    def restore(self, stamp: int) -> None:
+        """Restart: start from the checkpoint if it is recent (predicted over the gap)."""
+        if self.checkpoint is None or not self.checkpoint.is_file():
+            return
+        try:
+            saved = json.loads(self.checkpoint.read_text())
+            gap = int(round((stamp - int(saved['stamp_ns'])) / self.dt_ns))
+            if not 0 < gap <= self.get_parameter('checkpoint_max_gap_steps').value:
+                self.get_logger().info(f'checkpoint {gap} steps away: starting from the prior')
+                return
+            x, P = restart_prior(saved['x'], saved['P'], gap, self.ekf.process_cov)
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            self.get_logger().warning(f'checkpoint {self.checkpoint} unusable: {error}')
+            return
+        self.ekf.reset(x, P)
+        self.restored = f'checkpoint stamped {saved["stamp_ns"]}, gap {gap} steps'
+        self.get_logger().info(f'restarted from the {self.restored}')
+
+    def write_checkpoint(self, stamp: int, x, P) -> None:
+        """(x̂, P) of the last step, replaced atomically."""
+        tmp = self.checkpoint.with_name(self.checkpoint.name + '.tmp')
+        try:
+            tmp.write_text(json.dumps({'stamp_ns': stamp, 'x': [float(v) for v in x],
+                                       'P': [[float(v) for v in row] for row in P]}))
+            os.replace(tmp, self.checkpoint)
+        except OSError as error:
+            self.get_logger().warn(f'checkpoint not written: {error}',
+                                   throttle_duration_sec=5.0)
 
     def heartbeat(self) -> None:
         """Rejections and predict-only steps."""
         if self.last_stamp is None:
             return
-        rejections = int(self.ekf.rejections[0])
+        rejections = sum(self.rejected.values())
         level = DiagnosticStatus.WARN if rejections else DiagnosticStatus.OK
         self.publish('diagnostics', diagnostic_array(self.last_stamp, self.diagnostics_name(), {
             'samples': self.samples, 'rejections': rejections,
+            **{f'rejected.{reason}': n for reason, n in self.rejected.items()},
             'predict_only_steps': int(self.ekf.predict_only_steps[0]),
-            'updates': int(self.ekf.updates[0]),
+            'updates': int(self.ekf.updates[0]), 'started_from': self.restored,
+            'covariance_trace': float(self.ekf.P[0].trace()),
             'published.estimate': self.published['estimate'],
             'published.diagnostics': self.published['diagnostics'] + 1}, level=level))
 

@@ -37,7 +37,7 @@ import numpy as np
 from uwoc_ros import interfaces
 from uwoc_ros.core.config import Scenario, load_scenario
 from uwoc_ros.core.link import minimum_voltage_v
-from uwoc_ros.core.scoring import longest_run, score_run
+from uwoc_ros.core.scoring import longest_run, reacquire_steps, score_run
 
 NS_PER_S = 1_000_000_000
 
@@ -67,6 +67,9 @@ U_MAX_KEYS = ('u_max',)
 VMIN_KEYS = ('vmin_v', 'vmin', 'minimum_voltage_v', 'v_min')
 SAMPLE_PERIOD_KEYS = ('sample_period_s',)
 SAMPLE_PERIOD_NS_KEYS = ('sample_period_ns',)
+# Re-acquisition after a fault (issue 6): |x̂2 − r| and |x2 − r| back within this band (rad)
+# and staying there. The undisturbed paper loop stays within 0.02 rad after its transient.
+REACQUIRE_BAND_RAD = 0.05
 
 # Columns of the printed table (figure key, header, format).
 TABLE_COLUMNS = (
@@ -89,6 +92,7 @@ TABLE_COLUMNS = (
     ('mpc_fallbacks', 'fallb', '.0f'),
     ('solve_time_p99_ms', 'p99 ms', '.3f'),
     ('missing_messages', 'missing', '.0f'),
+    ('reacquire_time_s', 'reacq s', '.1f'),
     ('setpoint_mismatch_steps', 'sp≠', '.0f'),
 )
 
@@ -893,6 +897,68 @@ def diagnostics_health(data: BagData) -> dict[str, float]:
     return health
 
 
+def fault_events(data: BagData, arrays: RunArrays) -> list[tuple[str, int, int]]:
+    """(kind, first step, end step) of every fault the bag shows, sorted by step.
+
+    The channel's injected NaN samples and fade (diagnostics ``faults.nan_*_step``,
+    ``faults.fade_*_step``; end exclusive), a transmitter bearing step (``motion.*`` of
+    ``transmitter/link``: the jump lands on sample ``start_step``) and every gap in
+    ``estimate`` or ``command`` (a restarted node: the missing steps).
+    """
+    events: set[tuple[str, int, int]] = set()
+    for _, name, values in data.diagnostics:
+        if 'channel' not in name.lower():
+            continue
+        for kind in ('nan', 'fade'):
+            first = _number(values.get(f'faults.{kind}_start_step', ''))
+            last = _number(values.get(f'faults.{kind}_end_step', ''))
+            if first is not None and last is not None and last > first:
+                events.add((kind, int(first), int(last)))
+    if data.link.get('motion.kind') == 'step':
+        start = _number(data.link.get('motion.start_step', ''))
+        if start is not None:
+            events.add(('bearing_step', int(start), int(start)))
+    for kind, values in (('estimate_gap', arrays.estimate[:, 1]), ('command_gap',
+                                                                   arrays.command)):
+        missing = np.r_[False, ~np.isfinite(np.asarray(values, dtype=float)), False]
+        edges = np.flatnonzero(np.diff(missing.astype(np.int8)))
+        events.update((kind, int(a), int(b)) for a, b in zip(edges[::2] - 1, edges[1::2] - 1)
+                      if a > 1)    # steps before the first message are the start, not a gap
+    return sorted(events, key=lambda event: (event[1], event[2], event[0]))
+
+
+def reacquire_figures(arrays: RunArrays, events: Sequence[tuple[str, int, int]],
+                      band_rad: float = REACQUIRE_BAND_RAD, merge_steps: int = 50
+                      ) -> tuple[dict[str, float], list[str]]:
+    """``reacquire_time_s`` (the longest over the faults; NaN without truth or faults, inf
+    when one is never re-acquired before the next fault or the end), ``reacquire_events``,
+    and one note per fault. Faults less than ``merge_steps`` apart count as one."""
+    figures = {'reacquire_events': float(len(events)), 'reacquire_time_s': math.nan}
+    notes: list[str] = []
+    if arrays.truth is None or not events:
+        return figures, notes
+    merged: list[tuple[str, int, int]] = []
+    for kind, first, last in events:
+        if merged and first - merged[-1][2] <= merge_steps:
+            merged[-1] = (f'{merged[-1][0]}+{kind}', merged[-1][1], max(last, merged[-1][2]))
+        else:
+            merged.append((kind, first, last))
+    figures['reacquire_events'] = float(len(merged))
+    n = arrays.steps
+    times = []
+    for index, (kind, first, last) in enumerate(merged):
+        stop = merged[index + 1][1] if index + 1 < len(merged) else n
+        steps = reacquire_steps(arrays.estimate[:n, 1], arrays.truth[:n, 1],
+                                arrays.setpoint_rad[:n], last, band_rad, stop)
+        seconds = math.inf if steps is None else steps * arrays.sample_period_s
+        times.append(seconds)
+        notes.append(f'{kind} at steps {first}–{last}: re-acquired within ±{band_rad:g} rad '
+                     + ('never (before the next fault or the end)' if steps is None
+                        else f'{steps} steps ({seconds:.1f} s) after its end'))
+    figures['reacquire_time_s'] = max(times)
+    return figures, notes
+
+
 def setpoint_mismatches(arrays: RunArrays) -> float:
     """Steps whose set-point from the schedule topic differs from the one the controller
     reports it used (NaN when one of the two is not recorded)."""
@@ -1064,6 +1130,9 @@ def score_bag(path: str | Path, *, u_max: float | None = None, vmin_v: float | N
     figures['duplicate_messages'] = float(sum(g['duplicates']
                                               for g in arrays.topic_gaps.values()))
     notes = list(arrays.notes)
+    reacquire, reacquire_notes = reacquire_figures(arrays, fault_events(data, arrays))
+    figures.update(reacquire)
+    notes += reacquire_notes
     planned = planned_steps(data)
     figures['planned_steps'] = math.nan if planned is None else float(planned)
     if planned is not None and arrays.steps < planned:

@@ -1,0 +1,452 @@
+"""Reliability (issue 6): bad input, lost messages, crashed nodes, fades and jumps.
+
+Real nodes as processes on a private ROS_DOMAIN_ID (102–120), discovery on localhost:
+
+* a standalone estimator fed crafted ``photodiode`` samples by an in-test injector node, with a
+  probe on ``estimate`` and ``diagnostics``;
+* a whole pair with the channel's fault injection (NaN samples, a fade), a transmitter bearing
+  jump and MPC solver failures; every message of its bag is checked;
+* a whole pair whose estimator and controller are SIGKILLed and restarted by their start
+  scripts, whose recorder is SIGKILLed at the end.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+from pathlib import Path
+import re
+import time
+
+import numpy as np
+import pytest
+
+from uwoc_ros.core.config import load_scenario
+from uwoc_ros.core.simulator import simulate
+from uwoc_ros.tools.graph import Graph
+
+pytestmark = pytest.mark.graph
+
+ROOT = Path(__file__).resolve().parents[1]
+START_NS = 1_000_000_000       # start_time_s in config/graph.yaml
+DT_NS = 100_000_000            # sample_period_s in config/paper.yaml
+_counter = itertools.count()
+
+
+def private_env(**extra) -> dict[str, str]:
+    """Environment with a private ROS_DOMAIN_ID in 102–120, localhost discovery, UDP only (no
+    shared-memory files left behind by SIGKILLed nodes)."""
+    domain = 102 + (os.getpid() * 5 + next(_counter)) % 19
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4', PYTHONUNBUFFERED='1')
+    env.update(extra)
+    return env
+
+
+def stamp_of(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def step_of(msg) -> int:
+    return round((stamp_of(msg) - START_NS) / DT_NS)
+
+
+def covariance_trace(msg) -> float:
+    c = msg.pose.covariance
+    return c[0] + c[7] + c[14]
+
+
+# --------------------------------------------------------------------------------------------
+# Bad input to a standalone estimator
+# --------------------------------------------------------------------------------------------
+
+def test_estimator_rejects_bad_samples(tmp_path):
+    """NaN/±Inf/negative/huge Vd, missing/wrong ψ, out-of-order and duplicated stamps: each is
+    rejected and counted by reason, the filter does predict-only steps (covariance grows), the
+    log is throttled, and every published estimate is finite."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    from uwoc_ros.nodes.common import QOS_STREAM, joint_state
+
+    steps = 80
+    sim = simulate(load_scenario(overrides={'steps': steps}), 'lqr')
+    vd, psi, command = sim.vd[0], sim.psi_rad, sim.command[0]
+    names = ('vd', 'psi', 'applied_command')
+
+    def sample(k: int, vd_k=None, psi_k=None, stamp_k=None):
+        applied = math.nan if k == 0 else float(command[k - 1])
+        return joint_state(START_NS + (k if stamp_k is None else stamp_k) * DT_NS, names,
+                           [vd[k] if vd_k is None else vd_k, psi[k] if psi_k is None else psi_k,
+                            applied])
+
+    bad = {40: dict(vd_k=math.nan), 41: dict(vd_k=math.inf), 42: dict(vd_k=-math.inf),
+           43: dict(vd_k=-50.0), 44: dict(vd_k=1e6), 45: dict(psi_k=math.nan),
+           47: dict(psi_k=float(psi[48]))}
+    sequence = []
+    for k in range(steps):
+        if k == 46:   # ψ absent from the message altogether
+            msg = joint_state(START_NS + k * DT_NS, ('vd', 'applied_command'),
+                              [vd[k], command[k - 1]])
+            sequence.append(('new', msg))
+            continue
+        sequence.append(('new', sample(k, **bad.get(k, {}))))
+        if k == 47:
+            sequence.append(('drop', sample(30)))            # out of order
+            sequence.append(('drop', sample(47)))            # duplicate stamp
+    env = private_env()
+    ns = '/fx'
+    graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', env=env, nodes=('estimator',),
+                  mode='lockstep', extra=['-p', 'expected_nodes:=[estimator]'])
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    estimates: dict[int, PoseWithCovarianceStamped] = {}
+    received: list[int] = []
+    diagnostics: list[dict[str, str]] = []
+    try:
+        node = rclpy.create_node('injector', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        pub = node.create_publisher(JointState, f'{ns}/photodiode', QOS_STREAM)
+
+        def on_estimate(msg) -> None:
+            estimates[step_of(msg)] = msg
+            received.append(step_of(msg))
+
+        sub = node.create_subscription(PoseWithCovarianceStamped, f'{ns}/estimate', on_estimate,
+                                       QOS_STREAM)
+        node.create_subscription(DiagnosticArray, f'{ns}/diagnostics', lambda m: diagnostics
+                                 .append({kv.key: kv.value for kv in m.status[0].values}),
+                                 QOS_STREAM)
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and (pub.get_subscription_count() < 1
+                                               or sub.get_publisher_count() < 1):
+            executor.spin_once(timeout_sec=0.05)
+        assert pub.get_subscription_count() >= 1, graph.log('estimator')
+        for kind, msg in sequence:
+            count = len(received)
+            pub.publish(msg)
+            wait_until = time.monotonic() + (0.3 if kind == 'drop' else 10.0)
+            while time.monotonic() < wait_until and len(received) == count:
+                executor.spin_once(timeout_sec=0.01)
+            assert (len(received) == count + 1) == (kind == 'new'), (kind, step_of(msg))
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and not (
+                diagnostics and int(diagnostics[-1]['samples']) == steps):
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        rclpy.try_shutdown(context=context)
+        graph.stop()
+    assert graph.poll() == {'estimator': 0}
+    assert received == list(range(steps))         # one estimate per new stamp, none for drops
+    last = diagnostics[-1]
+    expected = {'vd_nonfinite': 3, 'vd_negative': 1, 'vd_too_large': 1, 'psi_missing': 2,
+                'psi_mismatch': 1, 'stamp_out_of_order': 1, 'stamp_duplicate': 1}
+    assert {k[len('rejected.'):]: int(v) for k, v in last.items()
+            if k.startswith('rejected.')} == expected
+    assert int(last['rejections']) == 10
+    assert int(last['predict_only_steps']) == 8    # samples 40–47
+    for k in range(steps):
+        m = estimates[k]
+        values = [m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z,
+                  *m.pose.covariance]
+        assert all(math.isfinite(v) for v in values), k
+    traces = [covariance_trace(estimates[k]) for k in range(39, 49)]
+    assert all(b > a for a, b in zip(traces[:9], traces[1:9])), traces   # grows 39 → 47
+    assert covariance_trace(estimates[60]) < traces[8]                    # shrinks again
+    # the filter recovers: after the faults the estimate tracks the simulator's again
+    assert abs(estimates[79].pose.pose.position.y - sim.estimate[0, 79, 1]) < 0.05
+    log = graph.log('estimator')
+    assert 0 < len(re.findall('rejected sample', log)) <= 3, log   # throttled (1 s)
+    print(f'\nrejections {expected}, predict-only 8, trace P 39→47: {traces[0]:.4g} → '
+          f'{traces[8]:.4g}, at 60: {covariance_trace(estimates[60]):.4g}')
+
+
+# --------------------------------------------------------------------------------------------
+# A whole pair with injected faults
+# --------------------------------------------------------------------------------------------
+
+FAULT_STEPS = 1000
+NAN_START, NAN_STEPS = 100, 5          # Vd NaN for samples 100–104
+FADE_START, FADE_STEPS = 300, 10       # Vd × 0.02 for 1 s (samples 300–309)
+JUMP_STEP, JUMP_RAD = 600, 0.5         # transmitter bearing step
+FAIL_EVERY = 50                        # every 50th MPC solve fails
+
+
+def last_values(diagnostics, node: str) -> dict[str, str]:
+    """The last diagnostics key–values of ``node``."""
+    return [values for name, _, values, _ in diagnostics if name.endswith(node)][-1]
+
+
+def read_all(bag: Path, ns: str):
+    """Per-step series (step → msg) of the data topics, all diagnostics, and every message."""
+    from uwoc_ros.tools.bag import read_bag
+
+    series: dict[str, dict[int, object]] = {'truth': {}, 'estimate': {}, 'command': {},
+                                            'photodiode': {}}
+    diagnostics, messages = [], []
+    for topic, _, _, msg in read_bag(bag):
+        name = topic[len(ns) + 1:]
+        messages.append((name, msg))
+        if name in series:
+            series[name][step_of(msg)] = msg
+        elif name == 'diagnostics':
+            for status in msg.status:
+                diagnostics.append((status.name, step_of(msg),
+                                    {kv.key: kv.value for kv in status.values}, status.message))
+    return series, diagnostics, messages
+
+
+def numbers(msg):
+    """Every float of a message, recursively (fields, sequences, nested messages)."""
+    if isinstance(msg, float):
+        yield msg
+        return
+    if isinstance(msg, (int, str, bytes, bool)) or msg is None:
+        return
+    if hasattr(msg, '__slots__') and hasattr(msg, '_type'):     # mcap_ros2 decoded message
+        for field in msg.__slots__:
+            yield from numbers(getattr(msg, field))
+        return
+    for item in msg:
+        yield from numbers(float(item) if isinstance(item, (float, np.floating)) else item)
+
+
+@pytest.fixture(scope='module')
+def fault_run(tmp_path_factory):
+    """One 1000-step lockstep MPC run with NaN samples, a fade, a bearing jump and solver
+    failures; returns (result, bag, series, diagnostics, messages)."""
+    tmp_path = tmp_path_factory.mktemp('faults')
+    bag = tmp_path / 'bag'
+    ns = '/fault'
+    graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', bag_dir=bag, env=private_env(),
+                  mode='lockstep', controller='mpc', extra=[
+                      '-p', f'steps:={FAULT_STEPS}',
+                      '-p', f'fault.vd_nan_start_step:={NAN_START}',
+                      '-p', f'fault.vd_nan_steps:={NAN_STEPS}',
+                      '-p', f'fault.fade_start_step:={FADE_START}',
+                      '-p', f'fault.fade_steps:={FADE_STEPS}', '-p', 'fault.fade_gain:=0.02',
+                      '-p', 'motion.kind:=step', '-p', f'motion.start_step:={JUMP_STEP}',
+                      '-p', f'motion.amplitude_rad:={JUMP_RAD}',
+                      '-p', f'controller.mpc.inject_failure_every:={FAIL_EVERY}'])
+    try:
+        result = graph.run_to_completion(120.0)
+    finally:
+        graph.stop()
+    assert result.ok, (result.exit_codes, {n: graph.log(n)[-2000:] for n in graph.processes})
+    return (result, bag) + read_all(bag, ns)
+
+
+def test_nothing_non_finite_is_published(fault_run):
+    """Every float of every recorded message is finite, except what the channel publishes on
+    purpose: the NaN Vd it injects and the applied command of sample 0 (none yet, by contract);
+    diagnostics values that are numbers are finite too (latencies: once measured)."""
+    _, _, series, _, messages = fault_run
+    assert len(messages) > 5 * FAULT_STEPS
+    checked = 0
+    for name, msg in messages:
+        if name == 'photodiode':
+            step = step_of(msg)
+            vd, psi, applied = msg.position
+            assert math.isfinite(vd) == (not NAN_START <= step < NAN_START + NAN_STEPS), step
+            assert math.isfinite(psi) and math.isfinite(applied) == (step > 0)
+            continue
+        if name == 'diagnostics':
+            for status in msg.status:
+                values = {kv.key: kv.value for kv in status.values}
+                for key, text in values.items():
+                    try:
+                        number = float(text)
+                    except ValueError:
+                        continue
+                    if key.startswith('latency_') and values.get('latency_count') == '0':
+                        continue
+                    assert math.isfinite(number), (status.name, key, text)
+                    checked += 1
+            continue
+        for number in numbers(msg):
+            assert math.isfinite(number), (name, msg)
+            checked += 1
+    assert checked > 10 * FAULT_STEPS
+    assert len(series['estimate']) == FAULT_STEPS + 1
+
+
+def test_injected_nan_samples_are_rejected_and_counted(fault_run):
+    """The channel's NaN samples: visible in its diagnostics, rejected by the estimator
+    (counted by reason), predict-only steps, covariance growth, then recovery."""
+    _, _, series, diagnostics, _ = fault_run
+    channel = last_values(diagnostics, 'channel')
+    assert int(channel['faults.nan']) == NAN_STEPS and int(channel['faults.fade']) == FADE_STEPS
+    estimator = last_values(diagnostics, 'estimator')
+    assert int(estimator['rejected.vd_nonfinite']) == NAN_STEPS
+    assert int(estimator['rejections']) == NAN_STEPS
+    assert int(estimator['predict_only_steps']) == NAN_STEPS
+    traces = [covariance_trace(series['estimate'][k]) for k in range(NAN_START - 1,
+                                                                   NAN_START + NAN_STEPS)]
+    assert all(b > a for a, b in zip(traces, traces[1:])), traces
+    after = covariance_trace(series['estimate'][NAN_START + NAN_STEPS + 20])
+    assert after < traces[-1]
+    print(f'\nNaN samples: trace P {traces[0]:.4g} → {traces[-1]:.4g} over {NAN_STEPS} '
+          f'predict-only steps, {after:.4g} 20 steps later')
+
+
+def test_mpc_failures_fall_back_and_are_scored(fault_run):
+    """Injected MPC failures fall back to h(x) clipped: WARN statuses in the controller's
+    diagnostics, the counter, and the scorer's fallback count from the bag agree."""
+    from uwoc_ros.tools.score import score_bag
+
+    _, bag, series, diagnostics, _ = fault_run
+    controller = [(step, values, message) for name, step, values, message in diagnostics
+                  if name.endswith('controller')]
+    fallbacks = [step for step, values, _ in controller if values['status'].startswith(
+        'fallback')]
+    expected = len(series['command']) // FAIL_EVERY
+    assert len(fallbacks) == expected
+    assert int(controller[-1][1]['fallback_count']) == expected
+    u_max = load_scenario().controller.u_max
+    assert all(abs(series['command'][k].accel.angular.z) <= u_max + 1e-9 for k in fallbacks)
+    score = score_bag(bag)
+    assert score.figures['mpc_fallbacks'] == expected
+    print(f'\nMPC: {expected} injected failures, scored fallbacks '
+          f'{score.figures["mpc_fallbacks"]:.0f}')
+
+
+def test_fade_and_bearing_jump_are_reacquired(fault_run):
+    """After the fade and after the transmitter's bearing jump, x̂2 and x2 come back within
+    ±0.05 rad of the set-point and stay: the scorer reports the re-acquisition times."""
+    from uwoc_ros.tools.score import align, fault_events, reacquire_figures, read_bag_data
+
+    _, bag, series, _, _ = fault_run
+    data = read_bag_data(bag)
+    arrays = align(data)
+    events = fault_events(data, arrays)
+    assert events == [('nan', NAN_START, NAN_START + NAN_STEPS),
+                      ('fade', FADE_START, FADE_START + FADE_STEPS),
+                      ('bearing_step', JUMP_STEP, JUMP_STEP)], events
+    figures, notes = reacquire_figures(arrays, events)
+    assert figures['reacquire_events'] == 3
+    assert math.isfinite(figures['reacquire_time_s']) and figures['reacquire_time_s'] < 20.0, \
+        notes
+    # the jump really disturbed the alignment: x2 moved by about the jump
+    x2 = [series['truth'][k].position[1] for k in (JUMP_STEP - 1, JUMP_STEP)]
+    assert abs(x2[1] - x2[0] - JUMP_RAD) < 0.05
+    print('\n' + '\n'.join(notes) + f'\nreacquire_time_s {figures["reacquire_time_s"]:.2f}')
+
+
+# --------------------------------------------------------------------------------------------
+# Crashed nodes: SIGKILL and restart by the start scripts
+# --------------------------------------------------------------------------------------------
+
+def test_sigkill_and_restart_estimator_and_controller(tmp_path):
+    """SIGKILL the estimator mid-run and restart it with scripts/estimator.sh (same
+    --ros-args), then the same for the controller: the loop resumes and completes, the
+    recorder records throughout, the controller sent safe commands while the estimator was
+    away, the estimator restarted from its checkpoint, the scorer reports both gaps and the
+    re-acquisition; finally a SIGKILLed recorder leaves a bag that is still scoreable."""
+    import signal
+    import subprocess
+
+    from geometry_msgs.msg import AccelStamped, PoseWithCovarianceStamped
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import qos_profile_sensor_data
+
+    from uwoc_ros.tools.bag import bag_info
+    from uwoc_ros.tools.graph import graph_ros_args
+    from uwoc_ros.tools.score import score_bag
+
+    ns, steps = '/restart', 3000
+    env = private_env(PYTHONPATH=str(ROOT))
+    bag, logs = tmp_path / 'bag', tmp_path / 'logs'
+    extra = ['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.3',
+             '-p', 'stale_estimate_timeout_s:=0.2',
+             '-p', f'checkpoint_path:={tmp_path / "estimator_checkpoint.json"}']
+    graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
+                  controller='lqr', extra=extra)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    latest = {'estimate': -1, 'command': -1}
+    downtime = {}
+    try:
+        probe = rclpy.create_node('probe', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(probe)
+        for topic, msg_type in (('estimate', PoseWithCovarianceStamped),
+                                ('command', AccelStamped)):
+            probe.create_subscription(msg_type, f'{ns}/{topic}',
+                                      lambda m, t=topic: latest.update({t: step_of(m)}),
+                                      qos_profile_sensor_data)
+
+        def spin_until(topic: str, step: int, timeout: float = 60.0) -> None:
+            deadline = time.monotonic() + timeout
+            while latest[topic] < step and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.02)
+            assert latest[topic] >= step, (topic, latest, graph.log('channel')[-1500:])
+
+        def kill_and_restart(node: str) -> None:
+            graph.send(node, signal.SIGKILL)
+            graph.wait_for(node, 10.0)
+            (logs / f'{node}.log').rename(logs / f'{node}.killed.log')
+            killed_at = time.monotonic()
+            args = graph_ros_args(node, ns, mode='lockstep', controller='lqr', extra=extra)
+            log = open(logs / f'{node}.log', 'w')  # noqa: SIM115 - closed by the child
+            graph.processes[node] = subprocess.Popen(
+                [str(ROOT / 'scripts' / f'{node}.sh'), '--ros-args', *args], stdout=log,
+                stderr=subprocess.STDOUT, env=env, start_new_session=True)
+            log.close()
+            topic = 'estimate' if node == 'estimator' else 'command'
+            deadline = time.monotonic() + 0.3           # what the killed node sent, first
+            while time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.02)
+            before = latest[topic]
+            spin_until(topic, before + 1)         # the restarted node publishes again
+            downtime[node] = time.monotonic() - killed_at
+
+        spin_until('command', 300)
+        kill_and_restart('estimator')
+        spin_until('command', latest['command'] + 300)
+        kill_and_restart('controller')
+        assert graph.wait_for('channel', 120.0) == 0, graph.log('channel')[-2000:]
+        time.sleep(1.5)                              # > flush_interval_s: all is on disk
+        graph.send('recorder', signal.SIGKILL)
+        graph.wait_for('recorder', 10.0)
+        killed = graph.stop()
+    finally:
+        graph.stop()
+        rclpy.try_shutdown(context=context)
+    assert not killed
+    codes = graph.poll()
+    assert codes['recorder'] == -signal.SIGKILL
+    assert all(codes[n] == 0 for n in ('transmitter', 'estimator', 'controller', 'channel')), \
+        codes
+    stats = graph.stats()
+    assert stats['channel']['steps'] == steps and stats['channel']['done']
+    assert 'restarted from the checkpoint' in graph.log('estimator'), graph.log('estimator')
+    first_controller = (logs / 'controller.killed.log').read_text()
+    assert 'stale estimate' in first_controller and 'estimates resumed' in first_controller
+    # the bag: unclosed (SIGKILL) but readable and scoreable, with both gaps reported
+    info = bag_info(bag)
+    assert info.truncated
+    series, diagnostics, _ = read_all(bag, ns)
+    assert sorted(series['truth']) == list(range(steps + 1))     # recorded throughout
+    safe = [(step, values) for name, step, values, message in diagnostics
+            if name.endswith('controller') and values['status'] == 'stale_estimate']
+    assert safe and all(abs(float(v['command'])) <= load_scenario().controller.u_max
+                        for _, v in safe)
+    score = score_bag(bag)
+    gaps = {topic.rsplit('/', 1)[-1]: g for topic, g in score.topic_gaps.items()}
+    assert gaps['estimate']['gaps'] == 1 and gaps['estimate']['missing'] >= 1, gaps
+    assert gaps['command']['gaps'] == 1 and gaps['command']['missing'] >= 1, gaps
+    assert gaps['truth']['missing'] == 0
+    assert any('truncated' in note for note in score.notes), score.notes
+    assert math.isfinite(score.figures['tracking_rmse_x2'])
+    restarts = [n for n in score.notes if '_gap' in n]
+    assert len(restarts) == 2 and not any('never' in n for n in restarts), score.notes
+    assert math.isfinite(score.figures['reacquire_time_s'])
+    print(f'\nsafe commands {len(safe)}; downtime {downtime}; gaps: estimate '
+          f'{gaps["estimate"]["missing"]} steps, command {gaps["command"]["missing"]} steps; '
+          f'{restarts}; reacquire_time_s {score.figures["reacquire_time_s"]:.2f}')
