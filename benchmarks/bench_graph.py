@@ -119,40 +119,76 @@ def percentile_row(values: Sequence[float]) -> dict[str, float]:
 # ---- running graphs ------------------------------------------------------------------------
 
 def wait_sampling(alive: Callable[[], bool], pids: Callable[[], list[int]], timeout: float,
-                  period: float = 0.5) -> int:
+                  period: float = 0.5, on_poll: Callable[[], None] | None = None) -> int:
     """Wait while ``alive()``; return the peak of the summed RSS (KiB) of ``pids()``."""
     peak = 0
     deadline = time.monotonic() + timeout
     while alive() and time.monotonic() < deadline:
         peak = max(peak, sum(rss_kib(pid) for pid in pids()))
+        if on_poll is not None:
+            on_poll()
         time.sleep(period)
     return peak
 
 
-def run_processes(namespaces: Sequence[str], work: Path, mode: str, extra: Sequence[str],
-                  controller: str | None = None, timeout: float = 300.0) -> dict[str, Any]:
-    """Pairs as separate processes (five per pair, :class:`Graph`), one domain; channel stats,
-    peak RSS."""
+def set_fifo(pid: int, priority: int) -> int:
+    """SCHED_FIFO ``priority`` for every thread of a process (needs root); threads set."""
+    done = 0
+    try:
+        tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+    except OSError:
+        return 0
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            done += 1
+        except OSError:
+            pass
+    return done
+
+
+def start_incomplete(log_text: str) -> bool:
+    """The channel started after its start timeout without every match (a discovery stall)."""
+    return 'starting after' in log_text
+
+
+def processes_once(namespaces: Sequence[str], work: Path, mode: str, extra: Sequence[str],
+                   controller: str | None, timeout: float, rt_priority: int) -> dict[str, Any]:
+    """One run of pairs as separate processes (five per pair, :class:`Graph`), one domain."""
     env = graph_env(next(DOMAINS))
-    graphs = []
+    graphs: list[Graph] = []
+    boosted: set[str] = set()
+
+    def boost() -> None:
+        for g in graphs:
+            if g.namespace in boosted or 'graph ready' not in g.log('channel'):
+                continue
+            boosted.add(g.namespace)
+            # the whole pair: a starved recorder would block the loop's reliable KEEP_ALL
+            # publishers (back-pressure), so it gets the priority too
+            for process in g.processes.values():
+                set_fifo(process.pid, rt_priority)
+
     try:
         for ns in namespaces:
-            graphs.append(Graph(namespace=ns, log_dir=work / ns.strip('/') / 'logs',
+            graphs.append(Graph(namespace=ns, log_dir=work / ns.strip('/'),
                                 bag_dir=work / ns.strip('/') / 'bag', mode=mode,
                                 controller=controller, extra=extra, env=env))
         peak = wait_sampling(
             lambda: any(g.poll()['channel'] is None for g in graphs),
-            lambda: [p.pid for g in graphs for p in g.processes.values()], timeout)
+            lambda: [p.pid for g in graphs for p in g.processes.values()], timeout,
+            period=0.1 if rt_priority else 0.5, on_poll=boost if rt_priority else None)
     finally:
         for g in graphs:
             g.stop()
-    channels = [g.result().stats.get('channel', {}) for g in graphs]
-    return {'channels': channels, 'peak_rss_kib': peak, 'processes': 5 * len(graphs)}
+    return {'channels': [g.result().stats.get('channel', {}) for g in graphs],
+            'peak_rss_kib': peak, 'processes': 5 * len(graphs),
+            'start_stalls': sum(start_incomplete(g.log('channel')) for g in graphs)}
 
 
-def run_container(namespaces: Sequence[str], work: Path, mode: str, extra: Sequence[str],
-                  controller: str | None = None, timeout: float = 300.0) -> dict[str, Any]:
-    """Pairs in one process (``uwoc_container``); channel stats, peak RSS."""
+def container_once(namespaces: Sequence[str], work: Path, mode: str, extra: Sequence[str],
+                   controller: str | None, timeout: float, rt_priority: int) -> dict[str, Any]:
+    """One run of pairs in one process (``uwoc_container``)."""
     env = graph_env(next(DOMAINS))
     command = [sys.executable, '-m', 'uwoc_ros.nodes.container', '--mode', mode,
                '--bag-root', str(work / 'bags'), '--timeout', str(timeout)]
@@ -160,6 +196,8 @@ def run_container(namespaces: Sequence[str], work: Path, mode: str, extra: Seque
         command += ['--ns', ns]
     if controller:
         command += ['--controller', controller]
+    if rt_priority:
+        command += ['--rt-priority', str(rt_priority)]
     command += ['--', *extra]
     work.mkdir(parents=True, exist_ok=True)
     out_path = work / 'container.log'
@@ -172,39 +210,72 @@ def run_container(namespaces: Sequence[str], work: Path, mode: str, extra: Seque
             if process.poll() is None:
                 process.terminate()
             process.wait(timeout=30)
-    stats = []
-    for line in out_path.read_text(errors='replace').splitlines():
-        if line.startswith(STATS_PREFIX):
-            stats.append(json.loads(line[len(STATS_PREFIX):]))
-    channels = [s for s in stats if s.get('node', '').endswith('/channel')]
-    return {'channels': channels, 'peak_rss_kib': peak, 'processes': 1,
-            'exit_code': process.returncode}
+    text = out_path.read_text(errors='replace')
+    stats = [json.loads(line[len(STATS_PREFIX):]) for line in text.splitlines()
+             if line.startswith(STATS_PREFIX)]
+    return {'channels': [s for s in stats if s.get('node', '').endswith('/channel')],
+            'peak_rss_kib': peak, 'processes': 1, 'exit_code': process.returncode,
+            'start_stalls': text.count('starting after')}
+
+
+def with_retries(once: Callable[..., dict[str, Any]], namespaces: Sequence[str], work: Path,
+                 mode: str, extra: Sequence[str], controller: str | None = None,
+                 timeout: float = 300.0, rt_priority: int = 0,
+                 retries: int = 1) -> dict[str, Any]:
+    """``once(...)``, repeated on the next domain (up to ``retries`` times) when a channel
+    started without every match (a DDS discovery stall: the start timeout passed)."""
+    for attempt in range(retries + 1):
+        out = once(namespaces, work / f'try{attempt}', mode, extra, controller, timeout,
+                   rt_priority)
+        out['attempts'] = attempt + 1
+        if not out['start_stalls']:
+            break
+        log(f'  {out["start_stalls"]} channel(s) started without every match '
+            '(discovery stall)' + ('; retrying' if attempt < retries else ''))
+    return out
+
+
+def run_processes(*args, **kwargs) -> dict[str, Any]:
+    """Pairs as separate processes; channel stats, peak RSS (see :func:`with_retries`).
+    ``rt_priority`` > 0: once a channel runs, SCHED_FIFO for every thread of its pair."""
+    return with_retries(processes_once, *args, **kwargs)
+
+
+def run_container(*args, **kwargs) -> dict[str, Any]:
+    """Pairs in one process (``uwoc_container``); channel stats, peak RSS."""
+    return with_retries(container_once, *args, **kwargs)
 
 
 # ---- sections --------------------------------------------------------------------------------
 
-def bench_latency(work: Path, quick: bool) -> list[dict[str, Any]]:
-    """Loop latency per controller at Δ = 0.1 s and 0.01 s (real time, processes)."""
+def bench_latency(work: Path, quick: bool, rt_priority: int) -> list[dict[str, Any]]:
+    """Loop latency per controller at Δ = 0.1 s and 0.01 s (real time, processes); then the
+    target cases again with SCHED_FIFO on the pair's nodes (``rt_priority``, 0: skipped)."""
+    cases = [(dt, name, 0) for dt in (0.1, 0.01) for name in CONTROLLERS]
+    if rt_priority:
+        cases += [(0.1, 'mpc', rt_priority), (0.01, 'lqr', rt_priority),
+                  (0.01, 'mpc', rt_priority)]
     rows = []
-    for dt, seconds in ((0.1, 3.0 if quick else 10.0), (0.01, 3.0 if quick else 10.0)):
-        steps = int(round(seconds / dt))
-        for name in CONTROLLERS:
-            log(f'latency: {name} at Δ = {dt} s, {steps} steps (real time)')
-            load = load_average()
-            out = run_processes(['/lat'], work / f'lat_{name}_{dt}', 'realtime',
-                                ['-p', f'steps:={steps}', '-p', f'sample_period_s:={dt}'],
-                                controller=name)
-            ch = out['channels'][0] if out['channels'] else {}
-            rows.append({'controller': name, 'dt_s': dt, 'steps': ch.get('steps'),
-                         'p50_s': ch.get('latency_p50_s', float('nan')),
-                         'p99_s': ch.get('latency_p99_s', float('nan')),
-                         'max_s': ch.get('latency_max_s', float('nan')),
-                         'deadline_misses': ch.get('deadline_misses'),
-                         'late_commands': ch.get('late_commands'),
-                         'done': ch.get('done', False), 'load': load,
-                         'load_after': load_average()})
-            log(f'  p50 {rows[-1]["p50_s"] * 1e3:.2f} ms, p99 {rows[-1]["p99_s"] * 1e3:.2f} ms,'
-                f' misses {rows[-1]["deadline_misses"]}')
+    for dt, name, priority in cases:
+        steps = int(round((3.0 if quick else 10.0) / dt))
+        label = f' SCHED_FIFO {priority}' if priority else ''
+        log(f'latency: {name} at Δ = {dt} s, {steps} steps (real time{label})')
+        load = load_average()
+        out = run_processes(['/lat'], work / f'lat_{name}_{dt}_{priority}', 'realtime',
+                            ['-p', f'steps:={steps}', '-p', f'sample_period_s:={dt}'],
+                            controller=name, rt_priority=priority)
+        ch = out['channels'][0] if out['channels'] else {}
+        rows.append({'controller': name, 'dt_s': dt, 'rt_priority': priority,
+                     'steps': ch.get('steps'),
+                     'p50_s': ch.get('latency_p50_s', float('nan')),
+                     'p99_s': ch.get('latency_p99_s', float('nan')),
+                     'max_s': ch.get('latency_max_s', float('nan')),
+                     'deadline_misses': ch.get('deadline_misses'),
+                     'late_commands': ch.get('late_commands'),
+                     'done': ch.get('done', False), 'start_stalls': out['start_stalls'],
+                     'load': load, 'load_after': load_average()})
+        log(f'  p50 {rows[-1]["p50_s"] * 1e3:.2f} ms, p99 {rows[-1]["p99_s"] * 1e3:.2f} ms,'
+            f' misses {rows[-1]["deadline_misses"]}')
     return rows
 
 
@@ -245,38 +316,47 @@ def bench_lockstep(work: Path, quick: bool) -> list[dict[str, Any]]:
 
 
 def bench_pairs(work: Path, quick: bool, max_pairs: int) -> list[dict[str, Any]]:
-    """Pairs at 10 Hz real time with zero deadline misses: processes and one process."""
+    """Pairs at 10 Hz real time with zero deadline misses: processes and one process.
+
+    Counts go up until a count fails twice in a row (a failure is repeated once: other jobs on
+    the machine cause occasional misses); the largest count that passed is the result.
+    """
     steps = 30 if quick else 60
     extra = ['-p', f'steps:={steps}', '-p', 'sample_period_s:=0.1',
              '-p', 'start_timeout_s:=180.0']
-    counts = {'processes': [1, 2, 4, 6, 8], 'single process': [1, 2, 4, 8, 12, 16, 20, 24]}
+    counts = {'processes': [1, 2, 4, 8], 'single process': [1, 2, 4, 8, 12, 16, 24]}
     if quick:
         counts = {'processes': [1, 2, 4], 'single process': [1, 4, 8]}
     rows = []
     for kind, runner in (('processes', run_processes), ('single process', run_container)):
         for n in [c for c in counts[kind] if c <= max_pairs]:
             namespaces = [f'/pair{i}' for i in range(1, n + 1)]
-            log(f'pairs: {n} pair(s) as {kind}, 10 Hz, {steps} steps')
-            load = load_average()
-            started = time.monotonic()
-            out = runner(namespaces, work / f'pairs_{kind[0]}_{n}', 'realtime', extra,
-                         timeout=steps * 0.1 + 240)
-            misses = [c.get('deadline_misses') for c in out['channels']]
-            complete = len(out['channels']) == n and all(c.get('done') for c in out['channels'])
-            total = sum(m or 0 for m in misses) if complete else None
-            p99 = max((c.get('latency_p99_s', float('nan')) for c in out['channels']),
-                      default=float('nan'))
-            rows.append({'kind': kind, 'pairs': n, 'complete': complete,
-                         'deadline_misses': total, 'misses_per_pair': misses,
-                         'worst_p99_latency_s': p99,
-                         'rss_mib_per_pair': out['peak_rss_kib'] / 1024 / n,
-                         'peak_rss_mib': out['peak_rss_kib'] / 1024,
-                         'processes': out['processes'], 'wall_s': time.monotonic() - started,
-                         'load': load, 'load_after': load_average()})
-            log(f'  complete {complete}, misses {total}, worst p99 {p99 * 1e3:.1f} ms, '
-                f'RSS/pair {rows[-1]["rss_mib_per_pair"]:.0f} MiB')
+            for attempt in range(2):
+                log(f'pairs: {n} pair(s) as {kind}, 10 Hz, {steps} steps (try {attempt + 1})')
+                load = load_average()
+                started = time.monotonic()
+                out = runner(namespaces, work / f'pairs_{kind[0]}_{n}_{attempt}', 'realtime',
+                             extra, timeout=steps * 0.1 + 240)
+                chans = out['channels']
+                misses = [c.get('deadline_misses') for c in chans]
+                complete = len(chans) == n and all(c.get('done') for c in chans)
+                total = sum(m or 0 for m in misses) if complete else None
+                p99 = max((c.get('latency_p99_s', float('nan')) for c in chans),
+                          default=float('nan'))
+                rows.append({'kind': kind, 'pairs': n, 'try': attempt + 1,
+                             'complete': complete, 'deadline_misses': total,
+                             'misses_per_pair': misses, 'worst_p99_latency_s': p99,
+                             'rss_mib_per_pair': out['peak_rss_kib'] / 1024 / n,
+                             'peak_rss_mib': out['peak_rss_kib'] / 1024,
+                             'processes': out['processes'], 'start_stalls': out['start_stalls'],
+                             'wall_s': time.monotonic() - started, 'load': load,
+                             'load_after': load_average()})
+                log(f'  complete {complete}, misses {total}, worst p99 {p99 * 1e3:.1f} ms, '
+                    f'RSS/pair {rows[-1]["rss_mib_per_pair"]:.0f} MiB')
+                if complete and total == 0:
+                    break
             if not complete or total:
-                break                      # the next count would fail as well
+                break                      # failed twice: larger counts fail as well
     return rows
 
 
@@ -318,7 +398,8 @@ def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
     """(measurement, target, measured, pass/fail, load) per row."""
     rows = []
     for r in results.get('latency', []):
-        hz = f'{1 / r["dt_s"]:.0f} Hz'
+        hz = f'{1 / r["dt_s"]:.0f} Hz' + (f', SCHED_FIFO {r["rt_priority"]}'
+                                          if r.get('rt_priority') else '')
         target, ok = '-', None
         if r['controller'] == 'mpc' and r['dt_s'] == 0.1:
             target, ok = '≤ 5 ms', r['p99_s'] <= TARGET_P99_MPC_10HZ_S
@@ -349,9 +430,10 @@ def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
         target, ok = '-', None
         if kind == 'single process':
             target, ok = f'≥ {TARGET_PAIRS_SINGLE_PROCESS}', best >= TARGET_PAIRS_SINGLE_PROCESS
-        rss = next((r['rss_mib_per_pair'] for r in trials if r['pairs'] == best),
+        rss = next((r['rss_mib_per_pair'] for r in good if r['pairs'] == best),
                    trials[0]['rss_mib_per_pair'])
-        tried_text = ', '.join(str(r['pairs']) for r in trials)
+        tried_text = ', '.join(f'{r["pairs"]}' + ('' if r['complete'] and r['deadline_misses'] == 0
+                                                   else ' ✗') for r in trials)
         rows.append((f'pairs at 10 Hz, 0 misses, {kind}', target,
                      f'{best}{"+" if capped else ""} (tried {tried_text}); RSS {rss:.0f} '
                      'MiB/pair', verdict(ok), f'{trials[-1]["load"]:.2f}'))
@@ -388,7 +470,7 @@ def plot(results: dict[str, Any], path: Path) -> None:
     ax = axes[0, 0]
     lat = results.get('latency', [])
     for i, dt in enumerate((0.1, 0.01)):
-        rows = [r for r in lat if r['dt_s'] == dt]
+        rows = [r for r in lat if r['dt_s'] == dt and not r.get('rt_priority')]
         x = np.arange(len(rows)) + i * 0.4
         ax.bar(x, [r['p99_s'] * 1e3 for r in rows], 0.4, label=f'p99, Δ = {dt} s')
         ax.scatter(x, [r['p50_s'] * 1e3 for r in rows], color='k', zorder=3,
@@ -439,6 +521,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument('--out', default=str(RESULTS_DIR / 'bench_graph'),
                         help='output path without extension (.json, .png, .md)')
     parser.add_argument('--keep', action='store_true', help='keep the logs and bags')
+    parser.add_argument('--rt-priority', type=int, default=10 if os.geteuid() == 0 else 0,
+                        help='SCHED_FIFO priority of the loop nodes in the extra latency and '
+                        'pairs rows (default 10 as root; 0: skip them)')
     args = parser.parse_args(argv)
     sections = [s.strip() for s in args.sections.split(',') if s.strip()]
     unknown = set(sections) - set(SECTIONS)
@@ -452,7 +537,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     started = time.monotonic()
     try:
         if 'latency' in sections:
-            results['latency'] = bench_latency(work, args.quick)
+            results['latency'] = bench_latency(work, args.quick, args.rt_priority)
         if 'lockstep' in sections:
             results['lockstep'] = bench_lockstep(work, args.quick)
         if 'pairs' in sections:

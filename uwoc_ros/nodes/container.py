@@ -27,6 +27,7 @@ import argparse
 from collections.abc import Sequence
 from dataclasses import dataclass
 import json
+import os
 from pathlib import Path
 import signal
 import sys
@@ -185,9 +186,28 @@ class _Spinner(threading.Thread):
         self.join(timeout=5.0)
 
 
+def set_fifo_priority(priority: int) -> int:
+    """SCHED_FIFO ``priority`` for every thread of this process (root); number of threads set.
+
+    The executor thread, the recorders' thread and the DDS threads then preempt any ordinary
+    process of the machine: deadline misses from CPU contention disappear (measured in
+    benchmarks/bench_graph.py). Applied only once every channel runs (start-up stays normal).
+    """
+    done = 0
+    for tid in os.listdir('/proc/self/task'):
+        try:
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+            done += 1
+        except (OSError, ValueError):
+            pass
+    return done
+
+
 def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
-                  timeout_s: float = 3600.0) -> int:
+                  timeout_s: float = 3600.0, rt_priority: int = 0) -> int:
     """Instantiate ``specs`` in this process, spin until every channel finished, stop.
+
+    ``rt_priority`` > 0: SCHED_FIFO for every thread once every channel has started.
 
     Returns
     -------
@@ -225,9 +245,14 @@ def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
             spinner.start()
         channels = [n for n in instances if n.node_key == 'channel']
         deadline = time.monotonic() + timeout_s
+        boosted = rt_priority <= 0
         while (rclpy.ok() and not stop.is_set() and time.monotonic() < deadline
                and not all(c.finished for c in channels)):
             loop.spin_once(timeout_sec=0.1)
+            if not boosted and all(c.started for c in channels):
+                boosted = True
+                threads = set_fifo_priority(rt_priority)
+                print(f'SCHED_FIFO {rt_priority} on {threads} threads', file=sys.stderr)
         if rclpy.ok():
             settle(loop, [n for n in instances if n.node_key != 'recorder'])
             for group in stop_groups(instances):
@@ -284,6 +309,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--executor', choices=EXECUTORS, default='events',
                         help='events: one EventsExecutor (recorders: one SingleThreadedExecutor '
                         'in a second thread); single: one SingleThreadedExecutor for all')
+    parser.add_argument('--rt-priority', type=int, default=0,
+                        help='SCHED_FIFO priority of every thread once every channel runs '
+                        '(root; 0: normal scheduling)')
     parser.add_argument('--timeout', type=float, default=3600.0,
                         help='stop everything after this many seconds')
     return parser
@@ -309,7 +337,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     namespaces = pair_namespaces(args.pairs, args.ns)
     specs = node_specs(namespaces, nodes, args.params, args.mode,
                        per_pair(args.controller, len(namespaces)), args.bag_root, extra)
-    return run_container(specs, args.executor, args.timeout)
+    return run_container(specs, args.executor, args.timeout, args.rt_priority)
 
 
 if __name__ == '__main__':
