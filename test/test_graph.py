@@ -29,6 +29,11 @@ ROOT = Path(__file__).resolve().parents[1]
 START_NS = 1_000_000_000       # start_time_s in config/graph.yaml
 DT_NS = 100_000_000            # sample_period_s in config/paper.yaml
 _counter = itertools.count()
+# Namespaces carry the pytest process id: concurrent runs of this file (other engineers) may
+# land on the same ROS_DOMAIN_ID, and must still not meet.
+SUFFIX = f'_{os.getpid()}'
+LOCK, SWAP, RT, MOVE, KILL, SCRIPT = (f'/{n}{SUFFIX}' for n in (
+    'lock', 'swap', 'rt', 'move', 'kill', 'script'))
 
 
 @pytest.fixture
@@ -105,7 +110,7 @@ def lockstep_run(tmp_path_factory):
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                UWOC_SKIP_SETUP='1')
     params = scenario_file(tmp_path, 300, 150)
-    result, bag = run_pair(tmp_path, env, '/lock', params=[params], mode='lockstep')
+    result, bag = run_pair(tmp_path, env, LOCK, params=[params], mode='lockstep')
     return result, bag, params
 
 
@@ -115,18 +120,18 @@ def test_lockstep_matches_simulator(lockstep_run):
     scenario = load_scenario([params])
     steps = scenario.steps
     sim = simulate(scenario, steps=steps)
-    truth, estimate, command = arrays(read_series(bag, '/lock'), steps)
+    truth, estimate, command = arrays(read_series(bag, LOCK), steps)
     assert np.abs(truth - sim.truth[0]).max() <= 1e-9
     assert np.abs(estimate - sim.estimate[0]).max() <= 1e-9
     assert np.abs(command - sim.command[0]).max() <= 1e-9
     assert result.stats['channel']['deadline_misses'] == 0
     # the set-point step took effect exactly at step 150 (the controller's diagnostics)
     setpoints = {step: float(values['setpoint']) for name, step, values, _ in
-                 read_series(bag, '/lock')['diagnostics'] if name.endswith('controller')}
+                 read_series(bag, LOCK)['diagnostics'] if name.endswith('controller')}
     assert setpoints[149] == 0.0 and setpoints[150] == 5.0
     # the channel's last diagnostics status says the run is complete
     channel = [(step, message, values) for name, step, values, message in
-               read_series(bag, '/lock')['diagnostics'] if name.endswith('channel')]
+               read_series(bag, LOCK)['diagnostics'] if name.endswith('channel')]
     step, message, values = channel[-1]
     assert message == 'run complete' and step == steps and values['deadline_misses'] == '0'
 
@@ -137,7 +142,7 @@ def test_bag_holds_every_message(lockstep_run):
     stats = result.stats
     info = bag_info(bag)
     assert not info.truncated
-    counts = {name[len('/lock/'):]: topic.message_count for name, topic in info.topics.items()}
+    counts = {name[len(LOCK) + 1:]: topic.message_count for name, topic in info.topics.items()}
     pub = {node: stats[node]['published'] for node in stats}
     expected = {
         'clock': pub['channel']['clock'], 'truth': pub['channel']['truth'],
@@ -161,7 +166,7 @@ def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env)
 
     from uwoc_ros.tools.set_param import set_parameters
 
-    ns = '/swap'
+    ns = SWAP
     steps = 6000                   # long enough for the script to land mid-run under load
     params = scenario_file(tmp_path, steps, 5900)
     bag = tmp_path / 'bag'
@@ -259,7 +264,7 @@ def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env)
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 def test_signal_stops_every_node_cleanly(tmp_path, graph_env, signum):
     """A signal to every node at once: all exit 0 and the bag is closed (footer present)."""
-    ns = f'/sig{int(signum)}'
+    ns = f'/sig{int(signum)}{SUFFIX}'
     bag = tmp_path / 'bag'
     graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', bag_dir=bag, env=graph_env,
                   mode='lockstep', extra=['-p', 'steps:=1000000'])
@@ -289,20 +294,20 @@ def test_realtime_run(tmp_path, graph_env):
     are wall-clock times and the set-point change of the transmitter's schedule takes effect."""
     params = scenario_file(tmp_path, 40, 30)
     started_ns = time.time_ns()
-    result, bag = run_pair(tmp_path, graph_env, '/rt', params=[params], mode='realtime')
+    result, bag = run_pair(tmp_path, graph_env, RT, params=[params], mode='realtime')
     channel = result.stats['channel']
     assert channel['steps'] == 40 and channel['done']
     assert channel['run_wall_s'] >= 3.9
     assert channel['deadline_misses'] <= 3
     info = bag_info(bag)
-    assert info.topics['/rt/truth'].message_count == 41
-    assert '/rt/clock' not in info.topics
+    assert info.topics[f'{RT}/truth'].message_count == 41
+    assert f'{RT}/clock' not in info.topics
     stamps, answers = [], []
-    for topic, _, _, msg in read_bag(bag, topics=['/rt/truth', '/rt/diagnostics']):
+    for topic, _, _, msg in read_bag(bag, topics=[f'{RT}/truth', f'{RT}/diagnostics']):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if topic == '/rt/truth':
+        if topic == f'{RT}/truth':
             stamps.append(stamp)
-        elif msg.status[0].name == '/rt/controller':
+        elif msg.status[0].name == f'{RT}/controller':
             values = {kv.key: kv.value for kv in msg.status[0].values}
             if values.get('status') == 'ok':      # commands computed from estimates
                 answers.append((stamp, float(values['setpoint'])))
@@ -322,7 +327,7 @@ def test_two_pairs_side_by_side(tmp_path, graph_env):
         second = 'mpc'
     except ValueError:
         second = 'pid'
-    runs = {'/pairA': ('lqr', 1), '/pairB': (second, 2)}
+    runs = {f'/pairA{SUFFIX}': ('lqr', 1), f'/pairB{SUFFIX}': (second, 2)}
     graphs = {ns: Graph(namespace=ns, log_dir=tmp_path / ns[1:] / 'logs',
                         bag_dir=tmp_path / ns[1:] / 'bag', env=graph_env, mode='lockstep',
                         controller=controller,
@@ -354,13 +359,13 @@ def test_transmitter_motion_disturbs_the_alignment(tmp_path, graph_env):
     )
 
     motion = MotionProfile('step', start_step=100, amplitude_rad=0.3)
-    result, bag = run_pair(tmp_path, graph_env, '/move', mode='lockstep', extra=[
+    result, bag = run_pair(tmp_path, graph_env, MOVE, mode='lockstep', extra=[
         '-p', 'steps:=200', '-p', 'motion.kind:=step', '-p', 'motion.start_step:=100',
         '-p', 'motion.amplitude_rad:=0.3'])
-    series = read_series(bag, '/move')
+    series = read_series(bag, MOVE)
     truth, _, command = arrays(series, 200)
     reported = {step_of(m): m.position[0] for topic, _, _, m in read_bag(bag)
-                if topic == '/move/transmitter/motion'}
+                if topic == f'{MOVE}/transmitter/motion'}
     assert all(reported[k] == bearing_rad(motion, k) for k in range(201))
     scenario = load_scenario(overrides={'steps': 200})
     rng = np.random.default_rng(scenario.seed)
@@ -388,7 +393,7 @@ def test_recorder_sigkill_loses_at_most_a_second(tmp_path, graph_env):
 
     env = dict(graph_env, FASTDDS_BUILTIN_TRANSPORTS='UDPv4')  # no shared memory left behind
     bag = tmp_path / 'bag'
-    graph = Graph(namespace='/kill', log_dir=tmp_path / 'logs', bag_dir=bag, env=env,
+    graph = Graph(namespace=KILL, log_dir=tmp_path / 'logs', bag_dir=bag, env=env,
                   mode='realtime', extra=['-p', 'steps:=100000'])
     try:
         deadline = time.monotonic() + 30.0
@@ -412,7 +417,7 @@ def test_graph_script_sigterm_stops_the_pair(tmp_path, graph_env):
     """scripts/graph.sh on SIGTERM stops every node in order (exit 0), the bag is closed."""
     bag, logs = tmp_path / 'bag', tmp_path / 'logs'
     process = subprocess.Popen(
-        [str(ROOT / 'scripts' / 'graph.sh'), '--ns', '/script', '--bag', str(bag), '--log-dir',
+        [str(ROOT / 'scripts' / 'graph.sh'), '--ns', SCRIPT, '--bag', str(bag), '--log-dir',
          str(logs), '--', '-p', 'steps:=1000000'], env=graph_env, stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
