@@ -372,6 +372,11 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
     latest = {'estimate': -1, 'command': -1}
     downtime = {}
     try:
+        # subscribe only once the pair is running: a probe subscription would count among the
+        # matches the nodes wait for before they start (when_outputs_matched)
+        deadline = time.monotonic() + 60.0
+        while 'graph ready' not in graph.log('channel') and time.monotonic() < deadline:
+            time.sleep(0.05)
         probe = rclpy.create_node('probe', context=context)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(probe)
@@ -450,3 +455,102 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
     print(f'\nsafe commands {len(safe)}; downtime {downtime}; gaps: estimate '
           f'{gaps["estimate"]["missing"]} steps, command {gaps["command"]["missing"]} steps; '
           f'{restarts}; reacquire_time_s {score.figures["reacquire_time_s"]:.2f}')
+
+
+# --------------------------------------------------------------------------------------------
+# Stale estimate: the controller's safe command
+# --------------------------------------------------------------------------------------------
+
+def test_stale_estimate_safe_command_and_recovery(tmp_path):
+    """A standalone controller fed estimates by an in-test node (named ``channel``, so the
+    controller knows a channel waits): when estimates stop it sends u = −clip(x̂3, ±u_max) on the
+    propagated last estimate, stamped for the next samples, with WARN diagnostics and a counter;
+    the next estimate ends it. Run-time parameter changes are validated with a reason."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from geometry_msgs.msg import AccelStamped, PoseWithCovarianceStamped
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from uwoc_ros.nodes.common import QOS_STREAM, header
+    from uwoc_ros.tools.set_param import set_parameters
+
+    ns, timeout_s, u_max = '/stale', 0.3, load_scenario().controller.u_max
+    env = private_env()
+    graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', env=env, nodes=('controller',),
+                  mode='lockstep', controller='lqr', extra=[
+                      '-p', 'expected_nodes:=[controller, estimator, channel]',
+                      '-p', f'stale_estimate_timeout_s:={timeout_s}'])
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    commands: list[tuple[int, float, float]] = []
+    statuses: list[tuple[int, int, dict[str, str]]] = []
+    try:
+        node = rclpy.create_node('channel', namespace=ns, context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        pub = node.create_publisher(PoseWithCovarianceStamped, 'estimate', QOS_STREAM)
+        node.create_subscription(AccelStamped, 'command', lambda m: commands.append(
+            (step_of(m), m.accel.angular.z, time.monotonic())), QOS_STREAM)
+        node.create_subscription(DiagnosticArray, 'diagnostics', lambda m: statuses.append(
+            (step_of(m), int.from_bytes(m.status[0].level, 'little'),
+             {kv.key: kv.value for kv in m.status[0].values})), QOS_STREAM)
+
+        def spin(seconds: float) -> None:
+            deadline = time.monotonic() + seconds
+            while time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.01)
+
+        def send(k: int, x3: float) -> None:
+            msg = PoseWithCovarianceStamped(header=header(START_NS + k * DT_NS))
+            msg.pose.pose.position.x, msg.pose.pose.position.y = 5.0, 0.05
+            msg.pose.pose.position.z = x3
+            count = len(commands)
+            pub.publish(msg)
+            deadline = time.monotonic() + 10.0
+            while len(commands) == count and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.01)
+
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and pub.get_subscription_count() < 1:
+            executor.spin_once(timeout_sec=0.05)
+        spin(0.5)
+        for k in range(10):
+            send(k, 0.2)
+        assert [c[0] for c in commands] == list(range(10)), commands
+        stopped = time.monotonic()
+        spin(5 * timeout_s)                   # estimates stop: safe commands
+        safe = commands[10:]
+        assert 3 <= len(safe) <= 6, safe
+        assert [c[0] for c in safe] == list(range(10, 10 + len(safe)))   # t_10, t_11, …
+        assert safe[0][1] == pytest.approx(-0.2)      # damps x̂3 = 0.2 in one step
+        assert all(c[1] == pytest.approx(0.0, abs=1e-12) for c in safe[1:])
+        assert timeout_s * 0.9 <= safe[0][2] - stopped <= timeout_s * 2.5
+        warn = [s for s in statuses if s[2].get('status') == 'stale_estimate']
+        assert len(warn) == len(safe)
+        assert all(s[1] == int.from_bytes(DiagnosticStatus.WARN, 'little') for s in warn)
+        assert int(warn[-1][2]['safe_commands']) == len(safe)
+        assert int(warn[-1][2]['stale_events']) == 1
+        # estimates return: normal commands again, with the counters kept
+        resume = 10 + len(safe)
+        send(resume, 0.0)
+        spin(0.2)
+        assert commands[-1][0] == resume and abs(commands[-1][1]) <= u_max
+        last = [s for s in statuses if s[0] == resume][-1]
+        assert last[2]['status'] == 'ok' and int(last[2]['safe_commands']) == len(safe)
+        # run-time parameter changes: validated, rejected with a reason
+        for name, value, reason in (('controller.mpc.horizon', 0, 'horizon'),
+                                    ('controller.lqr.q_diag', [1.0, -1.0], 'q_diag'),
+                                    ('controller.u_max', float('nan'), 'u_max'),
+                                    ('controller', 'foo', 'foo'),
+                                    ('stale_estimate_timeout_s', 1.0, 'read-only')):
+            [(_, ok, why)] = set_parameters(node, f'{ns}/controller', {name: value},
+                                            executor=executor)
+            assert not ok and reason in why, (name, value, why)
+    finally:
+        rclpy.try_shutdown(context=context)
+        graph.stop()
+    assert graph.poll() == {'controller': 0}
+    log = graph.log('controller')
+    assert 'estimates resumed after' in log and log.count('stale estimate (') <= 2   # throttled
+    print(f'\nsafe commands {[(c[0], round(c[1], 4)) for c in safe]}, first after '
+          f'{safe[0][2] - stopped:.2f} s (timeout {timeout_s} s)')

@@ -149,3 +149,31 @@ def test_reacquire_steps():
     assert reacquire_steps(gap, e, 0.0, 10, 0.1) == 9
     assert reacquire_steps(e, e, np.zeros(25), 0, 0.1) == 15
     assert reacquire_steps(np.r_[e, 1.0], np.r_[e, 1.0], 0.0, 10, 0.1) is None
+
+
+def test_scorer_reacquire_figures_merge_and_never():
+    """The scorer's re-acquisition figures: per fault, the worst one, close faults merged, a
+    fault never re-acquired gives inf."""
+    from uwoc_ros.tools.score import RunArrays, reacquire_figures
+
+    n = 100
+    x2 = np.zeros(n + 1)
+    x2[20:25] = 0.3          # a fault 20–22, back at 25
+    x2[80:84] = 0.3          # another 80–81 (and a gap 82–83), back at 84
+    estimate = np.zeros((n + 1, 3))
+    estimate[:, 1] = x2
+    estimate[82:84, 1] = np.nan
+    arrays = RunArrays(steps=n, sample_period_s=0.1, start_ns=0, estimate=estimate,
+                       command=np.zeros(n), raw_command=None, setpoint_rad=np.zeros(n + 1),
+                       truth=estimate.copy())
+    arrays.truth[82:84, 1] = 0.0
+    figures, notes = reacquire_figures(arrays, [('fade', 20, 23), ('nan', 80, 82),
+                                                ('estimate_gap', 82, 84)])
+    assert figures['reacquire_events'] == 2 and len(notes) == 2
+    assert figures['reacquire_time_s'] == pytest.approx(0.2)    # 25 − 23 steps
+    assert 'nan+estimate_gap' in notes[1]
+    x2[95:] = 0.3            # never back
+    estimate[:, 1] = x2
+    arrays.estimate, arrays.truth = estimate, estimate.copy()
+    figures, notes = reacquire_figures(arrays, [('bearing_step', 95, 95)])
+    assert figures['reacquire_time_s'] == math.inf and 'never' in notes[0]

@@ -60,8 +60,13 @@ class Estimator(UwocNode):
         self.last_stamp = None
         self.samples = 0
         tolerance = self.get_parameter('validation.psi_tolerance_rad').value
-        self.limits = SampleLimits(self.get_parameter('validation.vd_min_v').value,
-                                   self.get_parameter('validation.vd_max_v').value, tolerance)
+        try:
+            self.limits = SampleLimits(self.get_parameter('validation.vd_min_v').value,
+                                       self.get_parameter('validation.vd_max_v').value,
+                                       tolerance)
+        except ValueError as error:
+            raise ValueError(f'parameters validation.vd_min_v / validation.vd_max_v: '
+                             f'{error}') from error
         self.dt_ns = period_ns(self.scn.sample_period_s)
         t0_ns = period_ns(self.get_parameter('start_time_s').value) \
             if self.mode == 'lockstep' else None
