@@ -25,6 +25,7 @@
       name: lqr                     # mpc | lqr | pid | p
       u_max: 1.5                    # |u| <= u_max (37c)
       clip_to_u_max: false          # off in the paper scenario: violations are measured
+      switch_transfer_steps: 10.0   # bumpless switch to p/lqr: offset decays as exp(-k/10)
       lqr:
         q_diag: [30.0, 1.0]         # Q_LQR
         r: 1000.0                   # R_LQR

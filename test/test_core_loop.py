@@ -141,6 +141,24 @@ def test_pid_reset_is_bumpless(scenario):
     assert pid.compute(estimate, setpoint).command[0] == pytest.approx(0.42, abs=1e-12)
 
 
+@pytest.mark.parametrize('name', ['lqr', 'p'])
+def test_static_gain_switch_is_bumpless(scenario, name):
+    ctrl = make_controller(name, scenario)
+    estimate, setpoint = np.array([[5.0, 0.3, -0.1]]), np.array([[0.0, 0.0]])
+    law = ctrl.compute(estimate, setpoint).command[0]
+    ctrl.reset(estimate, setpoint, last_command=np.array([law + 0.5]))
+    first = ctrl.compute(estimate, setpoint).command[0]
+    assert first == pytest.approx(law + 0.5, abs=1e-12)
+    tau = scenario.controller.switch_transfer_steps
+    for _ in range(int(5 * tau)):
+        later = ctrl.compute(estimate, setpoint).command[0]
+    assert abs(later - law) < 0.5 * np.exp(-4.0)
+    off = make_controller(name, scenario.with_overrides(
+        **{'controller.switch_transfer_steps': 0.0}))
+    off.reset(estimate, setpoint, last_command=np.array([law + 0.5]))
+    assert off.compute(estimate, setpoint).command[0] == pytest.approx(law, abs=1e-12)
+
+
 def test_unknown_controller_lists_known(scenario):
     with pytest.raises(ValueError, match='known: mpc, lqr, pid, p'):
         make_controller('foo', scenario)

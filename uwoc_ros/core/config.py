@@ -162,6 +162,8 @@ SCENARIO_SCHEMA: tuple[ParamSpec, ...] = (
     _positive('controller.u_max', 'double', 'input bound |u| <= u_max (37c)', 'rad/step²'),
     ParamSpec('controller.clip_to_u_max', 'bool', 'clip commands to ±u_max (off: measure '
               'violations as the paper does)'),
+    ParamSpec('controller.switch_transfer_steps', 'double', 'time constant of the bumpless '
+              'transfer offset after switching to p or lqr (0: none)', 'steps', min_value=0.0),
     _positive('controller.lqr.q_diag', 'double_array', 'diag of Q_LQR (eq. 33)', '-', length=2),
     _positive('controller.lqr.r', 'double', 'R_LQR (eq. 33)'),
     _nonneg('controller.p.kp', 'double_array', 'P gains on [x̃2, x̃3]', '1/step², 1/step',
@@ -334,6 +336,7 @@ class ControllerConfig:
     name: str
     u_max: float
     clip_to_u_max: bool
+    switch_transfer_steps: float
     lqr: LqrGains
     p: PGains
     pid: PidGains
@@ -457,6 +460,7 @@ def scenario_from_params(params: Mapping[str, Any], source: str = '') -> Scenari
         controller=ControllerConfig(
             name=p['controller.name'], u_max=p['controller.u_max'],
             clip_to_u_max=p['controller.clip_to_u_max'],
+            switch_transfer_steps=p['controller.switch_transfer_steps'],
             lqr=LqrGains(p['controller.lqr.q_diag'], p['controller.lqr.r']),
             p=PGains(p['controller.p.kp']),
             pid=PidGains(p['controller.pid.kp'], p['controller.pid.ki'], p['controller.pid.kd'],

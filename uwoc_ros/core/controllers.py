@@ -17,6 +17,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
 import importlib
+import math
 from typing import Any
 
 import numpy as np
@@ -146,29 +147,57 @@ class Controller(ABC):
         """Hook for stateful controllers (anti-windup)."""
 
 
-class PController(Controller):
+class StaticGainController(Controller):
+    """u = −G x̃ for a fixed gain G, with a bumpless transfer after a switch.
+
+    A static law has no memory to initialise, so taking over from another controller would
+    jump by the difference of the two laws. :meth:`reset` with a ``last_command`` records that
+    difference as an offset added to the law and decaying as exp(−k / τ) with
+    τ = ``controller.switch_transfer_steps`` (0: no transfer), the classic bumpless transfer.
+    """
+
+    def gain(self) -> np.ndarray:
+        """G, shape (2,)."""
+        raise NotImplementedError
+
+    def reset(self, estimate=None, setpoint=None, last_command=None) -> None:
+        self.transfer_offset = np.zeros(self.batch)
+        steps = self.config.switch_transfer_steps
+        self.transfer_decay = math.exp(-1.0 / steps) if steps > 0 else 0.0
+        if estimate is None or setpoint is None or last_command is None or steps <= 0:
+            return
+        law = -(deviation(estimate, setpoint) @ self.gain())
+        offset = np.asarray(last_command, dtype=float).reshape(-1) - law
+        self.transfer_offset = np.where(np.isfinite(offset), offset, 0.0)
+
+    def raw_command(self, estimate, setpoint):
+        if not hasattr(self, 'transfer_offset'):
+            self.reset()
+        raw = -(deviation(estimate, setpoint) @ self.gain()) + self.transfer_offset
+        self.transfer_offset = self.transfer_offset * self.transfer_decay
+        return raw, ['ok'] * len(raw), {}
+
+
+class PController(StaticGainController):
     """u = −Kp x̃ (Table I: Kp = [0.1, 0.4])."""
 
     name = 'p'
 
-    def raw_command(self, estimate, setpoint):
-        kp = np.asarray(self.config.p.kp)
-        raw = -(deviation(estimate, setpoint) @ kp)
-        return raw, ['ok'] * len(raw), {}
+    def gain(self) -> np.ndarray:
+        return np.asarray(self.config.p.kp)
 
 
-class LqrController(Controller):
+class LqrController(StaticGainController):
     """u = −K_LQR x̃ with K_LQR from the DARE (eq. 34–36)."""
 
     name = 'lqr'
 
     def __init__(self, scenario: Scenario, batch: int = 1) -> None:
         super().__init__(scenario, batch)
-        self.gain, self.riccati = lqr_gain(self.config.lqr.q_diag, self.config.lqr.r)
+        self.lqr_gain, self.riccati = lqr_gain(self.config.lqr.q_diag, self.config.lqr.r)
 
-    def raw_command(self, estimate, setpoint):
-        raw = -(deviation(estimate, setpoint) @ self.gain[0])                    # eq. 36
-        return raw, ['ok'] * len(raw), {}
+    def gain(self) -> np.ndarray:
+        return self.lqr_gain[0]                                                   # eq. 36
 
 
 class PidController(Controller):
