@@ -250,22 +250,26 @@ def run_container(*args, **kwargs) -> dict[str, Any]:
 
 def bench_latency(work: Path, quick: bool, rt_priority: int) -> list[dict[str, Any]]:
     """Loop latency per controller at Δ = 0.1 s and 0.01 s (real time, processes); then the
-    target cases again with SCHED_FIFO on the pair's nodes (``rt_priority``, 0: skipped)."""
-    cases = [(dt, name, 0) for dt in (0.1, 0.01) for name in CONTROLLERS]
+    target cases in one process (``uwoc_container``) and, with SCHED_FIFO on the pair's nodes
+    (``rt_priority``, 0: skipped), in both."""
+    cases = [(dt, name, 0, 'processes') for dt in (0.1, 0.01) for name in CONTROLLERS]
+    targets = [(0.1, 'mpc'), (0.01, 'lqr'), (0.01, 'mpc')]
+    cases += [(dt, name, 0, 'single process') for dt, name in targets]
     if rt_priority:
-        cases += [(0.1, 'mpc', rt_priority), (0.01, 'lqr', rt_priority),
-                  (0.01, 'mpc', rt_priority)]
+        cases += [(dt, name, rt_priority, kind) for kind in ('processes', 'single process')
+                  for dt, name in targets]
     rows = []
-    for dt, name, priority in cases:
+    for dt, name, priority, kind in cases:
         steps = int(round((3.0 if quick else 10.0) / dt))
-        label = f' SCHED_FIFO {priority}' if priority else ''
-        log(f'latency: {name} at Δ = {dt} s, {steps} steps (real time{label})')
+        label = f', SCHED_FIFO {priority}' if priority else ''
+        log(f'latency: {name} at Δ = {dt} s, {steps} steps (real time, {kind}{label})')
         load = load_average()
-        out = run_processes(['/lat'], work / f'lat_{name}_{dt}_{priority}', 'realtime',
-                            ['-p', f'steps:={steps}', '-p', f'sample_period_s:={dt}'],
-                            controller=name, rt_priority=priority)
+        runner = run_processes if kind == 'processes' else run_container
+        out = runner(['/lat'], work / f'lat_{name}_{dt}_{priority}_{kind[0]}', 'realtime',
+                     ['-p', f'steps:={steps}', '-p', f'sample_period_s:={dt}'],
+                     controller=name, rt_priority=priority)
         ch = out['channels'][0] if out['channels'] else {}
-        rows.append({'controller': name, 'dt_s': dt, 'rt_priority': priority,
+        rows.append({'controller': name, 'dt_s': dt, 'rt_priority': priority, 'kind': kind,
                      'steps': ch.get('steps'),
                      'p50_s': ch.get('latency_p50_s', float('nan')),
                      'p99_s': ch.get('latency_p99_s', float('nan')),
@@ -398,19 +402,17 @@ def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
     """(measurement, target, measured, pass/fail, load) per row."""
     rows = []
     for r in results.get('latency', []):
-        hz = f'{1 / r["dt_s"]:.0f} Hz' + (f', SCHED_FIFO {r["rt_priority"]}'
-                                          if r.get('rt_priority') else '')
+        hz = f'{1 / r["dt_s"]:.0f} Hz, {r.get("kind", "processes")}' + (
+            f', SCHED_FIFO {r["rt_priority"]}' if r.get('rt_priority') else '')
         target, ok = '-', None
         if r['controller'] == 'mpc' and r['dt_s'] == 0.1:
-            target, ok = '≤ 5 ms', r['p99_s'] <= TARGET_P99_MPC_10HZ_S
-        rows.append((f'loop latency p50 / p99, {r["controller"]}, {hz}', target,
-                     f'{ms(r["p50_s"])} / {ms(r["p99_s"])} (max {ms(r["max_s"])})',
-                     verdict(ok), f'{r["load"]:.2f}'))
-        target, ok = '-', None
-        if r['dt_s'] == 0.01 and r['controller'] in ('lqr', 'mpc'):
-            target, ok = '0', r['done'] and r['deadline_misses'] == 0
-        rows.append((f'deadline misses, {r["controller"]}, {hz}', target,
-                     f'{r["deadline_misses"]} of {r["steps"]}', verdict(ok), f'{r["load"]:.2f}'))
+            target, ok = 'p99 ≤ 5 ms', r['p99_s'] <= TARGET_P99_MPC_10HZ_S
+        elif r['dt_s'] == 0.01 and r['controller'] in ('lqr', 'mpc'):
+            target, ok = '0 misses', r['done'] and r['deadline_misses'] == 0
+        rows.append((f'loop latency, {r["controller"]}, {hz}', target,
+                     f'p50 {ms(r["p50_s"])}, p99 {ms(r["p99_s"])} (max {ms(r["max_s"])}); '
+                     f'{r["deadline_misses"]} misses / {r["steps"]}', verdict(ok),
+                     f'{r["load"]:.2f}'))
     for r in results.get('lockstep', []):
         target, ok = '-', None
         if r['kind'] == 'processes' and r['controller'] == 'lqr':
@@ -456,6 +458,8 @@ def format_table(results: dict[str, Any]) -> str:
              '', '| measurement | target | measured | result | load |', '|---|---|---|---|---|']
     for row in table_rows(results):
         lines.append('| ' + ' | '.join(row) + ' |')
+    for section, error in results.get('errors', {}).items():
+        lines.append(f'| {section} | - | failed: {error} | FAIL | - |')
     return '\n'.join(lines)
 
 
@@ -470,7 +474,8 @@ def plot(results: dict[str, Any], path: Path) -> None:
     ax = axes[0, 0]
     lat = results.get('latency', [])
     for i, dt in enumerate((0.1, 0.01)):
-        rows = [r for r in lat if r['dt_s'] == dt and not r.get('rt_priority')]
+        rows = [r for r in lat if r['dt_s'] == dt and not r.get('rt_priority')
+                and r.get('kind', 'processes') == 'processes']
         x = np.arange(len(rows)) + i * 0.4
         ax.bar(x, [r['p99_s'] * 1e3 for r in rows], 0.4, label=f'p99, Δ = {dt} s')
         ax.scatter(x, [r['p50_s'] * 1e3 for r in rows], color='k', zorder=3,
@@ -522,8 +527,8 @@ def main(argv: Sequence[str] | None = None) -> None:
                         help='output path without extension (.json, .png, .md)')
     parser.add_argument('--keep', action='store_true', help='keep the logs and bags')
     parser.add_argument('--rt-priority', type=int, default=10 if os.geteuid() == 0 else 0,
-                        help='SCHED_FIFO priority of the loop nodes in the extra latency and '
-                        'pairs rows (default 10 as root; 0: skip them)')
+                        help="SCHED_FIFO priority of the pair's nodes in the extra latency rows "
+                        '(default 10 as root; 0: skip them)')
     args = parser.parse_args(argv)
     sections = [s.strip() for s in args.sections.split(',') if s.strip()]
     unknown = set(sections) - set(SECTIONS)
@@ -535,22 +540,25 @@ def main(argv: Sequence[str] | None = None) -> None:
                                'started': time.strftime('%Y-%m-%d %H:%M:%S')}
     log(f'machine: {results["machine"]}; work dir {work}')
     started = time.monotonic()
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    runs = {'latency': lambda: bench_latency(work, args.quick, args.rt_priority),
+            'lockstep': lambda: bench_lockstep(work, args.quick),
+            'pairs': lambda: bench_pairs(work, args.quick, args.max_pairs),
+            'montecarlo': lambda: bench_montecarlo(args.quick)}
     try:
-        if 'latency' in sections:
-            results['latency'] = bench_latency(work, args.quick, args.rt_priority)
-        if 'lockstep' in sections:
-            results['lockstep'] = bench_lockstep(work, args.quick)
-        if 'pairs' in sections:
-            results['pairs'] = bench_pairs(work, args.quick, args.max_pairs)
-        if 'montecarlo' in sections:
-            results['montecarlo'] = bench_montecarlo(args.quick)
+        for section in [s for s in SECTIONS if s in sections]:
+            try:
+                results[section] = runs[section]()
+            except Exception as error:  # noqa: BLE001 - report, keep the other sections
+                log(f'section {section} failed: {type(error).__name__}: {error}')
+                results.setdefault('errors', {})[section] = f'{type(error).__name__}: {error}'
+            out.with_suffix('.json').write_text(json.dumps(results, indent=1, default=float))
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
     results['load_average_end'] = [round(v, 2) for v in os.getloadavg()]
     results['wall_s'] = time.monotonic() - started
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     table = format_table(results)
     out.with_suffix('.json').write_text(json.dumps(results, indent=1, default=float))
     out.with_suffix('.md').write_text(table + '\n')
