@@ -177,3 +177,20 @@ def test_scorer_reacquire_figures_merge_and_never():
     arrays.estimate, arrays.truth = estimate, estimate.copy()
     figures, notes = reacquire_figures(arrays, [('bearing_step', 95, 95)])
     assert figures['reacquire_time_s'] == math.inf and 'never' in notes[0]
+
+
+def test_scan_phase_relearns_after_repeated_mismatches():
+    """A wrong first sample (or a shifted sender) must not make every later ψ a mismatch."""
+    phase = ScanPhase(OFFSETS, DT)
+    phase.accept(T0, OFFSETS[10])           # wrong: the sender is really at index 0
+    phase.accept(T0 + DT, OFFSETS[11])
+    assert not phase.matches(T0 + 2 * DT, OFFSETS[2])
+    assert phase.mismatch() is False and phase.mismatch() is False
+    assert phase.mismatch() is True and phase.candidates is None and phase.relearned == 1
+    assert phase.matches(T0 + 5 * DT, OFFSETS[5])     # unknown again: learnt anew
+    phase.accept(T0 + 5 * DT, OFFSETS[5])
+    phase.accept(T0 + 6 * DT, OFFSETS[6])
+    assert phase.matches(T0 + 7 * DT, OFFSETS[7]) and not phase.matches(T0 + 7 * DT, OFFSETS[8])
+    phase.mismatch()
+    phase.accept(T0 + 7 * DT, OFFSETS[7])           # an accepted sample resets the streak
+    assert phase.mismatch_streak == 0

@@ -77,10 +77,14 @@ class ScanPhase:
         Stamp of sample 0 when known (lockstep); otherwise the phase is learnt from the first
         accepted samples (every index whose offset matches stays a candidate).
     tolerance_rad : float
+    relearn_after : int
+        After this many consecutive mismatches the phase is forgotten and learnt again from
+        the next sample (a wrong first sample, or a sender with another scan phase, must not
+        leave the estimator rejecting everything for ever).
     """
 
     def __init__(self, offsets_rad: Sequence[float], dt_ns: int, t0_ns: int | None = None,
-                 tolerance_rad: float = 1e-9) -> None:
+                 tolerance_rad: float = 1e-9, relearn_after: int = 3) -> None:
         if dt_ns <= 0:
             raise ValueError(f'ScanPhase: dt_ns must be > 0, got {dt_ns}')
         self.offsets = np.asarray(offsets_rad, dtype=float)
@@ -90,6 +94,9 @@ class ScanPhase:
         self.tolerance = float(tolerance_rad)
         self.anchor_ns = t0_ns
         self.candidates: set[int] | None = None if t0_ns is None else {0}
+        self.relearn_after = int(relearn_after)
+        self.mismatch_streak = 0
+        self.relearned = 0
 
     def _steps(self, stamp_ns: int) -> int:
         return int(round((stamp_ns - self.anchor_ns) / self.dt_ns))
@@ -109,8 +116,18 @@ class ScanPhase:
             return True
         return any(abs(psi - value) <= self.tolerance for value in allowed)
 
+    def mismatch(self) -> bool:
+        """Count a ψ mismatch; True when the phase was just forgotten (to be re-learnt)."""
+        self.mismatch_streak += 1
+        if self.mismatch_streak < self.relearn_after:
+            return False
+        self.candidates, self.mismatch_streak = None, 0
+        self.relearned += 1
+        return True
+
     def accept(self, stamp_ns: int, psi: float) -> None:
         """Narrow the phase with an accepted sample."""
+        self.mismatch_streak = 0
         size = self.offsets.size
         if self.candidates is None:
             self.anchor_ns = int(stamp_ns)

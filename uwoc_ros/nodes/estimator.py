@@ -95,6 +95,9 @@ class Estimator(UwocNode):
             self.get_logger().warn(f'rejected sample stamped {stamp}: {reason} (Vd {vd!r}, '
                                    f'ψ {psi!r}); {sum(self.rejected.values())} so far',
                                    throttle_duration_sec=1.0)
+            if reason == 'psi_mismatch' and self.phase.mismatch():
+                self.get_logger().error(f'{self.phase.relearn_after} ψ mismatches in a row: '
+                                        'learning the scan phase again from the next sample')
             if reason in DROP_REASONS:
                 return
             vd, psi = math.nan, math.nan
@@ -165,6 +168,7 @@ class Estimator(UwocNode):
             **{f'rejected.{reason}': n for reason, n in self.rejected.items()},
             'predict_only_steps': int(self.ekf.predict_only_steps[0]),
             'updates': int(self.ekf.updates[0]), 'started_from': self.restored,
+            'scan_phase_relearned': self.phase.relearned,
             'covariance_trace': float(self.ekf.P[0].trace()),
             'published.estimate': self.published['estimate'],
             'published.diagnostics': self.published['diagnostics'] + 1}, level=level))
