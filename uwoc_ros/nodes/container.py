@@ -8,6 +8,7 @@ files, ``-p`` overrides: :func:`uwoc_ros.tools.graph.graph_ros_args`) as its *lo
 and spins them all on one executor. Nothing of the nodes' logic is copied: a node class only
 gets a thin mixin that passes its arguments to :class:`rclpy.node.Node`.
 
+The channels start step 0 together, once every pair's graph is ready (:class:`StartBarrier`).
 The run ends when every channel has finished (``exit_when_done``) or on SIGINT/SIGTERM; then
 transmitters, estimators, controllers and channels drain (every message acknowledged), the
 recorders take what is still queued and close their bags, and each node prints its
@@ -15,10 +16,10 @@ recorders take what is still queued and close their bags, and each node prints i
 configuration error, 1 otherwise.
 
 Executors (``--executor``): ``events`` (default) spins every transmitter, channel, estimator and
-controller on one rclpy EventsExecutor in the main thread; the recorders, whose raw
-subscriptions rclpy 7.1's EventsExecutor cannot take, share one SingleThreadedExecutor in a
-second thread. ``single`` puts every node on one SingleThreadedExecutor (slow: rclpy rebuilds
-the wait set of all entities on every callback).
+controller on one rclpy EventsExecutor in the main thread; each recorder, whose raw
+subscriptions rclpy 7.1's EventsExecutor cannot take, gets a SingleThreadedExecutor spun by a
+thread of its own (see :func:`recorder_executor`). ``single`` puts every node on one
+SingleThreadedExecutor (slow: rclpy rebuilds the wait set of all entities on every callback).
 """
 
 from __future__ import annotations
@@ -106,12 +107,37 @@ def node_class(node: str):
     raise ValueError(f'unknown node {node!r} (one of {", ".join(NODES)})')
 
 
-def instantiate(spec: NodeSpec, context=None):
+class StartBarrier:
+    """The channels of one container start step 0 together.
+
+    A channel whose graph is ready (nothing missing) waits until every channel of the process
+    is ready (or its own ``start_timeout_s`` passed): otherwise the first pair's first samples
+    compete on the one executor with the other pairs' start-up (discovery, matching) and miss
+    their deadlines (measured: 8 pairs at 10 Hz, misses only at steps 1–2 of the first pairs
+    to start).
+    """
+
+    def __init__(self) -> None:
+        self.channels: list = []
+        self.ready: set[int] = set()
+        self.created = time.monotonic()
+
+    def open_for(self, channel) -> bool:
+        """Whether ``channel`` may start now (called from its start timer)."""
+        if len(self.ready) < len(self.channels) and not channel._missing():
+            self.ready.add(id(channel))
+        waited = time.monotonic() - self.created
+        return (len(self.ready) >= len(self.channels)
+                or waited >= channel.get_parameter('start_timeout_s').value)
+
+
+def instantiate(spec: NodeSpec, context=None, barrier: StartBarrier | None = None):
     """An instance of the node class of ``spec`` with its own (local) ``--ros-args``.
 
     The node classes take no arguments; a mixin placed between :class:`UwocNode` and
     :class:`rclpy.node.Node` in the method resolution order adds ``cli_args`` (and
-    ``use_global_arguments=False``, so one pair's arguments never reach another's nodes).
+    ``use_global_arguments=False``, so one pair's arguments never reach another's nodes). A
+    channel also joins ``barrier`` (its ``try_start`` waits for it).
     """
     from rclpy.node import Node
 
@@ -126,25 +152,44 @@ def instantiate(spec: NodeSpec, context=None):
                 kwargs.setdefault('context', context)
             super().__init__(node_name, **kwargs)
 
-    contained = type(base.__name__, (base, _LocalArgs), {'__doc__': base.__doc__})
-    return contained()
+    attributes = {'__doc__': base.__doc__}
+    if barrier is not None and spec.node == 'channel':
+        def try_start(self) -> None:
+            if barrier.open_for(self):
+                base.try_start(self)
+
+        attributes['try_start'] = try_start
+    contained = type(base.__name__, (base, _LocalArgs), attributes)
+    node = contained()
+    if barrier is not None and spec.node == 'channel':
+        barrier.channels.append(node)
+    return node
 
 
-def make_executors(kind: str, has_recorder: bool):
-    """``(loop, recorders)`` executors: the one of the loop nodes and the recorders' one.
-
-    ``single``: one SingleThreadedExecutor for everything (``recorders`` is None). ``events``
-    (and ``auto``): rclpy's EventsExecutor for every node but the recorders; rclpy 7.1's
-    EventsExecutor fails on raw subscriptions ("SystemError: null argument to internal
-    routine"), so the recorders, if any, get a SingleThreadedExecutor spun by a second thread.
-    """
-    from rclpy.executors import SingleThreadedExecutor
-
+def make_loop_executor(kind: str):
+    """The executor of the loop nodes: rclpy's EventsExecutor (``events``) or, for every node
+    including the recorders, one SingleThreadedExecutor (``single``)."""
     if kind == 'single':
-        return SingleThreadedExecutor(), None
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor()
     from rclpy.experimental import EventsExecutor
 
-    return EventsExecutor(), SingleThreadedExecutor() if has_recorder else None
+    return EventsExecutor()
+
+
+def recorder_executor(kind: str, loop):
+    """The executor of one recorder: the loop's (``single``) or its own SingleThreadedExecutor
+    (``events``: rclpy 7.1's EventsExecutor fails on raw subscriptions with "SystemError: null
+    argument to internal routine"). One per recorder, not one shared: rclpy's executor rebuilds
+    the wait set of all its entities on every wake-up, so a shared one costs (pairs)² —
+    measured with 8 pairs, one shared recorder executor took 68 % of the process's samples
+    (py-spy), mostly in ``_wait_for_ready_callbacks``."""
+    if kind == 'single':
+        return loop
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor()
 
 
 def stop_groups(instances: Sequence) -> list[list]:
@@ -170,8 +215,8 @@ def settle(executor, nodes: Sequence, quiet_s: float = 0.2, timeout_s: float = 5
 class _Spinner(threading.Thread):
     """Spins one executor in a thread until :meth:`stop`."""
 
-    def __init__(self, executor) -> None:
-        super().__init__(name='uwoc_recorders', daemon=True)
+    def __init__(self, executor, name: str = 'uwoc_recorder') -> None:
+        super().__init__(name=name, daemon=True)
         self.executor = executor
         self.stopping = threading.Event()
 
@@ -230,18 +275,22 @@ def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
     signal.signal(signal.SIGTERM, request_stop)
     instances = []
     added = []
-    loop, side, spinner = None, None, None
+    loop = None
+    spinners: list[_Spinner] = []
     code = 0
     try:
-        loop, side = make_executors(executor_kind, any(s.node == 'recorder' for s in specs))
+        loop = make_loop_executor(executor_kind)
+        barrier = StartBarrier()
         for spec in specs:
-            node = instantiate(spec)
+            node = instantiate(spec, barrier=barrier)
             instances.append(node)
-            executor = side if side is not None and node.node_key == 'recorder' else loop
+            executor = recorder_executor(executor_kind, loop) if node.node_key == 'recorder' \
+                else loop
             executor.add_node(node)
             added.append((executor, node))
-        if side is not None:
-            spinner = _Spinner(side)
+            if executor is not loop:
+                spinners.append(_Spinner(executor, name=f'uwoc_{spec.namespace.strip("/")}'))
+        for spinner in spinners:
             spinner.start()
         channels = [n for n in instances if n.node_key == 'channel']
         deadline = time.monotonic() + timeout_s
@@ -256,9 +305,10 @@ def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
         if rclpy.ok():
             settle(loop, [n for n in instances if n.node_key != 'recorder'])
             for group in stop_groups(instances):
-                if group and group[0].node_key == 'recorder' and spinner is not None:
-                    spinner.stop()        # the recorders' drain spins their executor here
-                    spinner = None
+                if group and group[0].node_key == 'recorder':
+                    for spinner in spinners:   # the recorders' drain spins their executors
+                        spinner.stop()
+                    spinners = []
                 for node in group:
                     node.drain()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -271,7 +321,7 @@ def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
         traceback.print_exc()
         code = 1
     finally:
-        if spinner is not None:
+        for spinner in spinners:
             spinner.stop()
         for group in stop_groups(instances):
             for node in group:
@@ -283,9 +333,8 @@ def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
             executor.remove_node(node)
         for node in instances:
             node.destroy_node()
-        for executor in (loop, side):
-            if executor is not None:
-                executor.shutdown()
+        for executor in {id(e): e for e, _ in added}.values():
+            executor.shutdown()
         rclpy.try_shutdown()
     return code
 
@@ -307,8 +356,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--nodes', default=','.join(NODES),
                         help='comma-separated nodes of every pair (default: all five)')
     parser.add_argument('--executor', choices=EXECUTORS, default='events',
-                        help='events: one EventsExecutor (recorders: one SingleThreadedExecutor '
-                        'in a second thread); single: one SingleThreadedExecutor for all')
+                        help='events: one EventsExecutor (each recorder: a SingleThreadedExecutor '
+                        'in a thread of its own); single: one SingleThreadedExecutor for all')
     parser.add_argument('--rt-priority', type=int, default=0,
                         help='SCHED_FIFO priority of every thread once every channel runs '
                         '(root; 0: normal scheduling)')
