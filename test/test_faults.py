@@ -554,3 +554,99 @@ def test_stale_estimate_safe_command_and_recovery(tmp_path):
     assert 'estimates resumed after' in log and log.count('stale estimate (') <= 2   # throttled
     print(f'\nsafe commands {[(c[0], round(c[1], 4)) for c in safe]}, first after '
           f'{safe[0][2] - stopped:.2f} s (timeout {timeout_s} s)')
+
+
+def test_realtime_estimator_sigkill_safe_command_every_sample(tmp_path):
+    """Real time: the estimator is SIGKILLed and restarted by its script while the channel's
+    timer keeps stepping; after the stale timeout the controller sends one safe command per
+    sample, which the channel applies; the run completes and the alignment is re-acquired."""
+    import signal
+    import subprocess
+
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import qos_profile_sensor_data
+
+    from uwoc_ros.tools.graph import graph_ros_args
+    from uwoc_ros.tools.score import score_bag
+
+    ns, steps, timeout_s = '/rtkill', 200, 0.5
+    env = private_env(PYTHONPATH=str(ROOT))
+    bag, logs = tmp_path / 'bag', tmp_path / 'logs'
+    extra = ['-p', f'steps:={steps}', '-p', f'stale_estimate_timeout_s:={timeout_s}',
+             '-p', f'checkpoint_path:={tmp_path / "checkpoint.json"}']
+    graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='realtime',
+                  controller='lqr', extra=extra)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    count = {'estimate': 0}
+    try:
+        deadline = time.monotonic() + 60.0
+        while 'graph ready' not in graph.log('channel') and time.monotonic() < deadline:
+            time.sleep(0.05)
+        probe = rclpy.create_node('probe', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(probe)
+        probe.create_subscription(PoseWithCovarianceStamped, f'{ns}/estimate',
+                                  lambda m: count.update(estimate=count['estimate'] + 1),
+                                  qos_profile_sensor_data)
+
+        def spin_until(n: int, timeout: float = 30.0) -> None:
+            deadline = time.monotonic() + timeout
+            while count['estimate'] < n and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.02)
+            assert count['estimate'] >= n, graph.log('estimator')[-1500:]
+
+        spin_until(40)
+        graph.send('estimator', signal.SIGKILL)
+        graph.wait_for('estimator', 10.0)
+        (logs / 'estimator.log').rename(logs / 'estimator.killed.log')
+        args = graph_ros_args('estimator', ns, mode='realtime', extra=extra)
+        log = open(logs / 'estimator.log', 'w')  # noqa: SIM115 - closed by the child
+        graph.processes['estimator'] = subprocess.Popen(
+            [str(ROOT / 'scripts' / 'estimator.sh'), '--ros-args', *args], stdout=log,
+            stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        log.close()
+        result = graph.run_to_completion(60.0)
+    finally:
+        graph.stop()
+        rclpy.try_shutdown(context=context)
+    assert result.ok, (result.exit_codes, graph.log('estimator')[-1500:])
+    assert result.stats['channel']['steps'] == steps and result.stats['channel']['done']
+    from uwoc_ros.tools.bag import read_bag
+
+    series, _, _ = read_all(bag, ns)
+    start_ns = min(stamp_of(m) for m in series['truth'].values())
+
+    def rel(msg) -> int:   # step of a real-time stamp (t_0 = the channel's wall-clock start)
+        return round((stamp_of(msg) - start_ns) / DT_NS)
+
+    assert sorted(rel(m) for m in series['truth'].values()) == list(range(steps + 1))
+    safe = sorted((rel(m), float({kv.key: kv.value for kv in m.status[0].values}['command']))
+                  for _, _, _, m in read_bag(bag, topics=[f'{ns}/diagnostics'])
+                  if m.status[0].name.endswith('controller') and any(
+                      kv.key == 'status' and kv.value == 'stale_estimate'
+                      for kv in m.status[0].values))
+    # (a channel still draining after its last step, here up to ack_timeout_s because of the
+    # killed estimator's unacknowledged reader, still subscribes to command: safe commands
+    # after the run reach nobody)
+    after_run = [s for s in safe if s[0] >= steps]
+    safe = [s for s in safe if s[0] < steps]
+    score = score_bag(bag)
+    gap = {t.rsplit('/', 1)[-1]: g for t, g in score.topic_gaps.items()}['estimate']
+    assert gap['gaps'] == 1 and gap['missing'] >= 10, gap
+    # after the timeout, about one safe command per sample of the gap, each for a new sample
+    assert len(safe) >= gap['missing'] - int(timeout_s / 0.1) - 8, (len(safe), gap)
+    stamps = [s[0] for s in safe]
+    assert stamps == sorted(set(stamps))
+    # the channel applied them: photodiode k+1 carries the safe command stamped k
+    by_step = {rel(m): m for m in series['photodiode'].values()}
+    applied = sum(1 for step, u in safe
+                  if step + 1 in by_step and by_step[step + 1].position[2] == u)
+    assert applied >= 0.7 * len(safe), (applied, len(safe))
+    assert 'restarted from the checkpoint' in graph.log('estimator')
+    assert math.isfinite(score.figures['reacquire_time_s']), score.notes
+    print(f'\nreal time: estimate gap {gap["missing"]} steps, {len(safe)} safe commands, '
+          f'{applied} applied by the channel ({len(after_run)} after the run), deadline misses '
+          f'{result.stats["channel"]["deadline_misses"]}; {score.notes[-1]}')

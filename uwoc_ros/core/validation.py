@@ -214,11 +214,12 @@ def stale_command_stamp(last_stamp_ns: int, issued: int, dt_ns: int,
     """Stamp of the ``issued``-th safe command (1, 2, …) after the estimate ``last_stamp_ns``.
 
     Lockstep (``now_ns`` None): t_{k+issued}, the sample the channel waits for. Real time: the
-    sample current at ``now_ns`` (stamps are wall-clock t_0 + k Δ), at least t_{k+1}.
+    latest sample at ``now_ns`` (stamps are wall-clock t_0 + k Δ; the channel applies its
+    command at the next tick), at least t_{k+1}.
     """
     if now_ns is None:
         return last_stamp_ns + issued * dt_ns
-    steps = max(1, int(round((now_ns - last_stamp_ns) / dt_ns)))
+    steps = max(1, (now_ns - last_stamp_ns) // dt_ns)
     return last_stamp_ns + steps * dt_ns
 
 

@@ -16,8 +16,9 @@ controller starts with ``reset(x̂, r, u_last)`` from the current loop state.
 Stale estimate: when no estimate arrived for ``stale_estimate_timeout_s`` (steady clock), the
 node sends the safe command of :func:`uwoc_ros.core.validation.safe_command` (damp the angular
 velocity, u = −clip(x̂3, ±u_max), on the last estimate propagated with the safe commands sent),
-once per timeout, stamped for the sample the channel waits for (lockstep: t_{k+n}; real time:
-the current sample), with a WARN diagnostics status; the next estimate ends it.
+once per timeout in lockstep (each drives one step), once per sample period in real time,
+stamped for the sample the channel waits for (lockstep: t_{k+n}; real time: the current
+sample), with a WARN diagnostics status; the next estimate ends it.
 """
 
 from __future__ import annotations
@@ -85,7 +86,13 @@ class ControllerNode(UwocNode):
         self.stale_issued = 0
         self.stale_events = 0
         self.safe_commands = 0
-        self.stale_timer = self.create_timer(self.stale_timeout_s / 4.0, self.check_stale,
+        self.last_safe_stamp = 0
+        # real time: once stale, one safe command per sample (the channel would otherwise
+        # repeat the last one at every tick); lockstep: each safe command drives one step
+        check_period = self.stale_timeout_s / 4.0
+        if self.mode == 'realtime':
+            check_period = min(check_period, self.scn.sample_period_s / 2.0)
+        self.stale_timer = self.create_timer(check_period, self.check_stale,
                                              clock=self.steady_clock)
         if 'transmitter' not in self.get_parameter('expected_nodes').value:
             # No transmitter in this graph: the scenario's own schedule, stamped like the
@@ -208,24 +215,32 @@ class ControllerNode(UwocNode):
             level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN))
 
     def check_stale(self) -> None:
-        """Steady-clock watchdog: a safe command per timeout while no estimate arrives."""
-        if self.last_estimate is None or \
+        """Steady-clock watchdog: a safe command per timeout (lockstep) or per sample (real
+        time) while no estimate arrives."""
+        if self.last_estimate is None:
+            return
+        now = None if self.mode == 'lockstep' else self.get_clock().now().nanoseconds
+        stale = self.stale_estimate is not None
+        if not (stale and now is not None) and \
                 time.monotonic() - self.last_activity < self.stale_timeout_s:
             return
+        stamp = stale_command_stamp(self.last_step_stamp, self.stale_issued + 1 if stale else 1,
+                                    self.dt_ns, now)
+        if stale and now is not None and stamp <= self.last_safe_stamp:
+            return  # real time: this sample has its safe command already
         if self.last_run_stamp is not None and self.last_step_stamp >= self.last_run_stamp:
             return  # the run is over (lockstep), nothing is waiting for a command
         if not any(info.node_name == 'channel' and info.node_namespace == self.get_namespace()
                    for info in self.get_subscriptions_info_by_topic(
                        self.resolve_topic_name(itf.COMMAND.name))):
             return  # no channel (it finished or is not up): nobody waits for a command
-        if self.stale_estimate is None:
+        if not stale:
             self.stale_estimate, self.stale_issued = self.last_estimate[0], 0
             self.stale_events += 1
         u, self.stale_estimate = safe_command(self.stale_estimate, self.scn.controller.u_max)
         self.stale_issued += 1
         self.safe_commands += 1
-        now = None if self.mode == 'lockstep' else self.get_clock().now().nanoseconds
-        stamp = stale_command_stamp(self.last_step_stamp, self.stale_issued, self.dt_ns, now)
+        self.last_safe_stamp = stamp
         self.last_activity = time.monotonic()
         self.last_command = u
         self.get_logger().warn(f'stale estimate (none for {self.stale_timeout_s} s since '
