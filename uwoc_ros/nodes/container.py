@@ -181,10 +181,9 @@ def make_loop_executor(kind: str):
 def recorder_executor(kind: str, loop):
     """The executor of one recorder: the loop's (``single``) or its own SingleThreadedExecutor
     (``events``: rclpy 7.1's EventsExecutor fails on raw subscriptions with "SystemError: null
-    argument to internal routine"). One per recorder, not one shared: rclpy's executor rebuilds
-    the wait set of all its entities on every wake-up, so a shared one costs (pairs)² —
-    measured with 8 pairs, one shared recorder executor took 68 % of the process's samples
-    (py-spy), mostly in ``_wait_for_ready_callbacks``."""
+    argument to internal routine"). One per recorder, each spun by its own thread, so that
+    one pair's recorder never waits for another's wait set (rclpy's executor rebuilds the wait
+    set of all its entities on every wake-up)."""
     if kind == 'single':
         return loop
     from rclpy.executors import SingleThreadedExecutor
