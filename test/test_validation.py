@@ -91,7 +91,8 @@ def test_stale_command_stamp():
     """Lockstep: t_{k+n} of the n-th safe command; real time: the sample current now."""
     assert stale_command_stamp(T0, 1, DT) == T0 + DT
     assert stale_command_stamp(T0, 3, DT) == T0 + 3 * DT
-    assert stale_command_stamp(T0, 1, DT, now_ns=T0 + 7 * DT + 10) == T0 + 7 * DT
+    assert stale_command_stamp(T0, 1, DT, now_ns=T0 + 7 * DT + DT // 2 + 10) == T0 + 7 * DT
+    assert stale_command_stamp(T0, 1, DT, now_ns=T0 + 7 * DT + 10) == T0 + 6 * DT
     assert stale_command_stamp(T0, 1, DT, now_ns=T0) == T0 + DT
 
 

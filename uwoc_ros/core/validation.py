@@ -213,13 +213,16 @@ def stale_command_stamp(last_stamp_ns: int, issued: int, dt_ns: int,
                         now_ns: int | None = None) -> int:
     """Stamp of the ``issued``-th safe command (1, 2, …) after the estimate ``last_stamp_ns``.
 
-    Lockstep (``now_ns`` None): t_{k+issued}, the sample the channel waits for. Real time: the
-    latest sample at ``now_ns`` (stamps are wall-clock t_0 + k Δ; the channel applies its
-    command at the next tick), at least t_{k+1}.
+    Lockstep (``now_ns`` None): t_{k+issued}, the sample the channel waits for. Real time
+    (stamps are wall-clock t_0 + k Δ, the channel applies a command at its next tick): the
+    latest sample stamped at least Δ/2 before ``now_ns``, at least t_{k+1}. The margin covers
+    the lag of the channel's tick behind its stamp; sent Δ/2 … 3Δ/4 after t_j (the caller
+    checks every Δ/4), the command for sample j reaches the channel after sample j and before
+    the tick that applies it.
     """
     if now_ns is None:
         return last_stamp_ns + issued * dt_ns
-    steps = max(1, (now_ns - last_stamp_ns) // dt_ns)
+    steps = max(1, (now_ns - last_stamp_ns - dt_ns // 2) // dt_ns)
     return last_stamp_ns + steps * dt_ns
 
 

@@ -91,7 +91,7 @@ class ControllerNode(UwocNode):
         # repeat the last one at every tick); lockstep: each safe command drives one step
         check_period = self.stale_timeout_s / 4.0
         if self.mode == 'realtime':
-            check_period = min(check_period, self.scn.sample_period_s / 2.0)
+            check_period = min(check_period, self.scn.sample_period_s / 4.0)
         self.stale_timer = self.create_timer(check_period, self.check_stale,
                                              clock=self.steady_clock)
         if 'transmitter' not in self.get_parameter('expected_nodes').value:
