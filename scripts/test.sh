@@ -4,4 +4,7 @@
 set -euo pipefail
 source "$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/env.sh"
 cd "$UWOC_ROOT"
+# Fast DDS shared-memory segments left by killed processes slow later discovery: drop the
+# zombies (segments of live processes are kept).
+fastdds shm clean >/dev/null 2>&1 || true
 exec python -m pytest -q -rs "$@"
