@@ -23,6 +23,7 @@ sample), with a WARN diagnostics status; the next estimate ends it.
 
 from __future__ import annotations
 
+from collections import deque
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -87,6 +88,9 @@ class ControllerNode(UwocNode):
         self.stale_events = 0
         self.safe_commands = 0
         self.last_safe_stamp = 0
+        # real time: how far the channel's samples lag their stamps (wall clock at arrival of
+        # the estimate minus its stamp; the smallest of the last ones, robust to latency spikes)
+        self.arrival_lags_ns: deque[int] = deque(maxlen=10)
         # real time: once stale, one safe command per sample (the channel would otherwise
         # repeat the last one at every tick); lockstep: each safe command drives one step
         check_period = self.stale_timeout_s / 4.0
@@ -170,6 +174,9 @@ class ControllerNode(UwocNode):
         """Estimate k → command k (deferred until the schedule is known)."""
         self.count_received('estimate')
         self.last_activity = time.monotonic()
+        if self.mode == 'realtime':
+            self.arrival_lags_ns.append(self.get_clock().now().nanoseconds
+                                        - stamp_ns(msg.header.stamp))
         if self.stale_estimate is not None:
             self.get_logger().info(f'estimates resumed after {self.stale_issued} safe commands')
             self.stale_estimate = None
@@ -219,7 +226,9 @@ class ControllerNode(UwocNode):
         time) while no estimate arrives."""
         if self.last_estimate is None:
             return
-        now = None if self.mode == 'lockstep' else self.get_clock().now().nanoseconds
+        now = None
+        if self.mode == 'realtime':   # on the channel's time line: now minus its lag
+            now = self.get_clock().now().nanoseconds - min(self.arrival_lags_ns, default=0)
         stale = self.stale_estimate is not None
         if not (stale and now is not None) and \
                 time.monotonic() - self.last_activity < self.stale_timeout_s:
