@@ -527,17 +527,19 @@ def test_stale_estimate_safe_command_and_recovery(tmp_path):
         assert all(c[1] == pytest.approx(0.0, abs=1e-12) for c in safe[1:])
         assert timeout_s * 0.9 <= safe[0][2] - stopped <= timeout_s * 4.0   # under load
         warn = [s for s in statuses if s[2].get('status') == 'stale_estimate']
-        assert len(warn) == len(safe)
+        assert len(safe) - 1 <= len(warn) <= len(safe)    # the last status may be on its way
+        assert [s[0] for s in warn] == [c[0] for c in safe[:len(warn)]]
         assert all(s[1] == int.from_bytes(DiagnosticStatus.WARN, 'little') for s in warn)
-        assert int(warn[-1][2]['safe_commands']) == len(safe)
+        assert int(warn[-1][2]['safe_commands']) == len(warn)
         assert int(warn[-1][2]['stale_events']) == 1
         # estimates return: normal commands again, with the counters kept
         resume = 10 + len(safe)
         send(resume, 0.0)
         spin(0.2)
-        assert commands[-1][0] == resume and abs(commands[-1][1]) <= u_max
-        last = [s for s in statuses if s[0] == resume][-1]
-        assert last[2]['status'] == 'ok' and int(last[2]['safe_commands']) == len(safe)
+        assert commands[-1][0] >= resume and abs(commands[-1][1]) <= u_max
+        # (one more safe command may have crossed the estimate; the answer to it is normal)
+        answer = [s for s in statuses if s[0] == resume and s[2]['status'] == 'ok']
+        assert answer and int(answer[-1][2]['safe_commands']) in (len(safe), len(safe) + 1)
         # run-time parameter changes: validated, rejected with a reason
         for name, value, reason in (('controller.mpc.horizon', 0, 'horizon'),
                                     ('controller.lqr.q_diag', [1.0, -1.0], 'q_diag'),
