@@ -608,6 +608,9 @@ def test_realtime_estimator_sigkill_safe_command_every_sample(tmp_path):
         spin_until(40)
         graph.send('estimator', signal.SIGKILL)
         graph.wait_for('estimator', 10.0)
+        # Keep it down for 1.5 s of the real-time run (15 samples, three stale timeouts): on an
+        # idle machine the restart alone takes only ~0.4 s, too short to exercise the watchdog.
+        time.sleep(1.5)
         (logs / 'estimator.log').rename(logs / 'estimator.killed.log')
         args = graph_ros_args('estimator', ns, mode='realtime', extra=extra)
         log = open(logs / 'estimator.log', 'w')  # noqa: SIM115 - closed by the child
