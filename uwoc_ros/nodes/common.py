@@ -492,6 +492,18 @@ def make_executor(node: UwocNode):
     return SingleThreadedExecutor()
 
 
+def report_failure(error: Exception) -> int:
+    """Print why a node process failed; its exit code: 2 for a configuration error, else 1."""
+    if isinstance(error, ValueError):
+        print(f'configuration error: {error}', file=sys.stderr)
+        return 2
+    print(f'error: {type(error).__name__}: {error}', file=sys.stderr)
+    import traceback
+
+    traceback.print_exc()
+    return 1
+
+
 def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
     """Standard main: init, spin until SIGINT/SIGTERM or the node finishes, drain, shut down.
 
@@ -525,15 +537,8 @@ def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
             node.drain()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as error:
-        print(f'configuration error: {error}', file=sys.stderr)
-        code = 2
     except Exception as error:  # noqa: BLE001 - reported, then a non-zero exit
-        print(f'error: {type(error).__name__}: {error}', file=sys.stderr)
-        import traceback
-
-        traceback.print_exc()
-        code = 1
+        code = report_failure(error)
     finally:
         if node is not None:
             try:

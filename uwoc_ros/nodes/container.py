@@ -34,9 +34,8 @@ import signal
 import sys
 import threading
 import time
-import traceback
 
-from uwoc_ros.tools.graph import NODES, STOP_ORDER, graph_ros_args
+from uwoc_ros.tools.graph import NODES, STOP_ORDER, graph_ros_args, split_extra_ros_args
 
 EXECUTORS = ('events', 'single')
 
@@ -262,7 +261,7 @@ def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    from uwoc_ros.nodes.common import STATS_PREFIX
+    from uwoc_ros.nodes.common import STATS_PREFIX, report_failure
 
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
@@ -312,13 +311,8 @@ def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
                     node.drain()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as error:
-        print(f'configuration error: {error}', file=sys.stderr)
-        code = 2
     except Exception as error:  # noqa: BLE001 - reported, then a non-zero exit
-        print(f'error: {type(error).__name__}: {error}', file=sys.stderr)
-        traceback.print_exc()
-        code = 1
+        code = report_failure(error)
     finally:
         for spinner in spinners:
             spinner.stop()
@@ -367,13 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI: ``uwoc_container [options] [-- extra ros args for every node]``."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    extra: list[str] = []
-    if '--' in argv:
-        index = argv.index('--')
-        argv, extra = argv[:index], argv[index + 1:]
-        if extra[:1] == ['--ros-args']:
-            extra = extra[1:]
+    argv, extra = split_extra_ros_args(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     nodes = [n.strip() for n in args.nodes.split(',') if n.strip()]
     for node in nodes:

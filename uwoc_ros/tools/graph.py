@@ -278,15 +278,19 @@ def update_docs(path: str | Path) -> bool:
     return new != text
 
 
+def split_extra_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """``[options] [-- [--ros-args] extra]`` → (options, extra ros args for every node)."""
+    argv = list(argv)
+    if '--' not in argv:
+        return argv, []
+    index = argv.index('--')
+    extra = argv[index + 1:]
+    return argv[:index], extra[1:] if extra[:1] == ['--ros-args'] else extra
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """CLI: run one pair's graph to completion and print where the bag and logs are."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    extra: list[str] = []
-    if '--' in argv:
-        index = argv.index('--')
-        argv, extra = argv[:index], argv[index + 1:]
-        if extra[:1] == ['--ros-args']:
-            extra = extra[1:]
+    argv, extra = split_extra_ros_args(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog='uwoc_graph', description=__doc__.splitlines()[0])
     parser.add_argument('--ns', default='/', help='namespace of the pair, e.g. /pair1')
     parser.add_argument('--controller', help='initial controller: mpc | lqr | pid | p')
