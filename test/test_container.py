@@ -69,8 +69,12 @@ def test_node_specs_use_the_process_runners_arguments(tmp_path):
 
 
 @pytest.mark.graph
-def test_container_runs_two_pairs_in_lockstep_like_the_simulator(tmp_path, ros_domain_id):
-    """Two pairs (lqr, mpc) in one process run to completion; each equals simulate()."""
+@pytest.mark.parametrize('intra_process', [True, False], ids=['intra_process', 'dds_only'])
+def test_container_runs_two_pairs_in_lockstep_like_the_simulator(tmp_path, ros_domain_id,
+                                                                 intra_process):
+    """Two pairs (lqr, mpc) in one process run to completion; each equals simulate(). With
+    intra-process delivery every loop message goes directly and its DDS copy is dropped; the
+    recorder (DDS) still gets every message."""
     params = tmp_path / 'scenario.yaml'
     params.write_text('/**:\n  ros__parameters:\n'
                       f'    steps: {STEPS}\n'
@@ -79,7 +83,8 @@ def test_container_runs_two_pairs_in_lockstep_like_the_simulator(tmp_path, ros_d
     env = dict(os.environ, UWOC_SKIP_SETUP='1', PYTHONUNBUFFERED='1')
     command = [sys.executable, '-m', 'uwoc_ros.nodes.container', '--ns', '/cA', '--ns', '/cB',
                '--controller', 'lqr,mpc', '--params', str(params), '--mode', 'lockstep',
-               '--bag-root', str(bags), '--timeout', '120']
+               '--bag-root', str(bags), '--timeout', '120',
+               '--intra-process' if intra_process else '--no-intra-process']
     done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     stats = {}
@@ -95,6 +100,16 @@ def test_container_runs_two_pairs_in_lockstep_like_the_simulator(tmp_path, ros_d
         assert channel['deadline_misses'] == 0
         assert stats[f'{ns}/controller']['controller'] == controller
         assert stats[f'{ns}/recorder']['closed']
+        for node, topic in (('estimator', 'photodiode'), ('controller', 'estimate'),
+                            ('channel', 'command')):
+            entry = stats[f'{ns}/{node}']
+            if not intra_process:
+                assert 'intra_process' not in entry
+                continue
+            served = entry['intra_process'][f'{ns}/{topic}']
+            assert served['local_deliveries'] == entry['received'][topic] >= STEPS
+            assert served['dds_copies_dropped'] == served['dds_messages'] \
+                == served['local_deliveries']
         sim = simulate(scenario, controller, steps=STEPS)
         truth, estimate, command_u = recorded_arrays(bags / ns[1:], ns, STEPS)
         assert np.abs(truth - sim.truth[0]).max() <= 1e-9

@@ -127,8 +127,7 @@ class Channel(UwocNode):
         self.make_publisher('truth', JointState, itf.TRUTH.name, QOS_STREAM)
         self.make_publisher('photodiode', JointState, itf.PHOTODIODE.name, QOS_STREAM)
         self.make_publisher('diagnostics', DiagnosticArray, itf.DIAGNOSTICS.name, QOS_STREAM)
-        self.command_sub = self.create_subscription(AccelStamped, itf.COMMAND.name,
-                                                    self.on_command, QOS_STREAM)
+        self.command_sub = self.subscribe_loop(AccelStamped, itf.COMMAND.name, self.on_command)
         self.create_subscription(DiagnosticArray, itf.TRANSMITTER_LINK.name, self.on_link,
                                  QOS_LATCHED)
         self.start_timer = self.create_timer(0.05, self.try_start, clock=self.steady_clock)
@@ -219,11 +218,8 @@ class Channel(UwocNode):
         return self.t0_ns + k * self.dt_ns
 
     def publish_sample(self, vd: np.ndarray, applied: float) -> None:
-        """Clock, truth and photodiode of sample ``self.k``."""
+        """Photodiode (first: the loop's input), clock and truth of sample ``self.k``."""
         stamp = self.stamp(self.k)
-        if self.mode == 'lockstep':
-            self.publish('clock', ClockMsg(clock=time_msg(stamp)))
-        self.publish('truth', joint_state(stamp, itf.TRUTH_FIELDS, self.truth[0]))
         psi = scan_offset_rad(self.offsets, self.k)
         measured, fault = inject_vd(float(vd[0]), self.k, self.faults)
         if fault is not None:
@@ -231,6 +227,9 @@ class Channel(UwocNode):
         self.publish('photodiode', joint_state(stamp, itf.PHOTODIODE_FIELDS,
                                                [measured, psi, applied]))
         self.sample_sent_ns.append(time.monotonic_ns())   # index k (loop latency)
+        if self.mode == 'lockstep':
+            self.publish('clock', ClockMsg(clock=time_msg(stamp)))
+        self.publish('truth', joint_state(stamp, itf.TRUTH_FIELDS, self.truth[0]))
 
     def advance(self, command: float) -> None:
         """Apply u_k, publish sample k+1 (or finish after the last step)."""

@@ -307,6 +307,9 @@ class UwocNode(Node):
         applies them); the others are read-only (read once at start).
     """
 
+    #: The process's intra-process manager (set by the container), None: DDS only.
+    intra_process = None
+
     def __init__(self, node_name: str, scenario_read_only: bool = True,
                  writable: Callable[[str], bool] | None = None,
                  runtime_prefixes: tuple[str, ...] = (), **kwargs) -> None:
@@ -317,6 +320,7 @@ class UwocNode(Node):
         self.received: dict[str, int] = {}
         self._publishers_by_key: dict[str, Any] = {}
         self._topic_of_key: dict[str, str] = {}
+        self._local_subscriptions: list = []
         self._defaults = packaged_defaults(self.get_fully_qualified_name())
         self.scenario_specs = {spec.name: spec for spec in SCENARIO_SCHEMA}
         self.own_specs = {spec.name: spec for spec in node_specs(node_name)}
@@ -440,9 +444,30 @@ class UwocNode(Node):
 
         timer = self.create_timer(0.02, check, clock=self.steady_clock)
 
+    def subscribe_loop(self, msg_type, topic: str, callback: Callable[[Any], None],
+                       qos: QoSProfile = QOS_STREAM):
+        """Subscribe to a loop topic: intra-process when the process has an
+        :class:`~uwoc_ros.nodes.intra_process.IntraProcessManager` (single-process mode), else
+        an ordinary subscription. Returns the DDS subscription."""
+        manager = UwocNode.intra_process
+        if manager is None or not manager.serves(topic):
+            return self.create_subscription(msg_type, topic, callback, qos)
+        local = manager.subscribe(self, msg_type, topic, callback, qos)
+        self._local_subscriptions.append(local)
+        return local.dds_subscription
+
     def publish(self, key: str, msg) -> None:
-        """Publish on the publisher ``key`` and count it."""
-        self._publishers_by_key[key].publish(msg)
+        """Publish on the publisher ``key`` and count it; with intra-process delivery
+        (:mod:`uwoc_ros.nodes.intra_process`) a loop topic goes to same-process subscribers
+        directly and the DDS publish may wait for the end of the step's chain."""
+        publisher = self._publishers_by_key[key]
+        manager = UwocNode.intra_process
+        if manager is None or self.executor is not manager.executor:
+            publisher.publish(msg)
+        elif manager.serves(self._topic_of_key[key]):
+            manager.publish(publisher.topic_name, msg, publisher.publish)
+        else:
+            manager.publish_dds(publisher.publish, msg)
         self.published[key] += 1
 
     def count_received(self, key: str) -> None:
@@ -471,12 +496,18 @@ class UwocNode(Node):
                 pass
 
     def close(self) -> None:
-        """Release resources (override); called once before the node is destroyed."""
+        """Release resources (override, calling this); called once before destruction."""
+        for local in self._local_subscriptions:
+            local.manager.unsubscribe(local)
 
     def stats(self) -> dict[str, Any]:
         """What the node did, printed as a ``UWOC_STATS`` JSON line at exit."""
-        return {'node': self.get_fully_qualified_name(), 'published': dict(self.published),
-                'received': dict(self.received)}
+        stats = {'node': self.get_fully_qualified_name(), 'published': dict(self.published),
+                 'received': dict(self.received)}
+        if self._local_subscriptions:
+            stats['intra_process'] = {local.topic: local.stats()
+                                      for local in self._local_subscriptions}
+        return stats
 
 
 def make_executor(node: UwocNode):

@@ -15,6 +15,11 @@ recorders take what is still queued and close their bags, and each node prints i
 ``UWOC_STATS`` line, as in separate processes. Exit code 0 on a clean stop, 2 on a
 configuration error, 1 otherwise.
 
+Intra-process delivery (``--intra-process``, default on; :mod:`uwoc_ros.nodes.intra_process`):
+photodiode, estimate and command go from publisher to subscriber inside the process, the
+step's chain runs as one executor task, DDS copies go out after it (recorders, tools, other
+processes); the loop latency at 10 Hz drops from ~2.4 ms to ~1 ms (benchmarks/README.md).
+
 Executors (``--executor``): ``events`` (default) spins every transmitter, channel, estimator and
 controller on one rclpy EventsExecutor in the main thread; each recorder, whose raw
 subscriptions rclpy 7.1's EventsExecutor cannot take, gets a SingleThreadedExecutor spun by a
@@ -25,7 +30,7 @@ SingleThreadedExecutor (slow: rclpy rebuilds the wait set of all entities on eve
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 import json
 import os
@@ -195,14 +200,15 @@ def stop_groups(instances: Sequence) -> list[list]:
     return [[n for n in instances if n.node_key == node] for node in STOP_ORDER]
 
 
-def settle(executor, nodes: Sequence, quiet_s: float = 0.2, timeout_s: float = 5.0) -> None:
-    """Spin until the nodes received nothing for ``quiet_s`` (at most ``timeout_s``): what a
-    separate process does between the channel's exit and the runner's SIGINT (e.g. the
-    estimator answers the last sample)."""
+def settle(spin: Callable[[float], None], nodes: Sequence, quiet_s: float = 0.2,
+           timeout_s: float = 5.0) -> None:
+    """Spin (``spin(timeout_sec)``) until the nodes received nothing for ``quiet_s`` (at
+    most ``timeout_s``): what a separate process does between the channel's exit and the
+    runner's SIGINT (e.g. the estimator answers the last sample)."""
     deadline = time.monotonic() + timeout_s
     last, quiet_since = -1, time.monotonic()
     while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
+        spin(0.05)
         count = sum(sum(n.received.values()) for n in nodes)
         if count != last:
             last, quiet_since = count, time.monotonic()
@@ -247,10 +253,13 @@ def set_fifo_priority(priority: int) -> int:
 
 
 def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
-                  timeout_s: float = 3600.0, rt_priority: int = 0) -> int:
+                  timeout_s: float = 3600.0, rt_priority: int = 0,
+                  intra_process: bool = True) -> int:
     """Instantiate ``specs`` in this process, spin until every channel finished, stop.
 
     ``rt_priority`` > 0: SCHED_FIFO for every thread once every channel has started.
+    ``intra_process``: the loop topics go directly from publisher to subscriber within the
+    process (:mod:`uwoc_ros.nodes.intra_process`), and over DDS to everybody else.
 
     Returns
     -------
@@ -261,7 +270,8 @@ def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    from uwoc_ros.nodes.common import STATS_PREFIX, report_failure
+    from uwoc_ros.nodes.common import STATS_PREFIX, UwocNode, report_failure
+    from uwoc_ros.nodes.intra_process import IntraProcessManager
 
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
@@ -276,8 +286,17 @@ def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
     loop = None
     spinners: list[_Spinner] = []
     code = 0
+    manager = None
+
+    def spin_loop(timeout_sec: float) -> None:
+        loop.spin_once(timeout_sec=timeout_sec)
+        if manager is not None:
+            manager.raise_pending()
+
     try:
         loop = make_loop_executor(executor_kind)
+        if intra_process:
+            manager = UwocNode.intra_process = IntraProcessManager(loop)
         barrier = StartBarrier()
         for spec in specs:
             node = instantiate(spec, barrier=barrier)
@@ -295,18 +314,20 @@ def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
         boosted = rt_priority <= 0
         while (rclpy.ok() and not stop.is_set() and time.monotonic() < deadline
                and not all(c.finished for c in channels)):
-            loop.spin_once(timeout_sec=0.1)
+            spin_loop(0.1)
             if not boosted and all(c.started for c in channels):
                 boosted = True
                 threads = set_fifo_priority(rt_priority)
                 print(f'SCHED_FIFO {rt_priority} on {threads} threads', file=sys.stderr)
         if rclpy.ok():
-            settle(loop, [n for n in instances if n.node_key != 'recorder'])
+            settle(spin_loop, [n for n in instances if n.node_key != 'recorder'])
             for group in stop_groups(instances):
                 if group and group[0].node_key == 'recorder':
                     for spinner in spinners:   # the recorders' drain spins their executors
                         spinner.stop()
                     spinners = []
+                if manager is not None:
+                    manager.flush()
                 for node in group:
                     node.drain()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -328,6 +349,7 @@ def run_container(specs: Sequence[NodeSpec], executor_kind: str = 'events',
             node.destroy_node()
         for executor in {id(e): e for e, _ in added}.values():
             executor.shutdown()
+        UwocNode.intra_process = None
         rclpy.try_shutdown()
     return code
 
@@ -354,6 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--rt-priority', type=int, default=0,
                         help='SCHED_FIFO priority of every thread once every channel runs '
                         '(root; 0: normal scheduling)')
+    parser.add_argument('--intra-process', action=argparse.BooleanOptionalAction, default=True,
+                        help='deliver photodiode, estimate and command directly between the '
+                        'nodes of this process (DDS copies for everybody else; default on)')
     parser.add_argument('--timeout', type=float, default=3600.0,
                         help='stop everything after this many seconds')
     return parser
@@ -373,7 +398,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     namespaces = pair_namespaces(args.pairs, args.ns)
     specs = node_specs(namespaces, nodes, args.params, args.mode,
                        per_pair(args.controller, len(namespaces)), args.bag_root, extra)
-    return run_container(specs, args.executor, args.timeout, args.rt_priority)
+    return run_container(specs, args.executor, args.timeout, args.rt_priority,
+                         args.intra_process)
 
 
 if __name__ == '__main__':

@@ -108,8 +108,8 @@ class ControllerNode(UwocNode):
         self.make_publisher('command', AccelStamped, itf.COMMAND.name, QOS_STREAM)
         self.make_publisher('diagnostics', DiagnosticArray, itf.DIAGNOSTICS.name, QOS_STREAM)
         self.create_subscription(JointState, itf.SETPOINT.name, self.on_setpoint, QOS_LATCHED)
-        self.when_outputs_matched(lambda: self.create_subscription(
-            PoseWithCovarianceStamped, itf.ESTIMATE.name, self.on_estimate, QOS_STREAM))
+        self.when_outputs_matched(lambda: self.subscribe_loop(
+            PoseWithCovarianceStamped, itf.ESTIMATE.name, self.on_estimate))
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.get_logger().info(f'controller {initial!r}')
 

@@ -78,8 +78,8 @@ class Estimator(UwocNode):
         self.make_publisher('estimate', PoseWithCovarianceStamped, itf.ESTIMATE.name,
                             QOS_STREAM)
         self.make_publisher('diagnostics', DiagnosticArray, itf.DIAGNOSTICS.name, QOS_STREAM)
-        self.when_outputs_matched(lambda: self.create_subscription(
-            JointState, itf.PHOTODIODE.name, self.on_photodiode, QOS_STREAM))
+        self.when_outputs_matched(lambda: self.subscribe_loop(
+            JointState, itf.PHOTODIODE.name, self.on_photodiode))
 
     def on_photodiode(self, msg: JointState) -> None:
         """One sample → one EKF call → one estimate."""

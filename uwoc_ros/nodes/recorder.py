@@ -122,6 +122,7 @@ class Recorder(UwocNode):
 
     def close(self) -> None:
         """Close the bag (footer, summary, metadata.yaml)."""
+        super().close()
         self.writer.close()
         self.get_logger().info(f'bag closed: {self.bag_dir} ({self.writer.message_count} '
                                'messages)')
