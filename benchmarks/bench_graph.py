@@ -187,11 +187,12 @@ def processes_once(namespaces: Sequence[str], work: Path, mode: str, extra: Sequ
 
 
 def container_once(namespaces: Sequence[str], work: Path, mode: str, extra: Sequence[str],
-                   controller: str | None, timeout: float, rt_priority: int) -> dict[str, Any]:
-    """One run of pairs in one process (``uwoc_container``)."""
+                   controller: str | None, timeout: float, rt_priority: int,
+                   options: Sequence[str] = ()) -> dict[str, Any]:
+    """One run of pairs in one process (``uwoc_container [options]``)."""
     env = graph_env(next(DOMAINS))
     command = [sys.executable, '-m', 'uwoc_ros.nodes.container', '--mode', mode,
-               '--bag-root', str(work / 'bags'), '--timeout', str(timeout)]
+               '--bag-root', str(work / 'bags'), '--timeout', str(timeout), *options]
     for ns in namespaces:
         command += ['--ns', ns]
     if controller:
@@ -242,30 +243,51 @@ def run_processes(*args, **kwargs) -> dict[str, Any]:
 
 
 def run_container(*args, **kwargs) -> dict[str, Any]:
-    """Pairs in one process (``uwoc_container``); channel stats, peak RSS."""
+    """Pairs in one process (``uwoc_container``, intra-process delivery); channel stats,
+    peak RSS."""
     return with_retries(container_once, *args, **kwargs)
+
+
+def container_dds_once(*args) -> dict[str, Any]:
+    """One run in one process without intra-process delivery (every hop through DDS)."""
+    return container_once(*args, options=('--no-intra-process',))
+
+
+def run_container_dds(*args, **kwargs) -> dict[str, Any]:
+    """Pairs in one process, DDS only (``uwoc_container --no-intra-process``)."""
+    return with_retries(container_dds_once, *args, **kwargs)
+
+
+#: How each kind of row runs its pairs.
+RUNNERS = {'processes': run_processes, 'single process': run_container,
+           'single process, DDS only': run_container_dds}
 
 
 # ---- sections --------------------------------------------------------------------------------
 
 def bench_latency(work: Path, quick: bool, rt_priority: int) -> list[dict[str, Any]]:
     """Loop latency per controller at Δ = 0.1 s and 0.01 s (real time, processes); then the
-    target cases in one process (``uwoc_container``) and, with SCHED_FIFO on the pair's nodes
-    (``rt_priority``, 0: skipped), in both."""
+    target cases in one process (``uwoc_container``, with and without intra-process delivery)
+    and, with SCHED_FIFO on the pair's nodes (``rt_priority``, 0: skipped), in processes and
+    one process. The target row (mpc, 10 Hz) runs 30 s (300 samples: its p99 is not the
+    maximum of 100), the others 10 s."""
     cases = [(dt, name, 0, 'processes') for dt in (0.1, 0.01) for name in CONTROLLERS]
     targets = [(0.1, 'mpc'), (0.01, 'lqr'), (0.01, 'mpc')]
-    cases += [(dt, name, 0, 'single process') for dt, name in targets]
+    cases += [(dt, name, 0, kind) for kind in ('single process', 'single process, DDS only')
+              for dt, name in targets]
     if rt_priority:
         cases += [(dt, name, rt_priority, kind) for kind in ('processes', 'single process')
                   for dt, name in targets]
     rows = []
     for dt, name, priority, kind in cases:
-        steps = int(round((3.0 if quick else 10.0) / dt))
+        seconds = 3.0 if quick else (30.0 if (dt, name) == (0.1, 'mpc') else 10.0)
+        steps = int(round(seconds / dt))
         label = f', SCHED_FIFO {priority}' if priority else ''
         log(f'latency: {name} at Δ = {dt} s, {steps} steps (real time, {kind}{label})')
         load = load_average()
-        runner = run_processes if kind == 'processes' else run_container
-        out = runner(['/lat'], work / f'lat_{name}_{dt}_{priority}_{kind[0]}', 'realtime',
+        runner = RUNNERS[kind]
+        out = runner(['/lat'], work / f'lat_{name}_{dt}_{priority}_{kind.replace(" ", "_")}',
+                     'realtime',
                      ['-p', f'steps:={steps}', '-p', f'sample_period_s:={dt}'],
                      controller=name, rt_priority=priority)
         ch = out['channels'][0] if out['channels'] else {}
@@ -302,10 +324,10 @@ def bench_lockstep(work: Path, quick: bool) -> list[dict[str, Any]]:
         log(f'lockstep: simulate() {name}, {steps} steps')
         load = load_average()
         sim = time_simulate(steps, name, 2 if quick else 3)
-        for kind, runner in (('processes', run_processes), ('single process', run_container)):
+        for kind, runner in RUNNERS.items():
             log(f'lockstep: graph ({kind}) {name}, {steps} steps')
             load = load_average()
-            out = runner(['/lock'], work / f'lock_{name}_{kind[0]}', 'lockstep',
+            out = runner(['/lock'], work / f'lock_{name}_{kind.replace(" ", "_")}', 'lockstep',
                          ['-p', f'steps:={steps}'], controller=name)
             ch = out['channels'][0] if out['channels'] else {}
             rate = ch.get('steps', 0) / max(ch.get('run_wall_s', 0.0), 1e-9) if ch else 0.0
@@ -415,7 +437,7 @@ def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
                      f'{r["load"]:.2f}'))
     for r in results.get('lockstep', []):
         target, ok = '-', None
-        if r['kind'] == 'processes' and r['controller'] == 'lqr':
+        if r['kind'] in ('processes', 'single process') and r['controller'] == 'lqr':
             target, ok = '≥ 300 steps/s', r['steps_per_s'] >= TARGET_LOCKSTEP_STEPS_PER_S
         rows.append((f'lockstep, {r["controller"]}, {r["kind"]}', target,
                      f'{r["steps_per_s"]:.0f} steps/s = {r["ratio_to_simulate"]:.3f} × '

@@ -115,3 +115,52 @@ def test_container_runs_two_pairs_in_lockstep_like_the_simulator(tmp_path, ros_d
         assert np.abs(truth - sim.truth[0]).max() <= 1e-9
         assert np.abs(estimate - sim.estimate[0]).max() <= 1e-9
         assert np.abs(command_u - sim.command[0]).max() <= 1e-9
+
+
+@pytest.mark.graph
+def test_container_with_the_controller_in_another_process(tmp_path, ros_domain_id):
+    """Mixed deployment: transmitter, channel, estimator and recorder in the container, the
+    controller as a separate process. The estimate reaches the controller over DDS (published
+    after the container's chain), the command comes back over DDS to the channel's
+    intra-process subscription (no local publisher: every DDS message is delivered); the run
+    still equals simulate() to 1e-9."""
+    params = tmp_path / 'scenario.yaml'
+    params.write_text(f'/**:\n  ros__parameters:\n    steps: {STEPS}\n')
+    bags = tmp_path / 'bags'
+    env = dict(os.environ, UWOC_SKIP_SETUP='1', PYTHONUNBUFFERED='1')
+    everyone = ['-p', 'expected_nodes:=[transmitter, channel, estimator, controller, recorder]']
+    controller = subprocess.Popen(
+        [sys.executable, '-m', 'uwoc_ros.nodes.controller', '--ros-args',
+         *graph_ros_args('controller', '/mix', [params], 'lockstep', 'mpc', None, everyone)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        done = subprocess.run(
+            [sys.executable, '-m', 'uwoc_ros.nodes.container', '--ns', '/mix',
+             '--nodes', 'transmitter,channel,estimator,recorder', '--controller', 'mpc',
+             '--params', str(params), '--mode', 'lockstep', '--bag-root', str(bags),
+             '--timeout', '120', '--', *everyone],
+            env=env, capture_output=True, text=True, timeout=180)
+    finally:
+        controller.send_signal(2)
+        controller_out, _ = controller.communicate(timeout=30)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    assert controller.returncode == 0, controller_out[-3000:]
+    stats = {}
+    for line in done.stdout.splitlines():
+        if line.startswith('UWOC_STATS '):
+            entry = json.loads(line[len('UWOC_STATS '):])
+            stats[entry['node']] = entry
+    assert set(stats) == {'/mix/transmitter', '/mix/channel', '/mix/estimator', '/mix/recorder'}
+    channel = stats['/mix/channel']
+    assert channel['done'] and channel['deadline_misses'] == 0
+    served = channel['intra_process']['/mix/command']
+    assert served['local_deliveries'] == 0 and served['dds_copies_dropped'] == 0
+    assert served['dds_messages'] >= STEPS
+    photodiode = stats['/mix/estimator']['intra_process']['/mix/photodiode']
+    assert photodiode['local_deliveries'] == photodiode['dds_copies_dropped'] >= STEPS
+    scenario = load_scenario([params])
+    sim = simulate(scenario, 'mpc', steps=STEPS)
+    truth, estimate, command_u = recorded_arrays(bags / 'mix', '/mix', STEPS)
+    assert np.abs(truth - sim.truth[0]).max() <= 1e-9
+    assert np.abs(estimate - sim.estimate[0]).max() <= 1e-9
+    assert np.abs(command_u - sim.command[0]).max() <= 1e-9
