@@ -42,7 +42,7 @@ import numpy as np
 
 from uwoc_ros.core.config import load_scenario
 from uwoc_ros.core.simulator import simulate
-from uwoc_ros.tools.graph import Graph
+from uwoc_ros.tools.graph import Graph, loop_pinning
 
 RESULTS_DIR = Path(__file__).resolve().parent / 'results'
 SECTIONS = ('latency', 'lockstep', 'pairs', 'montecarlo')
@@ -153,8 +153,10 @@ def start_incomplete(log_text: str) -> bool:
 
 
 def processes_once(namespaces: Sequence[str], work: Path, mode: str, extra: Sequence[str],
-                   controller: str | None, timeout: float, rt_priority: int) -> dict[str, Any]:
-    """One run of pairs as separate processes (five per pair, :class:`Graph`), one domain."""
+                   controller: str | None, timeout: float, rt_priority: int,
+                   pin_loop: bool = False) -> dict[str, Any]:
+    """One run of pairs as separate processes (five per pair, :class:`Graph`), one domain;
+    ``pin_loop``: :func:`~uwoc_ros.tools.graph.loop_pinning` (``uwoc_graph --pin-loop``)."""
     env = graph_env(next(DOMAINS))
     graphs: list[Graph] = []
     boosted: set[str] = set()
@@ -173,7 +175,9 @@ def processes_once(namespaces: Sequence[str], work: Path, mode: str, extra: Sequ
         for ns in namespaces:
             graphs.append(Graph(namespace=ns, log_dir=work / ns.strip('/'),
                                 bag_dir=work / ns.strip('/') / 'bag', mode=mode,
-                                controller=controller, extra=extra, env=env))
+                                controller=controller, extra=extra, env=env,
+                                cpu_affinity=loop_pinning(os.sched_getaffinity(0))
+                                if pin_loop else None))
         peak = wait_sampling(
             lambda: any(g.poll()['channel'] is None for g in graphs),
             lambda: [p.pid for g in graphs for p in g.processes.values()], timeout,
@@ -242,6 +246,16 @@ def run_processes(*args, **kwargs) -> dict[str, Any]:
     return with_retries(processes_once, *args, **kwargs)
 
 
+def processes_pinned_once(*args) -> dict[str, Any]:
+    """One run as separate processes with the loop pinned to one CPU."""
+    return processes_once(*args, pin_loop=True)
+
+
+def run_processes_pinned(*args, **kwargs) -> dict[str, Any]:
+    """Pairs as separate processes, loop nodes on the last CPU, the others on the rest."""
+    return with_retries(processes_pinned_once, *args, **kwargs)
+
+
 def run_container(*args, **kwargs) -> dict[str, Any]:
     """Pairs in one process (``uwoc_container``, intra-process delivery); channel stats,
     peak RSS."""
@@ -259,8 +273,8 @@ def run_container_dds(*args, **kwargs) -> dict[str, Any]:
 
 
 #: How each kind of row runs its pairs.
-RUNNERS = {'processes': run_processes, 'single process': run_container,
-           'single process, DDS only': run_container_dds}
+RUNNERS = {'processes': run_processes, 'processes, loop pinned': run_processes_pinned,
+           'single process': run_container, 'single process, DDS only': run_container_dds}
 
 
 # ---- sections --------------------------------------------------------------------------------
@@ -273,7 +287,8 @@ def bench_latency(work: Path, quick: bool, rt_priority: int) -> list[dict[str, A
     maximum of 100), the others 10 s."""
     cases = [(dt, name, 0, 'processes') for dt in (0.1, 0.01) for name in CONTROLLERS]
     targets = [(0.1, 'mpc'), (0.01, 'lqr'), (0.01, 'mpc')]
-    cases += [(dt, name, 0, kind) for kind in ('single process', 'single process, DDS only')
+    cases += [(dt, name, 0, kind) for kind in ('processes, loop pinned', 'single process',
+                                               'single process, DDS only')
               for dt, name in targets]
     if rt_priority:
         cases += [(dt, name, rt_priority, kind) for kind in ('processes', 'single process')

@@ -19,8 +19,8 @@ from uwoc_ros.core.disturbance import (
     channel_step,
 )
 from uwoc_ros.core.plant import measure, propagate
-from uwoc_ros.nodes.common import NODE_PARAMS, descriptor, packaged_defaults
-from uwoc_ros.tools.graph import DOCS_BEGIN, DOCS_END, generated_docs
+from uwoc_ros.nodes.common import NODE_PARAMS, descriptor, packaged_defaults, parse_cpu_list
+from uwoc_ros.tools.graph import DOCS_BEGIN, DOCS_END, generated_docs, loop_pinning
 
 ROOT = Path(__file__).resolve().parents[1]
 _counter = itertools.count()
@@ -83,6 +83,8 @@ def test_motion_profiles_and_channel_step():
     (['-p', 'controller.u_max:=-1.0'], 'controller.u_max'),
     (['-p', 'steps:=0'], 'steps'),
     (['-p', 'controller.mpc.horizon:=0'], 'controller.mpc.horizon'),
+    (['-p', 'cpu_affinity:=4096'], 'cpu_affinity'),
+    (['-p', 'cpu_affinity:=one'], 'cpu_affinity'),
 ])
 def test_controller_node_rejects_bad_start_parameters(args, reason):
     """A bad value given at start ends the node with exit code 2 and the reason."""
@@ -93,3 +95,44 @@ def test_controller_node_rejects_bad_start_parameters(args, reason):
                           cwd=ROOT)
     assert done.returncode == 2, done.stderr
     assert reason in done.stderr
+
+
+def test_cpu_lists_and_loop_pinning():
+    assert parse_cpu_list('', available=[0, 1]) == frozenset()
+    assert parse_cpu_list('1', available=[0, 1]) == {1}
+    assert parse_cpu_list('0, 2-3', available=range(4)) == {0, 2, 3}
+    for bad, why in (('5', 'not available'), ('x', 'not a CPU number'), ('3-1', 'bad range'),
+                     ('-1', 'not a CPU number')):
+        with pytest.raises(ValueError, match=why):
+            parse_cpu_list(bad, available=range(4))
+    pins = loop_pinning([1, 0, 2])
+    assert pins['channel'] == pins['estimator'] == pins['controller'] == '2'
+    assert pins['recorder'] == pins['transmitter'] == '0,1'
+    with pytest.raises(ValueError, match='at least 2 CPUs'):
+        loop_pinning([0])
+
+
+@pytest.mark.graph
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason='needs two CPUs')
+def test_cpu_affinity_parameter_pins_every_thread():
+    """``-p cpu_affinity:=1``: every thread of the node's process, DDS threads included."""
+    cpu = max(os.sched_getaffinity(0))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(40 + (os.getpid() + next(_counter)) % 21),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+    node = subprocess.Popen([sys.executable, '-m', 'uwoc_ros.nodes.estimator', '--ros-args',
+                             '-p', f'cpu_affinity:={cpu}'], env=env, cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        lines = []
+        for line in node.stdout:
+            lines.append(line)
+            if 'CPU affinity' in line:
+                break
+        assert 'CPU affinity' in lines[-1], ''.join(lines)
+        tids = [int(t) for t in os.listdir(f'/proc/{node.pid}/task')]
+        assert len(tids) > 3                          # Python + Fast DDS threads
+        assert all(os.sched_getaffinity(t) == {cpu} for t in tids)
+    finally:
+        node.send_signal(2)
+        node.communicate(timeout=30)
+    assert node.returncode == 0

@@ -116,6 +116,7 @@ def test_nonuniform_layout_falls_back_per_message():
 
 def test_scores_equal_core_score_run(lqr_bag, lqr_run, scenario):
     result = scorer.score_bag(lqr_bag, scenario=scenario)
+    assert result.sources['u_max'] == 'controller diagnostics'
     reference = score_run(
         estimate=lqr_run.estimate[0], setpoint_rad=lqr_run.setpoint_rad,
         command=lqr_run.command[0], sample_period_s=scenario.sample_period_s,
@@ -337,3 +338,13 @@ def test_score_script_runs(lqr_bag):
                           capture_output=True, text=True, env=env, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert 'rmse x̂2' in proc.stdout
+
+
+def test_u_max_changed_during_the_run_is_reported():
+    """controller.u_max can change at run time: every recorded value is listed, in order."""
+    data = types.SimpleNamespace(diagnostics=[
+        (0, '/p/controller', {'u_max': '1.5'}), (1, '/p/estimator', {'u_max': '9'}),
+        (2, '/p/controller', {'u_max': '1.5'}), (3, '/p/controller', {'u_max': '1.2'}),
+        (4, '/p/controller', {'command': '0.1'})])
+    assert scorer.recorded_u_max_values(data) == [1.5, 1.2]
+    assert scorer.recorded_u_max_values(types.SimpleNamespace(diagnostics=[])) == []

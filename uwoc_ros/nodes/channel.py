@@ -229,7 +229,8 @@ class Channel(UwocNode):
         self.sample_sent_ns.append(time.monotonic_ns())   # index k (loop latency)
         if self.mode == 'lockstep':
             self.publish('clock', ClockMsg(clock=time_msg(stamp)))
-        self.publish('truth', joint_state(stamp, itf.TRUTH_FIELDS, self.truth[0]))
+        truth = self.truth[0].copy()
+        self.publish_deferred('truth', lambda: joint_state(stamp, itf.TRUTH_FIELDS, truth))
 
     def advance(self, command: float) -> None:
         """Apply u_k, publish sample k+1 (or finish after the last step)."""

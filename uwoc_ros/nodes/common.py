@@ -86,6 +86,12 @@ _GRAPH_WIDE = (
               'step 0 only when all are matched, so nothing of the run is lost'),
     ParamSpec('start_timeout_s', 'double', 'wait at most this long for the expected matches '
               '(then go on, with a warning)', 's', min_value=0.0),
+    ParamSpec('deferred_publish_s', 'double', 'what a node publishes only for the record '
+              "(the channel's truth, the controller's per-step diagnostics) goes out this long "
+              'after it was produced, so that the loop does not wait for it', 's', min_value=0.0),
+    ParamSpec('cpu_affinity', 'string', "CPUs the node's process may run on, as taskset "
+              "lists them ('1', '0,2-3'; empty: unchanged); applied to every thread at start "
+              '(separate processes only: a container process keeps its own)'),
 )
 
 #: Which nodes subscribe to each published topic (relative name): the matches a publisher
@@ -321,6 +327,8 @@ class UwocNode(Node):
         self._publishers_by_key: dict[str, Any] = {}
         self._topic_of_key: dict[str, str] = {}
         self._local_subscriptions: list = []
+        self._deferred: list[tuple[str, Callable[[], Any]]] = []
+        self._deferred_timer = None
         self._defaults = packaged_defaults(self.get_fully_qualified_name())
         self.scenario_specs = {spec.name: spec for spec in SCENARIO_SCHEMA}
         self.own_specs = {spec.name: spec for spec in node_specs(node_name)}
@@ -330,8 +338,10 @@ class UwocNode(Node):
         for spec in node_specs(node_name):
             if spec.name == 'controller':
                 continue  # declared by the controller (default: controller.name)
+            # `-p cpu_affinity:=1` arrives as an integer: a one-CPU list
+            value = str(self.override(spec.name)) if spec.name == 'cpu_affinity' else None
             self.declare_from_spec(spec, read_only=not spec.name.startswith(runtime_prefixes)
-                                   if runtime_prefixes else True)
+                                   if runtime_prefixes else True, value=value)
         self.mode = self.get_parameter('mode').value
         if self.mode == 'lockstep' and not self.get_parameter('use_sim_time').value:
             self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
@@ -470,6 +480,31 @@ class UwocNode(Node):
             manager.publish_dds(publisher.publish, msg)
         self.published[key] += 1
 
+    def publish_deferred(self, key: str, build: Callable[[], Any]) -> None:
+        """Publish ``build()`` on ``key`` ``deferred_publish_s`` later (built then too): for
+        messages only the recorder needs, off the loop's critical path. Order is kept; with
+        intra-process delivery (every DDS publish already waits for the end of the chain) the
+        message goes at once."""
+        manager = UwocNode.intra_process
+        if manager is not None and self.executor is manager.executor:
+            self.publish(key, build())
+            return
+        self._deferred.append((key, build))
+        if self._deferred_timer is None:
+            self._deferred_timer = self.create_timer(
+                self.get_parameter('deferred_publish_s').value, self.flush_deferred,
+                clock=self.steady_clock)
+        elif self._deferred_timer.is_canceled():
+            self._deferred_timer.reset()
+
+    def flush_deferred(self) -> None:
+        """Publish every deferred message now (the timer's callback; also before draining)."""
+        if self._deferred_timer is not None:
+            self._deferred_timer.cancel()
+        pending, self._deferred = self._deferred, []
+        for key, build in pending:
+            self.publish(key, build())
+
     def count_received(self, key: str) -> None:
         """Count one received message of ``key``."""
         self.received[key] = self.received.get(key, 0) + 1
@@ -485,6 +520,7 @@ class UwocNode(Node):
 
     def drain(self, timeout_s: float | None = None) -> None:
         """Wait until every published message is acknowledged (reliable delivery done)."""
+        self.flush_deferred()
         if timeout_s is None:
             timeout_s = float(self.get_parameter('ack_timeout_s').value)
         deadline = time.monotonic() + timeout_s
@@ -521,6 +557,58 @@ def make_executor(node: UwocNode):
 
         return EventsExecutor()
     return SingleThreadedExecutor()
+
+
+def parse_cpu_list(text: str, available: Iterable[int] | None = None) -> frozenset[int]:
+    """CPUs of a taskset-style list (``'1'``, ``'0,2-3'``); empty text: no CPU (unchanged).
+
+    Raises
+    ------
+    ValueError
+        On a malformed list or a CPU this process may not use (``available``, default: its
+        current affinity).
+    """
+    cpus: set[int] = set()
+    for part in (p.strip() for p in text.split(',')):
+        if not part:
+            continue
+        low, _, high = part.partition('-')
+        try:
+            first, last = int(low), int(high or low)
+        except ValueError:
+            raise ValueError(f'cpu_affinity {text!r}: {part!r} is not a CPU number or a range '
+                             'like 2-3') from None
+        if first < 0 or last < first:
+            raise ValueError(f'cpu_affinity {text!r}: bad range {part!r}')
+        cpus.update(range(first, last + 1))
+    allowed = set(os.sched_getaffinity(0) if available is None else available)
+    if cpus - allowed:
+        raise ValueError(f'cpu_affinity {text!r}: CPU(s) {sorted(cpus - allowed)} not available '
+                         f'(this process may use {sorted(allowed)})')
+    return frozenset(cpus)
+
+
+def set_process_affinity(cpus: Iterable[int]) -> int:
+    """Restrict every thread of this process to ``cpus`` (threads created later inherit it);
+    the number of threads set."""
+    cpus = set(cpus)
+    done = 0
+    for tid in os.listdir('/proc/self/task'):
+        try:
+            os.sched_setaffinity(int(tid), cpus)
+            done += 1
+        except (OSError, ValueError):
+            pass   # the thread exited meanwhile
+    return done
+
+
+def apply_cpu_affinity(node: UwocNode) -> frozenset[int]:
+    """The node's ``cpu_affinity`` for its whole process (nothing when empty)."""
+    cpus = parse_cpu_list(node.get_parameter('cpu_affinity').value)
+    if cpus:
+        threads = set_process_affinity(cpus)
+        node.get_logger().info(f'CPU affinity {sorted(cpus)} on {threads} threads')
+    return cpus
 
 
 def report_failure(error: Exception) -> int:
@@ -560,6 +648,7 @@ def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
     code = 0
     try:
         node = factory()
+        apply_cpu_affinity(node)
         executor = make_executor(node)
         executor.add_node(node)
         while rclpy.ok() and not stop.is_set() and not node.finished:

@@ -203,23 +203,28 @@ class ControllerNode(UwocNode):
         values = {'controller': self.name, 'command': command, 'raw': float(out.raw[0]),
                   'violated': bool(out.violated[0]), 'clipped': bool(out.clipped[0]),
                   'status': out.status[0], 'setpoint': float(setpoint[0, 0]),
+                  'u_max': float(self.ctrl.u_max),
                   'compute_time_s': elapsed, 'switches': self.switches,
-                  'safe_commands': self.safe_commands, 'stale_events': self.stale_events}
+                  'safe_commands': self.safe_commands, 'stale_events': self.stale_events,
+                  'published.command': self.published['command']}
+        if self.switch_note:
+            values['switched'] = self.switch_note
+            self.switch_note = ''
+        # built and published after the command has gone (off the loop's critical path)
+        self.publish_deferred('diagnostics', lambda: self.step_diagnostics(stamp, out, values))
+
+    def step_diagnostics(self, stamp: int, out, values: dict) -> DiagnosticArray:
+        """The per-step diagnostics of one command: ``values`` plus the controller's own."""
         for key, value in out.diagnostics.items():
             is_row = isinstance(value, (list, tuple, np.ndarray)) and len(value)
             item = value[0] if is_row else value
             values[key] = float(item) if isinstance(item, (np.floating, np.integer)) else item
             if isinstance(values[key], float) and not np.isfinite(values[key]):
                 values[key] = 'n/a'   # e.g. the slack of a failed solve: nothing non-finite
-        if self.switch_note:
-            values['switched'] = self.switch_note
-            self.switch_note = ''
         ok = out.status[0] == 'ok' and not out.violated[0]
-        values['published.command'] = self.published['command']
         values['published.diagnostics'] = self.published['diagnostics'] + 1
-        self.publish('diagnostics', diagnostic_array(
-            stamp, self.diagnostics_name(), values, message=out.status[0],
-            level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN))
+        return diagnostic_array(stamp, self.diagnostics_name(), values, message=out.status[0],
+                                level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN)
 
     def check_stale(self) -> None:
         """Steady-clock watchdog: a safe command per timeout (lockstep) or per sample (real
@@ -259,14 +264,19 @@ class ControllerNode(UwocNode):
         cmd.header.stamp = time_msg(stamp)
         cmd.accel.angular.z = u
         self.publish('command', cmd)
-        self.publish('diagnostics', diagnostic_array(stamp, self.diagnostics_name(), {
-            'controller': self.name, 'command': u, 'raw': u, 'status': 'stale_estimate',
-            'setpoint': float(self.setpoint_at(stamp)[0, 0]),
-            'safe_commands': self.safe_commands, 'stale_events': self.stale_events,
-            'stale_since_stamp': self.last_step_stamp,
-            'published.command': self.published['command'],
-            'published.diagnostics': self.published['diagnostics'] + 1},
-            message='stale estimate: safe command', level=DiagnosticStatus.WARN))
+        values = {'controller': self.name, 'command': u, 'raw': u, 'status': 'stale_estimate',
+                  'setpoint': float(self.setpoint_at(stamp)[0, 0]),
+                  'safe_commands': self.safe_commands, 'stale_events': self.stale_events,
+                  'stale_since_stamp': self.last_step_stamp,
+                  'published.command': self.published['command']}
+
+        def build() -> DiagnosticArray:   # deferred like every per-step diagnostics (order)
+            values['published.diagnostics'] = self.published['diagnostics'] + 1
+            return diagnostic_array(stamp, self.diagnostics_name(), values,
+                                    message='stale estimate: safe command',
+                                    level=DiagnosticStatus.WARN)
+
+        self.publish_deferred('diagnostics', build)
 
     # ---- parameters ------------------------------------------------------------------------
 

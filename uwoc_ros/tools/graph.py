@@ -15,7 +15,7 @@ goes to ``<log_dir>/<node>.log``; its final ``UWOC_STATS`` line is parsed into t
 from __future__ import annotations
 
 import argparse
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 import json
@@ -61,6 +61,24 @@ def graph_ros_args(node: str, namespace: str = '/', params: Sequence[str | Path]
     return args + list(extra)
 
 
+def loop_pinning(available: Iterable[int]) -> dict[str, str]:
+    """CPU lists that keep the control loop (channel, estimator, controller: serial, one CPU
+    is enough) on the last available CPU and the transmitter and recorder on the others, so
+    the recorder's work on every message never delays the loop (``--pin-loop``).
+
+    Raises
+    ------
+    ValueError
+        With fewer than two CPUs.
+    """
+    cpus = sorted(set(available))
+    if len(cpus) < 2:
+        raise ValueError(f'--pin-loop needs at least 2 CPUs, this process may use {cpus}')
+    loop, others = str(cpus[-1]), ','.join(str(c) for c in cpus[:-1])
+    return {'channel': loop, 'estimator': loop, 'controller': loop, 'transmitter': others,
+            'recorder': others}
+
+
 @dataclass
 class GraphResult:
     """Outcome of a graph run."""
@@ -95,6 +113,8 @@ class Graph:
         The nodes to start (default: all five).
     per_node_args : mapping, optional
         Extra ``--ros-args`` per node.
+    cpu_affinity : mapping, optional
+        CPU list per node (``cpu_affinity`` parameter, e.g. :func:`loop_pinning`).
     """
 
     def __init__(self, namespace: str = '/', log_dir: str | Path | None = None,
@@ -102,7 +122,8 @@ class Graph:
                  controller: str | None = None, bag_dir: str | Path | None = None,
                  extra: Sequence[str] = (), env: Mapping[str, str] | None = None,
                  nodes: Sequence[str] = NODES,
-                 per_node_args: Mapping[str, Sequence[str]] | None = None) -> None:
+                 per_node_args: Mapping[str, Sequence[str]] | None = None,
+                 cpu_affinity: Mapping[str, str] | None = None) -> None:
         self.namespace = namespace
         stamp = f'{datetime.now():%Y%m%d_%H%M%S}'
         home = Path(os.environ.get('ROS_HOME', Path.home() / '.ros'))
@@ -117,6 +138,8 @@ class Graph:
         for node in nodes:
             args = graph_ros_args(node, namespace, params, mode, controller, bag_dir, extra)
             args += list((per_node_args or {}).get(node, ()))
+            if (cpu_affinity or {}).get(node):
+                args += ['-p', f'cpu_affinity:={cpu_affinity[node]}']
             log = open(self.log_dir / f'{node}.log', 'w')  # noqa: SIM115 - closed by the child
             self.processes[node] = subprocess.Popen(
                 node_command(node, args), stdout=log, stderr=subprocess.STDOUT, env=self.env,
@@ -305,10 +328,17 @@ def main(argv: Sequence[str] | None = None) -> None:
                         help='print the generated topic and parameter tables and exit')
     parser.add_argument('--update-docs', metavar='FILE',
                         help='rewrite the generated tables of FILE (docs/graph.md) and exit')
+    parser.add_argument('--pin-loop', action='store_true',
+                        help='channel, estimator and controller on the last CPU, transmitter '
+                        'and recorder on the others (cpu_affinity parameters)')
     parser.add_argument('--single-process', action='store_true',
                         help='run the five nodes in this one process on one executor '
                         '(uwoc_ros.nodes.container); output on stdout, --log-dir unused')
     args = parser.parse_args(argv)
+    if args.single_process and args.pin_loop:
+        print('configuration error: --pin-loop pins separate processes; not with '
+              '--single-process', file=sys.stderr)
+        raise SystemExit(2)
     if args.single_process:  # issue 7: single-process mode (uwoc_container), same arguments
         from uwoc_ros.nodes.container import main as container_main
 
@@ -332,8 +362,14 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    try:
+        pinning = loop_pinning(os.sched_getaffinity(0)) if args.pin_loop else None
+    except ValueError as error:
+        print(f'configuration error: {error}', file=sys.stderr)
+        raise SystemExit(2) from None
     graph = Graph(namespace=args.ns, log_dir=args.log_dir, params=args.params, mode=args.mode,
-                  controller=args.controller, bag_dir=args.bag, extra=extra)
+                  controller=args.controller, bag_dir=args.bag, extra=extra,
+                  cpu_affinity=pinning)
     print(f'graph {args.ns}: logs in {graph.log_dir}', flush=True)
     deadline = time.monotonic() + args.timeout
     while not stop['requested'] and time.monotonic() < deadline:

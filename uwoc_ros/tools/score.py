@@ -981,13 +981,17 @@ def planned_steps(data: BagData) -> int | None:
     return planned
 
 
-def recorded_u_max(data: BagData) -> float | None:
-    """u_max from the controller's diagnostics, if recorded."""
+def recorded_u_max_values(data: BagData) -> list[float]:
+    """The distinct u_max values of the controller's diagnostics, in order of appearance (the
+    controller reports the bound of every command; ``controller.u_max`` can change at run
+    time)."""
+    seen: list[float] = []
     for _, values in controller_diagnostics(data):
         key = find_key(values, U_MAX_KEYS)
-        if key is not None and _number(values[key]) is not None:
-            return _number(values[key])
-    return None
+        value = _number(values[key]) if key is not None else None
+        if value is not None and value not in seen:
+            seen.append(value)
+    return seen
 
 
 def recorded_vmin(link: Mapping[str, str], scenario: Scenario) -> tuple[float | None, str]:
@@ -1105,10 +1109,13 @@ def score_bag(path: str | Path, *, u_max: float | None = None, vmin_v: float | N
     arrays = align(data, sample_period_s, scenario)
     sources = {'setpoint': arrays.setpoint_source}
     if u_max is None:
-        u_max = recorded_u_max(data)
-        sources['u_max'] = 'controller diagnostics' if u_max is not None else 'configuration'
-        if u_max is None:
-            u_max = scenario.controller.u_max
+        recorded = recorded_u_max_values(data)
+        u_max = recorded[0] if recorded else scenario.controller.u_max
+        sources['u_max'] = 'controller diagnostics' if recorded else 'configuration'
+        if len(recorded) > 1:
+            sources['u_max'] += (' (changed during the run: '
+                                 + ' → '.join(f'{v:g}' for v in recorded)
+                                 + '; violations counted against the first)')
     else:
         sources['u_max'] = 'command line'
     if vmin_v is None:
