@@ -56,6 +56,7 @@ TARGET_P99_MPC_10HZ_S = 5e-3
 TARGET_LOCKSTEP_STEPS_PER_S = 300.0
 TARGET_PAIRS_SINGLE_PROCESS = 8
 TARGET_MC_STEPS_PER_S = 50_000.0
+PAIRS_PERIOD_S = 0.1               # the pairs rows run at 10 Hz
 
 
 def log(message: str) -> None:
@@ -357,13 +358,15 @@ def bench_lockstep(work: Path, quick: bool) -> list[dict[str, Any]]:
 
 
 def bench_pairs(work: Path, quick: bool, max_pairs: int) -> list[dict[str, Any]]:
-    """Pairs at 10 Hz real time with zero deadline misses: processes and one process.
+    """Pairs at 10 Hz real time with zero deadline misses and every pair's p99 loop latency
+    below Δ (a saturated executor ticks late, so "no miss" alone does not mean 10 Hz):
+    processes and one process.
 
     Counts go up until a count fails twice in a row (a failure is repeated once: other jobs on
     the machine cause occasional misses); the largest count that passed is the result.
     """
     steps = 30 if quick else 60
-    extra = ['-p', f'steps:={steps}', '-p', 'sample_period_s:=0.1',
+    extra = ['-p', f'steps:={steps}', '-p', f'sample_period_s:={PAIRS_PERIOD_S}',
              '-p', 'start_timeout_s:=180.0']
     counts = {'processes': [1, 2, 4, 8], 'single process': [1, 2, 4, 8, 12, 16, 24]}
     if quick:
@@ -394,9 +397,10 @@ def bench_pairs(work: Path, quick: bool, max_pairs: int) -> list[dict[str, Any]]
                              'load_after': load_average()})
                 log(f'  complete {complete}, misses {total}, worst p99 {p99 * 1e3:.1f} ms, '
                     f'RSS/pair {rows[-1]["rss_mib_per_pair"]:.0f} MiB')
-                if complete and total == 0:
+                rows[-1]['passed'] = passed = complete and total == 0 and p99 < PAIRS_PERIOD_S
+                if passed:
                     break
-            if not complete or total:
+            if not passed:
                 break                      # failed twice: larger counts fail as well
     return rows
 
@@ -462,7 +466,7 @@ def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
         trials = [r for r in results.get('pairs', []) if r['kind'] == kind]
         if not trials:
             continue
-        good = [r for r in trials if r['complete'] and r['deadline_misses'] == 0]
+        good = [r for r in trials if r.get('passed')]
         best = max((r['pairs'] for r in good), default=0)
         tried = max(r['pairs'] for r in trials)
         capped = best == tried
@@ -471,11 +475,14 @@ def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
             target, ok = f'≥ {TARGET_PAIRS_SINGLE_PROCESS}', best >= TARGET_PAIRS_SINGLE_PROCESS
         rss = next((r['rss_mib_per_pair'] for r in good if r['pairs'] == best),
                    trials[0]['rss_mib_per_pair'])
-        tried_text = ', '.join(f'{r["pairs"]}' + ('' if r['complete'] and r['deadline_misses'] == 0
-                                                   else ' ✗') for r in trials)
-        rows.append((f'pairs at 10 Hz, 0 misses, {kind}', target,
-                     f'{best}{"+" if capped else ""} (tried {tried_text}); RSS {rss:.0f} '
-                     'MiB/pair', verdict(ok), f'{trials[-1]["load"]:.2f}'))
+        tried_text = ', '.join(f'{r["pairs"]}' + ('' if r.get('passed') else ' ✗')
+                               for r in trials)
+        worst = next((r['worst_p99_latency_s'] for r in good if r['pairs'] == best),
+                     float('nan'))
+        rows.append((f'pairs at 10 Hz, 0 misses, p99 latency < Δ, {kind}', target,
+                     f'{best}{"+" if capped else ""} (tried {tried_text}); worst p99 '
+                     f'{ms(worst)}; RSS {rss:.0f} MiB/pair', verdict(ok),
+                     f'{trials[-1]["load"]:.2f}'))
     for r in results.get('montecarlo', []):
         target, ok = '-', None
         if r['controller'] in EXPLICIT:

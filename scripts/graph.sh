@@ -3,7 +3,9 @@
 #   scripts/graph.sh [--ns /pair1] [--controller mpc|lqr|pid|p] [--params FILE]... \
 #       [--bag DIR] [--mode lockstep|realtime] [--log-dir DIR] [-- extra ros args]
 # e.g. scripts/graph.sh --ns /pair1 --controller pid -- -p steps:=600
-# --single-process: the five nodes in one process on one executor (uwoc_container).
+# --single-process: the five nodes in one process on one executor (uwoc_container), the loop
+# topics delivered intra-process. --pin-loop: channel, estimator and controller on the last CPU,
+# transmitter and recorder on the others (lower loop latency on a small machine).
 # Several pairs run side by side under different namespaces (/pair1, /pair2, ...). Defaults
 # live in config/paper.yaml and config/graph.yaml. The runner (uwoc_ros/tools/graph.py) waits
 # for the channel to finish, then stops the nodes in order (recorder last) and prints where the
