@@ -27,6 +27,9 @@
     # channel
     command_timeout_s: 2.0        # lockstep deadline for command k (wall clock)
     exit_when_done: true
+    missing_command:              # a step whose command did not arrive (deadline miss)
+      hold_steps: 3               # repeat the last command this many times in a row, then
+      policy: brake               # hold | zero | brake (u = -clip(x3, +-u_max), true state)
     fault:                        # fault injection (tests, docs/reliability.md); 0 steps: off
       vd_nan_start_step: 0        # first sample whose Vd is NaN
       vd_nan_steps: 0             # number of NaN samples [step]

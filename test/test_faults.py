@@ -660,3 +660,51 @@ def test_realtime_estimator_sigkill_safe_command_every_sample(tmp_path):
     print(f'\nreal time: estimate gap {gap["missing"]} steps, {len(safe)} safe commands, '
           f'{applied} applied by the channel ({len(after_run)} after the run), deadline misses '
           f'{result.stats["channel"]["deadline_misses"]}; {score.notes[-1]}')
+
+
+# ---------------------------------------------------------------------------------------------
+# Actuator timeout: no controller at all
+
+@pytest.mark.graph
+@pytest.mark.parametrize('policy', ['brake', 'zero', 'hold'])
+def test_actuator_times_out_without_a_controller(tmp_path, policy):
+    """A pair without a controller (lockstep, every step a deadline miss): the channel repeats
+    the last command for missing_command.hold_steps steps, then applies the policy's command
+    (brake: u_k = −clip(x3_k, ±u_max) on the true state x_k), counts it and logs it once."""
+    from uwoc_ros.tools.bag import read_bag
+
+    ns, steps, hold = '/noctl', 30, 3
+    u_max = load_scenario().controller.u_max
+    bag = tmp_path / 'bag'
+    graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', bag_dir=bag, env=private_env(),
+                  mode='lockstep', nodes=('transmitter', 'channel', 'estimator', 'recorder'),
+                  extra=['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.05',
+                         '-p', 'expected_nodes:=[transmitter, channel, estimator, recorder]',
+                         '-p', f'missing_command.hold_steps:={hold}',
+                         '-p', f'missing_command.policy:={policy}'])
+    try:
+        result = graph.run_to_completion(60.0)
+    finally:
+        graph.stop()
+    assert result.ok, (result.exit_codes, graph.log('channel')[-2000:])
+    channel = result.stats['channel']
+    assert channel['done'] and channel['deadline_misses'] == steps
+    assert channel['timeout_commands'] == (0 if policy == 'hold' else steps - hold)
+    truth, applied = {}, {}
+    for topic, _, _, msg in read_bag(bag):
+        if topic == f'{ns}/truth':
+            truth[step_of(msg)] = np.array(msg.position)
+        elif topic == f'{ns}/photodiode' and step_of(msg) > 0:
+            applied[step_of(msg) - 1] = msg.position[2]     # u_k travels with sample k+1
+    assert sorted(applied) == list(range(steps)) and sorted(truth) == list(range(steps + 1))
+    for k in range(steps):
+        if k < hold or policy in ('zero', 'hold'):
+            expected = 0.0       # the last command before any arrived is 0
+        else:
+            expected = -float(np.clip(truth[k][2], -u_max, u_max))
+        assert applied[k] == pytest.approx(expected, abs=1e-15), (k, applied[k], expected)
+    if policy == 'brake':
+        assert any(abs(applied[k]) > 0 for k in range(hold, steps))   # it did act
+        assert abs(truth[steps][2]) < abs(truth[hold][2]) + 1e-3       # the rate is held down
+    log = graph.log('channel')
+    assert log.count('until commands return') == (0 if policy == 'hold' else 1)

@@ -19,6 +19,7 @@ from uwoc_ros.core.validation import (
     ScanPhase,
     check_sample,
     inject_vd,
+    missing_command,
     restart_prior,
     safe_command,
     stale_command_stamp,
@@ -195,3 +196,19 @@ def test_scan_phase_relearns_after_repeated_mismatches():
     phase.mismatch()
     phase.accept(T0 + 7 * DT, OFFSETS[7])           # an accepted sample resets the streak
     assert phase.mismatch_streak == 0
+
+
+def test_missing_command_holds_then_applies_the_policy():
+    state = [5.0, 0.2, 0.4]
+    for policy in ('hold', 'zero', 'brake'):
+        for missed in (1, 2, 3):
+            assert missing_command(policy, missed, 3, 0.7, state, 1.5) == 0.7
+    assert missing_command('hold', 4, 3, 0.7, state, 1.5) == 0.7
+    assert missing_command('zero', 4, 3, 0.7, state, 1.5) == 0.0
+    assert missing_command('brake', 4, 3, 0.7, state, 1.5) == -0.4
+    assert missing_command('brake', 1, 0, 0.7, [5.0, 0.0, -3.0], 1.5) == 1.5   # clipped
+    assert missing_command('brake', 9, 3, 0.7, [5.0, 0.0, math.nan], 1.5) == 0.0
+    with pytest.raises(ValueError, match='one of hold, zero, brake'):
+        missing_command('coast', 4, 3, 0.7, state, 1.5)
+    with pytest.raises(ValueError, match='missed_in_a_row'):
+        missing_command('zero', 0, 3, 0.7, state, 1.5)

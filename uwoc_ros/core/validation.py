@@ -181,6 +181,54 @@ def check_sample(vd: float, psi: float | None, stamp_ns: int, last_stamp_ns: int
     return None
 
 
+#: What the channel's actuator applies when no command arrived for a step (``hold`` the last
+#: one, ``zero``, or ``brake``: :func:`safe_command` on the true state), after ``hold_steps``.
+MISSING_COMMAND_POLICIES = ('hold', 'zero', 'brake')
+
+
+def missing_command(policy: str, missed_in_a_row: int, hold_steps: int, last_command: float,
+                    true_state: Sequence[float], u_max: float) -> float:
+    """The command the actuator applies at a step whose command did not arrive.
+
+    The first ``hold_steps`` missing commands in a row repeat the last applied one (a late
+    command is usually only late); from then on ``policy`` decides: ``hold`` keeps repeating
+    it (an acceleration held for ever), ``zero`` applies u = 0 (the rate stays), ``brake``
+    applies u = −clip(x3, ±u_max) on the true state (the actuator's own rate loop stops the
+    rotation: :func:`safe_command`).
+
+    Parameters
+    ----------
+    policy : str
+        One of :data:`MISSING_COMMAND_POLICIES`.
+    missed_in_a_row : int
+        Missing commands in a row, this one included (≥ 1).
+    hold_steps : int
+        Missing commands that still repeat the last one (≥ 0).
+    last_command : float
+        The command applied at the previous step (rad/step²).
+    true_state : sequence of 3 floats
+        x = [x1, x2, x3] of the plant now.
+    u_max : float
+        Input bound (> 0).
+
+    Raises
+    ------
+    ValueError
+        On an unknown policy or a negative count.
+    """
+    if policy not in MISSING_COMMAND_POLICIES:
+        raise ValueError(f'missing_command.policy {policy!r}: one of '
+                         f'{", ".join(MISSING_COMMAND_POLICIES)}')
+    if missed_in_a_row < 1 or hold_steps < 0:
+        raise ValueError(f'missing_command: missed_in_a_row {missed_in_a_row} must be >= 1, '
+                         f'hold_steps {hold_steps} >= 0')
+    if missed_in_a_row <= hold_steps or policy == 'hold':
+        return float(last_command)
+    if policy == 'zero':
+        return 0.0
+    return safe_command(true_state, u_max)[0]
+
+
 def safe_command(estimate: Sequence[float], u_max: float) -> tuple[float, np.ndarray]:
     """The command for a stale estimate and the estimate it leads to.
 

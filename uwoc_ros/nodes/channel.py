@@ -9,11 +9,16 @@ t_k = t_0 + k Δ (t_0 = ``start_time_s`` in lockstep, the wall-clock time of ste
 time). Step k → k+1 applies u_k:
 
 * lockstep: from the ``command`` callback as soon as the command stamped t_k arrives (no sleep);
-  if it does not arrive within ``command_timeout_s`` (wall clock) the last command is applied
-  and a deadline miss counted;
+  if it does not arrive within ``command_timeout_s`` (wall clock) the step is a deadline miss;
 * realtime: on a wall-clock timer of period Δ, with the latest command; a command that was not
   computed from sample k is a deadline miss, a command that arrives after its sample was
   superseded is counted late.
+
+A deadline miss repeats the last applied command up to ``missing_command.hold_steps`` times in
+a row; after that the actuator times out and applies ``missing_command.policy`` (default
+``brake``: u = −clip(x3, ±u_max) on the true state,
+:func:`uwoc_ros.core.validation.missing_command`) until commands return (counted as
+``timeout_commands``), so a dead controller never leaves an acceleration applied for ever.
 
 Before step 0 the channel waits until every expected node is matched on its topics (and the
 transmitter's latched link message, which carries the motion profile, has arrived). After
@@ -44,7 +49,7 @@ from uwoc_ros.core.plant import (
     scan_offsets_rad,
     step_noise,
 )
-from uwoc_ros.core.validation import FaultPlan, inject_vd
+from uwoc_ros.core.validation import FaultPlan, inject_vd, missing_command
 from uwoc_ros.nodes.common import (
     QOS_LATCHED,
     QOS_STREAM,
@@ -110,6 +115,10 @@ class Channel(UwocNode):
         self.last_command = 0.0           # u applied last (0 before the first command)
         self.latest_command: tuple[int, float] | None = None   # realtime: (step, u)
         self.deadline_misses = 0
+        self.missed_in_a_row = 0          # steps in a row without their command
+        self.timeout_commands = 0         # steps given missing_command.policy's command
+        self.hold_steps = self.get_parameter('missing_command.hold_steps').value
+        self.timeout_policy = self.get_parameter('missing_command.policy').value
         self.late_commands = 0
         self.commands_received = 0
         self.started = False
@@ -232,6 +241,28 @@ class Channel(UwocNode):
         truth = self.truth[0].copy()
         self.publish_deferred('truth', lambda: joint_state(stamp, itf.TRUTH_FIELDS, truth))
 
+    def command_for_miss(self) -> float:
+        """A step without its command (deadline miss): the last command for
+        ``missing_command.hold_steps`` steps in a row, then ``missing_command.policy``."""
+        self.deadline_misses += 1
+        self.missed_in_a_row += 1
+        command = missing_command(self.timeout_policy, self.missed_in_a_row, self.hold_steps,
+                                  self.last_command, self.truth[0], self.scn.controller.u_max)
+        if self.missed_in_a_row > self.hold_steps and self.timeout_policy != 'hold':
+            self.timeout_commands += 1
+            if self.missed_in_a_row == self.hold_steps + 1:
+                self.get_logger().warning(
+                    f'no command for {self.missed_in_a_row} steps (step {self.k}): '
+                    f'{self.timeout_policy} until commands return')
+        return command
+
+    def command_arrived(self) -> None:
+        """The step has its command: the run of misses (if any) ends."""
+        if self.missed_in_a_row > self.hold_steps and self.timeout_policy != 'hold':
+            self.get_logger().info(f'commands resumed at step {self.k} after '
+                                   f'{self.missed_in_a_row} missing')
+        self.missed_in_a_row = 0
+
     def advance(self, command: float) -> None:
         """Apply u_k, publish sample k+1 (or finish after the last step)."""
         w, v = step_noise(self.rng, self.scn.plant)
@@ -261,6 +292,7 @@ class Channel(UwocNode):
             return
         if self.mode == 'lockstep':
             if step == self.k:
+                self.command_arrived()
                 self.advance(float(msg.accel.angular.z))
         else:
             self.latest_command = (step, float(msg.accel.angular.z))
@@ -269,9 +301,10 @@ class Channel(UwocNode):
         """Lockstep: command k did not arrive in time; apply the last command."""
         if self.done:
             return
-        self.deadline_misses += 1
-        self.get_logger().warning(f'deadline miss at step {self.k}: applying the last command')
-        self.advance(self.last_command)
+        command = self.command_for_miss()
+        self.get_logger().warning(f'deadline miss at step {self.k}: applying {command:.4g}',
+                                  throttle_duration_sec=1.0)
+        self.advance(command)
 
     def on_tick(self) -> None:
         """Real time: one step per period with the latest command."""
@@ -279,9 +312,9 @@ class Channel(UwocNode):
             return
         if self.latest_command is not None and self.latest_command[0] == self.k:
             command = self.latest_command[1]
+            self.command_arrived()
         else:
-            self.deadline_misses += 1
-            command = self.last_command
+            command = self.command_for_miss()
         self.advance(command)
 
     def on_link(self, msg: DiagnosticArray) -> None:
@@ -301,7 +334,8 @@ class Channel(UwocNode):
         values = {'step': self.k, 'steps': self.steps, 'mode': self.mode,
                   'start_time_ns': self.t0_ns,
                   'deadline_misses': self.deadline_misses, 'late_commands': self.late_commands,
-                  'commands_received': self.commands_received}
+                  'commands_received': self.commands_received,
+                  'timeout_commands': self.timeout_commands}
         if self.faults.active:
             values.update({f'faults.{kind}': n for kind, n in self.faults_injected.items()})
             nan_steps, fade = self.faults.vd_nan_steps, self.faults
@@ -349,6 +383,7 @@ class Channel(UwocNode):
             time.perf_counter() - self.run_started
         stats.update({'steps': self.k, 'run_wall_s': wall,
                       'deadline_misses': self.deadline_misses,
+                      'timeout_commands': self.timeout_commands,
                       'late_commands': self.late_commands, 'done': self.done})
         stats.update(latency_summary(self.latencies_ns))
         return stats

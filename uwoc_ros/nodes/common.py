@@ -52,6 +52,7 @@ from uwoc_ros.core.config import (
     scenario_from_params,
 )
 from uwoc_ros.core.disturbance import MOTION_KINDS
+from uwoc_ros.core.validation import MISSING_COMMAND_POLICIES
 
 GRAPH_CONFIG = 'graph.yaml'
 NODE_NAMES = ('transmitter', 'channel', 'estimator', 'controller', 'recorder')
@@ -126,6 +127,12 @@ NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
                   min_value=0.0, exclusive_min=True),
         ParamSpec('exit_when_done', 'bool', 'exit after the last step (the graph runner then '
                   'stops the other nodes)'),
+        ParamSpec('missing_command.hold_steps', 'integer', 'a step without its command (a '
+                  'deadline miss) repeats the last applied command up to this many times in '
+                  'a row, then missing_command.policy applies', 'step', min_value=0),
+        ParamSpec('missing_command.policy', 'string', 'actuator timeout: hold (repeat the last '
+                  'command), zero (u = 0) or brake (u = −clip(x3, ±u_max) on the true state); '
+                  'core/validation.missing_command', choices=MISSING_COMMAND_POLICIES),
         # fault injection (issue 6, core/validation.py FaultPlan); 0 steps: off
         ParamSpec('fault.vd_nan_start_step', 'integer', 'fault injection: first sample whose '
                   'Vd is replaced by NaN', min_value=0),
