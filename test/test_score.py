@@ -348,3 +348,12 @@ def test_u_max_changed_during_the_run_is_reported():
         (4, '/p/controller', {'command': '0.1'})])
     assert scorer.recorded_u_max_values(data) == [1.5, 1.2]
     assert scorer.recorded_u_max_values(types.SimpleNamespace(diagnostics=[])) == []
+
+
+def test_actuator_timeouts_are_a_health_figure():
+    """The channel's cumulative ``timeout_commands`` (missing_command policy) is scored."""
+    data = types.SimpleNamespace(diagnostics=[
+        (0, '/p/channel', {'deadline_misses': '2', 'timeout_commands': '0'}),
+        (1, '/p/channel', {'deadline_misses': '9', 'timeout_commands': '6'})])
+    health = scorer.diagnostics_health(data)
+    assert health['actuator_timeouts'] == 6 and health['deadline_misses'] == 9

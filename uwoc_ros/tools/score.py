@@ -57,6 +57,7 @@ REQUIRED = ('estimate', 'command')
 HEALTH_KEYS = {
     'deadline_misses': ('deadline_misses', 'deadline_miss'),
     'late_commands': ('late_commands',),
+    'actuator_timeouts': ('timeout_commands',),
     'estimator_rejections': ('rejections', 'rejection'),
     'estimator_predict_only': ('predict_only_steps', 'predict_only'),
     'mpc_fallbacks': ('fallback_count', 'fallback'),
