@@ -362,8 +362,11 @@ def bench_pairs(work: Path, quick: bool, max_pairs: int) -> list[dict[str, Any]]
     below Δ (a saturated executor ticks late, so "no miss" alone does not mean 10 Hz):
     processes and one process.
 
-    Counts go up until a count fails twice in a row (a failure is repeated once: other jobs on
-    the machine cause occasional misses); the largest count that passed is the result.
+    As processes, every pair's channel starts step 0 at one wall-clock time
+    (``start_not_before_unix_s``) once all processes run, as the container's pairs start
+    together. Counts go up until a count fails twice in a row (a failure is repeated once:
+    other jobs on the machine cause occasional misses); the largest count that passed is the
+    result.
     """
     steps = 30 if quick else 60
     extra = ['-p', f'steps:={steps}', '-p', f'sample_period_s:={PAIRS_PERIOD_S}',
@@ -379,8 +382,13 @@ def bench_pairs(work: Path, quick: bool, max_pairs: int) -> list[dict[str, Any]]
                 log(f'pairs: {n} pair(s) as {kind}, 10 Hz, {steps} steps (try {attempt + 1})')
                 load = load_average()
                 started = time.monotonic()
+                # processes: every pair's step 0 at one wall-clock time, after all 5N
+                # processes have started (a pair that runs while the others still import
+                # numpy and rclpy misses its first ticks); the container has its StartBarrier
+                start = ['-p', f'start_not_before_unix_s:={time.time() + 10.0 + 3.0 * n:.3f}'] \
+                    if kind == 'processes' else []
                 out = runner(namespaces, work / f'pairs_{kind[0]}_{n}_{attempt}', 'realtime',
-                             extra, timeout=steps * 0.1 + 240)
+                             [*extra, *start], timeout=steps * 0.1 + 240)
                 chans = out['channels']
                 misses = [c.get('deadline_misses') for c in chans]
                 complete = len(chans) == n and all(c.get('done') for c in chans)

@@ -27,6 +27,7 @@
     # channel
     command_timeout_s: 2.0        # lockstep deadline for command k (wall clock)
     exit_when_done: true
+    start_not_before_unix_s: 0.0  # wall-clock start of step 0 (0: when the graph is ready)
     missing_command:              # a step whose command did not arrive (deadline miss)
       hold_steps: 3               # repeat the last command this many times in a row, then
       policy: brake               # hold | zero | brake (u = -clip(x3, +-u_max), true state)

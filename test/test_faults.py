@@ -708,3 +708,27 @@ def test_actuator_times_out_without_a_controller(tmp_path, policy):
         assert abs(truth[steps][2]) < abs(truth[hold][2]) + 1e-3       # the rate is held down
     log = graph.log('channel')
     assert log.count('until commands return') == (0 if policy == 'hold' else 1)
+
+
+@pytest.mark.graph
+def test_step_0_waits_for_start_not_before(tmp_path):
+    """``start_not_before_unix_s``: the channel is ready, waits, then starts step 0 at that
+    wall-clock time (pairs started one after the other begin together)."""
+    start_at = time.time() + 4.0
+    graph = Graph(namespace='/later', log_dir=tmp_path / 'logs', env=private_env(),
+                  mode='lockstep',
+                  nodes=('transmitter', 'channel', 'estimator'),
+                  extra=['-p', 'steps:=3', '-p', 'command_timeout_s:=0.05',
+                         '-p', 'expected_nodes:=[transmitter, channel, estimator]',
+                         '-p', f'start_not_before_unix_s:={start_at:.3f}'])
+    try:
+        result = graph.run_to_completion(60.0)
+    finally:
+        graph.stop()
+    assert result.ok, graph.log('channel')[-2000:]
+    log = graph.log('channel')
+    assert 'step 0 in' in log, log
+    running = re.search(r'\[(\d+\.\d+)\] \[later\.channel\]: graph ready after [\d.]+ s; '
+                        r'running 3 steps', log)
+    assert running, log
+    assert start_at - 0.01 <= float(running.group(1)) <= start_at + 1.0

@@ -191,7 +191,8 @@ class Channel(UwocNode):
         return missing
 
     def try_start(self) -> None:
-        """Start step 0 once the expected nodes are matched (or the start timeout passed)."""
+        """Start step 0 once the expected nodes are matched (or the start timeout passed),
+        not before ``start_not_before_unix_s``."""
         missing = self._missing()
         waited = time.monotonic() - self.wait_started
         if missing and waited < self.get_parameter('start_timeout_s').value:
@@ -201,6 +202,26 @@ class Channel(UwocNode):
                                       f'{", ".join(missing)}')
         self.start_timer.cancel()
         self.destroy_timer(self.start_timer)
+        self.start_timer = None
+        remaining = self.get_parameter('start_not_before_unix_s').value - time.time()
+        if remaining > 0.0:
+            self.get_logger().info(f'graph ready after {waited:.2f} s; step 0 in '
+                                   f'{remaining:.2f} s (start_not_before_unix_s)')
+            self.start_timer = self.create_timer(remaining, self.start_run,
+                                                 clock=self.steady_clock)
+            return
+        if self.get_parameter('start_not_before_unix_s').value > 0.0:
+            self.get_logger().warning(f'graph ready {-remaining:.2f} s after '
+                                      'start_not_before_unix_s: starting now')
+        self.start_run()
+
+    def start_run(self) -> None:
+        """Step 0."""
+        if self.started:
+            return
+        if self.start_timer is not None:
+            self.start_timer.cancel()
+        waited = time.monotonic() - self.wait_started
         self.started = True
         self.run_started = time.perf_counter()
         if self.mode == 'realtime':

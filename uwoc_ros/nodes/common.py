@@ -127,6 +127,9 @@ NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
                   min_value=0.0, exclusive_min=True),
         ParamSpec('exit_when_done', 'bool', 'exit after the last step (the graph runner then '
                   'stops the other nodes)'),
+        ParamSpec('start_not_before_unix_s', 'double', 'step 0 not before this wall-clock time '
+                  '(Unix seconds; 0: as soon as the graph is ready): pairs started one after '
+                  'the other begin their loops together', 's', min_value=0.0),
         ParamSpec('missing_command.hold_steps', 'integer', 'a step without its command (a '
                   'deadline miss) repeats the last applied command up to this many times in '
                   'a row, then missing_command.policy applies', 'step', min_value=0),
