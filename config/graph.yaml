@@ -46,6 +46,8 @@
     checkpoint_path: ''           # '' -> restart from the prior; else a file for (x̂, P)
     checkpoint_max_gap_steps: 200 # [step] a restart older than this starts from the prior
     # controller
+    controller_checkpoint_path: ''        # the controller's memory, for a restart ('' = off)
+    controller_checkpoint_max_gap_steps: 100
     stale_estimate_timeout_s: 1.5 # [s] steady clock; < command_timeout_s (lockstep)
     # recorder
     bag_dir: ''                   # '' -> $ROS_HOME/bags/<namespace>_<date>

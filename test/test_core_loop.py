@@ -187,3 +187,53 @@ def test_scoring_known_answers():
                        u_max=1.5, vd=np.array([2.0, 0.5, 0.5, 2.0]), vmin_v=1.0)
     assert scores['u_violations'] == 1 and scores['control_energy'] == 5.0
     assert scores['ber_met_fraction'] == 0.5 and scores['longest_outage_s'] == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize('name', ['mpc', 'pid', 'lqr', 'p'])
+def test_controller_state_restores_a_restarted_controller(scenario, name):
+    """state() → JSON → restore() on a new instance: the next commands equal those of the
+    controller that ran on (a restarted node continues); a fresh PID does not."""
+    import json
+
+    run = simulate(scenario, 'lqr', steps=200)
+    estimate = run.estimate[0]
+    setpoint = np.column_stack([run.setpoint_rad, np.zeros_like(run.setpoint_rad)])
+    wobble = 0.02 * np.sin(np.arange(200))[:, None]
+    ran = make_controller(name, scenario)
+    ran.reset(estimate[:1], setpoint[:1], [0.3])          # a bumpless start: a transfer offset
+    for k in range(100):
+        ran.compute(estimate[k:k + 1] + wobble[k], setpoint[k:k + 1])
+    saved = json.loads(json.dumps(ran.state()))
+    expected = [ran.compute(estimate[k:k + 1], setpoint[k:k + 1]).command[0]
+                for k in range(100, 150)]
+    restarted = make_controller(name, scenario)
+    restarted.reset()
+    restarted.restore(saved)
+    got = [restarted.compute(estimate[k:k + 1], setpoint[k:k + 1]).command[0]
+           for k in range(100, 150)]
+    assert np.max(np.abs(np.subtract(got, expected))) <= 1e-9
+    if name == 'pid':
+        fresh = make_controller(name, scenario)
+        fresh.reset()
+        cold = [fresh.compute(estimate[k:k + 1], setpoint[k:k + 1]).command[0]
+                for k in range(100, 150)]
+        assert np.max(np.abs(np.subtract(cold, expected))) > 0.1
+
+
+def test_controller_state_mismatch_is_refused(scenario):
+    pid = make_controller('pid', scenario)
+    pid.reset()
+    state = pid.state()
+    with pytest.raises(ValueError, match="state of controller 'pid'"):
+        make_controller('lqr', scenario).restore(state)
+    with pytest.raises(ValueError, match='batch'):
+        make_controller('pid', scenario, batch=2).restore(state)
+    broken = dict(state, values={'integral': state['values']['integral']})
+    with pytest.raises(ValueError, match='lacks previous_error'):
+        make_controller('pid', scenario).restore(broken)
+    wrong = dict(state, values=dict(state['values'], integral={
+        'array': [[0.0, 0.0, 0.0]], 'dtype': 'float64'}))
+    other = make_controller('pid', scenario)
+    other.reset()
+    with pytest.raises(ValueError, match='shape'):
+        other.restore(wrong)

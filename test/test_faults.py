@@ -347,7 +347,8 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
     --ros-args), then the same for the controller: the loop resumes and completes, the
     recorder records throughout, the controller sent safe commands while the estimator was
     away, the estimator restarted from its checkpoint, the scorer reports both gaps and the
-    re-acquisition; finally a SIGKILLed recorder leaves a bag that is still scoreable."""
+    re-acquisition, both restarted from their checkpoints; finally a SIGKILLed recorder leaves
+    a bag that is still scoreable."""
     import signal
     import subprocess
 
@@ -365,7 +366,8 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
     bag, logs = tmp_path / 'bag', tmp_path / 'logs'
     extra = ['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.3',
              '-p', 'stale_estimate_timeout_s:=0.2',
-             '-p', f'checkpoint_path:={tmp_path / "estimator_checkpoint.json"}']
+             '-p', f'checkpoint_path:={tmp_path / "estimator_checkpoint.json"}',
+             '-p', f'controller_checkpoint_path:={tmp_path / "controller_checkpoint.json"}']
     graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
                   controller='lqr', extra=extra)
     context = rclpy.Context()
@@ -432,6 +434,11 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
     stats = graph.stats()
     assert stats['channel']['steps'] == steps and stats['channel']['done']
     assert 'restarted from the checkpoint' in graph.log('estimator'), graph.log('estimator')
+    # the restarted controller continued from its checkpoint (Controller.state)
+    assert 'lqr restarted from the checkpoint' in graph.log('controller'), graph.log('controller')
+    assert stats['controller']['started_from'].startswith('checkpoint stamped')
+    assert json.loads((tmp_path / 'controller_checkpoint.json').read_text())['state'][
+        'controller'] == 'lqr'
     first_controller = (logs / 'controller.killed.log').read_text()
     assert 'stale estimate' in first_controller and 'estimates resumed' in first_controller
     # the bag: unclosed (SIGKILL) but readable and scoreable, with both gaps reported

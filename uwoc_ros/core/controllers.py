@@ -84,6 +84,29 @@ def deviation(estimate, setpoint) -> np.ndarray:
     return estimate[:, 1:3] - setpoint
 
 
+def _encode(value: Any) -> Any:
+    """A controller state value as JSON-compatible data (arrays with their dtype)."""
+    if isinstance(value, np.ndarray):
+        return {'array': value.tolist(), 'dtype': str(value.dtype)}
+    if isinstance(value, tuple):
+        return {'tuple': [_encode(v) for v in value]}
+    if isinstance(value, list):
+        return [_encode(v) for v in value]
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    return value
+
+
+def _decode(value: Any) -> Any:
+    if isinstance(value, dict) and 'array' in value:
+        return np.asarray(value['array'], dtype=value.get('dtype', 'float64'))
+    if isinstance(value, dict) and 'tuple' in value:
+        return tuple(_decode(v) for v in value['tuple'])
+    if isinstance(value, list):
+        return [_decode(v) for v in value]
+    return value
+
+
 class Controller(ABC):
     """Base class: subclasses implement :meth:`raw_command`.
 
@@ -96,6 +119,9 @@ class Controller(ABC):
     """
 
     name = ''
+    #: Attributes that carry the controller's memory from one step to the next: what
+    #: :meth:`state` saves and :meth:`restore` puts back (a restarted node continues).
+    state_attributes: tuple[str, ...] = ()
 
     def __init__(self, scenario: Scenario, batch: int = 1) -> None:
         self.scenario = scenario
@@ -111,6 +137,38 @@ class Controller(ABC):
         Stateless controllers have nothing to do; stateful ones initialise their memory so that
         their first command continues ``last_command`` where they can.
         """
+
+    def state(self) -> dict[str, Any]:
+        """The controller's memory (:attr:`state_attributes`) as JSON-compatible data."""
+        return {'controller': self.name, 'batch': self.batch,
+                'values': {name: _encode(getattr(self, name, None))
+                           for name in self.state_attributes}}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Continue from a :meth:`state` of a controller of the same name and batch.
+
+        Raises
+        ------
+        ValueError
+            If the state is of another controller or batch, lacks an attribute, or an array
+            has another shape than this controller's.
+        """
+        if state.get('controller') != self.name or state.get('batch') != self.batch:
+            raise ValueError(f'state of controller {state.get("controller")!r} (batch '
+                             f'{state.get("batch")}) cannot restore {self.name!r} (batch '
+                             f'{self.batch})')
+        values = state.get('values', {})
+        missing = [name for name in self.state_attributes if name not in values]
+        if missing:
+            raise ValueError(f'{self.name} state lacks {", ".join(missing)}')
+        decoded = {name: _decode(values[name]) for name in self.state_attributes}
+        for name, value in decoded.items():
+            current = getattr(self, name, None)
+            if isinstance(current, np.ndarray) and np.shape(value) != current.shape:
+                raise ValueError(f'{self.name} state {name}: shape {np.shape(value)}, '
+                                 f'expected {current.shape}')
+        for name, value in decoded.items():
+            setattr(self, name, value)
 
     @abstractmethod
     def raw_command(self, estimate: np.ndarray, setpoint: np.ndarray
@@ -155,6 +213,8 @@ class StaticGainController(Controller):
     difference as an offset added to the law and decaying as exp(−k / τ) with
     τ = ``controller.switch_transfer_steps`` (0: no transfer), the classic bumpless transfer.
     """
+
+    state_attributes = ('transfer_offset',)
 
     def gain(self) -> np.ndarray:
         """G, shape (2,)."""
@@ -209,6 +269,7 @@ class PidController(Controller):
     """
 
     name = 'pid'
+    state_attributes = ('integral', 'previous_error')
 
     def __init__(self, scenario: Scenario, batch: int = 1) -> None:
         super().__init__(scenario, batch)

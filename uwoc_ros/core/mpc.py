@@ -484,6 +484,10 @@ class MpcController(Controller):
     """
 
     name = 'mpc'
+    # the warm start of the next solve is computed from last_solution (OSQP's own iterate is
+    # set from it every step), so these restore a restarted controller's next steps
+    state_attributes = ('_pi_integral', 'last_solution', '_ber_engaged', '_ber_setpoint',
+                        '_ber_released', 'fallback_count', 'solve_count')
 
     def __init__(self, scenario: Scenario, batch: int = 1,
                  overrides: Mapping[str, Any] | None = None,

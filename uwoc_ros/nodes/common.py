@@ -165,6 +165,12 @@ NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
     'controller': (
         ParamSpec('controller', 'string', 'active controller, switchable at run time '
                   '(initialised from controller.name)', choices=('mpc', 'lqr', 'pid', 'p')),
+        ParamSpec('controller_checkpoint_path', 'string', "file of the controller's memory "
+                  '(PID integral, MPC warm start, transfer offset; Controller.state), written '
+                  'after every command; a restarted controller continues from it (empty: off)'),
+        ParamSpec('controller_checkpoint_max_gap_steps', 'integer', 'use the controller '
+                  'checkpoint only if the first estimate after a restart is at most this many '
+                  'steps newer', 'step', min_value=0),
         ParamSpec('stale_estimate_timeout_s', 'double', 'no estimate for this long (steady '
                   'clock): send the safe command u = −clip(x̂3, ±u_max) on the propagated '
                   'last estimate, once per timeout, until estimates return', 's',
@@ -337,7 +343,7 @@ class UwocNode(Node):
         self._publishers_by_key: dict[str, Any] = {}
         self._topic_of_key: dict[str, str] = {}
         self._local_subscriptions: list = []
-        self._deferred: list[tuple[str, Callable[[], Any]]] = []
+        self._deferred: list[Callable[[], None]] = []
         self._deferred_timer = None
         self._defaults = packaged_defaults(self.get_fully_qualified_name())
         self.scenario_specs = {spec.name: spec for spec in SCENARIO_SCHEMA}
@@ -492,14 +498,18 @@ class UwocNode(Node):
 
     def publish_deferred(self, key: str, build: Callable[[], Any]) -> None:
         """Publish ``build()`` on ``key`` ``deferred_publish_s`` later (built then too): for
-        messages only the recorder needs, off the loop's critical path. Order is kept; with
-        intra-process delivery (every DDS publish already waits for the end of the chain) the
-        message goes at once."""
+        messages only the recorder needs, off the loop's critical path (:meth:`defer`)."""
+        self.defer(lambda: self.publish(key, build()))
+
+    def defer(self, work: Callable[[], None]) -> None:
+        """Run ``work()`` ``deferred_publish_s`` later, in order with the other deferred work
+        (and before draining); with intra-process delivery (every DDS publish already waits
+        for the end of the step's chain) at once."""
         manager = UwocNode.intra_process
         if manager is not None and self.executor is manager.executor:
-            self.publish(key, build())
+            work()
             return
-        self._deferred.append((key, build))
+        self._deferred.append(work)
         if self._deferred_timer is None:
             self._deferred_timer = self.create_timer(
                 self.get_parameter('deferred_publish_s').value, self.flush_deferred,
@@ -508,12 +518,12 @@ class UwocNode(Node):
             self._deferred_timer.reset()
 
     def flush_deferred(self) -> None:
-        """Publish every deferred message now (the timer's callback; also before draining)."""
+        """Run every deferred work now (the timer's callback; also before draining)."""
         if self._deferred_timer is not None:
             self._deferred_timer.cancel()
         pending, self._deferred = self._deferred, []
-        for key, build in pending:
-            self.publish(key, build())
+        for work in pending:
+            work()
 
     def count_received(self, key: str) -> None:
         """Count one received message of ``key``."""

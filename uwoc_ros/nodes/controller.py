@@ -19,11 +19,21 @@ velocity, u = −clip(x̂3, ±u_max), on the last estimate propagated with the s
 once per timeout in lockstep (each drives one step), once per sample period in real time,
 stamped for the sample the channel waits for (lockstep: t_{k+n}; real time: the current
 sample), with a WARN diagnostics status; the next estimate ends it.
+
+Restart: with ``controller_checkpoint_path`` the controller's memory
+(:meth:`uwoc_ros.core.controllers.Controller.state`: PID integral and last error, MPC warm
+start and set-point flags, the static laws' transfer offset) is written after every command
+(atomic replace, off the loop's critical path); a restarted controller whose first estimate is
+1 … ``controller_checkpoint_max_gap_steps`` steps newer and that runs the same controller
+continues from it, otherwise it starts fresh (logged; ``started_from`` in its stats).
 """
 
 from __future__ import annotations
 
 from collections import deque
+import json
+import os
+from pathlib import Path
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -82,6 +92,10 @@ class ControllerNode(UwocNode):
         self.last_run_stamp = period_ns(self.get_parameter('start_time_s').value) \
             + self.scn.steps * self.dt_ns if self.mode == 'lockstep' else None
         self.stale_timeout_s = self.get_parameter('stale_estimate_timeout_s').value
+        path = self.get_parameter('controller_checkpoint_path').value
+        self.checkpoint = Path(path) if path else None
+        self.checkpoint_checked = False
+        self.restored = 'fresh'
         self.last_activity = time.monotonic()
         self.stale_estimate = None        # propagated last estimate while stale
         self.stale_issued = 0
@@ -191,6 +205,9 @@ class ControllerNode(UwocNode):
         position = msg.pose.pose.position
         estimate = np.array([[position.x, position.y, position.z]])
         setpoint = self.setpoint_at(stamp)
+        if not self.checkpoint_checked:
+            self.checkpoint_checked = True
+            self.restore_checkpoint(stamp)
         started = time.perf_counter()
         out = self.ctrl.compute(estimate, setpoint)
         elapsed = time.perf_counter() - started
@@ -212,6 +229,44 @@ class ControllerNode(UwocNode):
             self.switch_note = ''
         # built and published after the command has gone (off the loop's critical path)
         self.publish_deferred('diagnostics', lambda: self.step_diagnostics(stamp, out, values))
+        if self.checkpoint is not None:
+            state = self.ctrl.state()       # now: the memory this command left
+            self.defer(lambda: self.write_checkpoint(stamp, state))
+
+    def restore_checkpoint(self, stamp: int) -> None:
+        """Restart: continue from the checkpoint if it is of this controller and recent."""
+        if self.checkpoint is None or not self.checkpoint.is_file():
+            return
+        try:
+            saved = json.loads(self.checkpoint.read_text())
+            gap = int(round((stamp - int(saved['stamp_ns'])) / self.dt_ns))
+            limit = self.get_parameter('controller_checkpoint_max_gap_steps').value
+            if not 0 < gap <= limit:
+                self.get_logger().info(f'controller checkpoint {gap} steps away (limit {limit}):'
+                                       ' starting fresh')
+                return
+            if saved['state'].get('controller') != self.name:
+                self.get_logger().info(f'controller checkpoint is of '
+                                       f'{saved["state"].get("controller")!r}, not '
+                                       f'{self.name!r}: starting fresh')
+                return
+            self.ctrl.restore(saved['state'])
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+            self.get_logger().warning(f'controller checkpoint {self.checkpoint} unusable: '
+                                      f'{error}')
+            return
+        self.restored = f'checkpoint stamped {saved["stamp_ns"]}, gap {gap} steps'
+        self.get_logger().info(f'{self.name} restarted from the {self.restored}')
+
+    def write_checkpoint(self, stamp: int, state: dict) -> None:
+        """The controller's memory after the command stamped ``stamp``, replaced atomically."""
+        tmp = self.checkpoint.with_name(self.checkpoint.name + '.tmp')
+        try:
+            tmp.write_text(json.dumps({'stamp_ns': stamp, 'state': state}))
+            os.replace(tmp, self.checkpoint)
+        except OSError as error:
+            self.get_logger().warn(f'controller checkpoint not written: {error}',
+                                   throttle_duration_sec=5.0)
 
     def step_diagnostics(self, stamp: int, out, values: dict) -> DiagnosticArray:
         """The per-step diagnostics of one command: ``values`` plus the controller's own."""
@@ -318,7 +373,8 @@ class ControllerNode(UwocNode):
         """Counts and the controller in use."""
         stats = super().stats()
         stats.update({'controller': self.name, 'switches': self.switches,
-                      'safe_commands': self.safe_commands, 'stale_events': self.stale_events})
+                      'safe_commands': self.safe_commands, 'stale_events': self.stale_events,
+                      'started_from': self.restored})
         return stats
 
 
