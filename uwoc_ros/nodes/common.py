@@ -525,6 +525,35 @@ class UwocNode(Node):
         for work in pending:
             work()
 
+    def read_checkpoint(self, path: Path | None, stamp: int, dt_ns: int, max_gap_steps: int
+                        ) -> tuple[dict[str, Any], int] | None:
+        """A checkpoint of :meth:`write_checkpoint_file` that is 1 … ``max_gap_steps`` steps
+        older than ``stamp``: (its content, the gap in steps); None (logged why) otherwise."""
+        if path is None or not path.is_file():
+            return None
+        try:
+            saved = json.loads(path.read_text())
+            gap = int(round((stamp - int(saved['stamp_ns'])) / dt_ns))
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            self.get_logger().warning(f'checkpoint {path} unusable: {error}')
+            return None
+        if not 0 < gap <= max_gap_steps:
+            self.get_logger().info(f'checkpoint {path} {gap} steps away (limit '
+                                   f'{max_gap_steps}): not used')
+            return None
+        return saved, gap
+
+    def write_checkpoint_file(self, path: Path, stamp: int, content: Mapping[str, Any]) -> None:
+        """``{'stamp_ns': stamp, **content}`` as JSON to ``path``, replaced atomically (a
+        throttled warning if it cannot be written)."""
+        tmp = path.with_name(path.name + '.tmp')
+        try:
+            tmp.write_text(json.dumps({'stamp_ns': stamp, **content}))
+            os.replace(tmp, path)
+        except OSError as error:
+            self.get_logger().warn(f'checkpoint {path} not written: {error}',
+                                   throttle_duration_sec=5.0)
+
     def count_received(self, key: str) -> None:
         """Count one received message of ``key``."""
         self.received[key] = self.received.get(key, 0) + 1

@@ -31,8 +31,6 @@ continues from it, otherwise it starts fresh (logged; ``started_from`` in its st
 from __future__ import annotations
 
 from collections import deque
-import json
-import os
 from pathlib import Path
 import time
 
@@ -231,42 +229,30 @@ class ControllerNode(UwocNode):
         self.publish_deferred('diagnostics', lambda: self.step_diagnostics(stamp, out, values))
         if self.checkpoint is not None:
             state = self.ctrl.state()       # now: the memory this command left
-            self.defer(lambda: self.write_checkpoint(stamp, state))
+            self.defer(lambda: self.write_checkpoint_file(self.checkpoint, stamp,
+                                                          {'state': state}))
 
     def restore_checkpoint(self, stamp: int) -> None:
         """Restart: continue from the checkpoint if it is of this controller and recent."""
-        if self.checkpoint is None or not self.checkpoint.is_file():
+        found = self.read_checkpoint(
+            self.checkpoint, stamp, self.dt_ns,
+            self.get_parameter('controller_checkpoint_max_gap_steps').value)
+        if found is None:
             return
+        saved, gap = found
         try:
-            saved = json.loads(self.checkpoint.read_text())
-            gap = int(round((stamp - int(saved['stamp_ns'])) / self.dt_ns))
-            limit = self.get_parameter('controller_checkpoint_max_gap_steps').value
-            if not 0 < gap <= limit:
-                self.get_logger().info(f'controller checkpoint {gap} steps away (limit {limit}):'
-                                       ' starting fresh')
-                return
             if saved['state'].get('controller') != self.name:
                 self.get_logger().info(f'controller checkpoint is of '
                                        f'{saved["state"].get("controller")!r}, not '
                                        f'{self.name!r}: starting fresh')
                 return
             self.ctrl.restore(saved['state'])
-        except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        except (ValueError, KeyError, TypeError, AttributeError) as error:
             self.get_logger().warning(f'controller checkpoint {self.checkpoint} unusable: '
                                       f'{error}')
             return
         self.restored = f'checkpoint stamped {saved["stamp_ns"]}, gap {gap} steps'
         self.get_logger().info(f'{self.name} restarted from the {self.restored}')
-
-    def write_checkpoint(self, stamp: int, state: dict) -> None:
-        """The controller's memory after the command stamped ``stamp``, replaced atomically."""
-        tmp = self.checkpoint.with_name(self.checkpoint.name + '.tmp')
-        try:
-            tmp.write_text(json.dumps({'stamp_ns': stamp, 'state': state}))
-            os.replace(tmp, self.checkpoint)
-        except OSError as error:
-            self.get_logger().warn(f'controller checkpoint not written: {error}',
-                                   throttle_duration_sec=5.0)
 
     def step_diagnostics(self, stamp: int, out, values: dict) -> DiagnosticArray:
         """The per-step diagnostics of one command: ``values`` plus the controller's own."""

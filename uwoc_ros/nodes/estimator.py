@@ -16,9 +16,7 @@ is written at every step and a restarted estimator starts from it (predicted ove
 
 from __future__ import annotations
 
-import json
 import math
-import os
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -130,16 +128,14 @@ class Estimator(UwocNode):
 
     def restore(self, stamp: int) -> None:
         """Restart: start from the checkpoint if it is recent (predicted over the gap)."""
-        if self.checkpoint is None or not self.checkpoint.is_file():
+        found = self.read_checkpoint(self.checkpoint, stamp, self.dt_ns,
+                                     self.get_parameter('checkpoint_max_gap_steps').value)
+        if found is None:
             return
+        saved, gap = found
         try:
-            saved = json.loads(self.checkpoint.read_text())
-            gap = int(round((stamp - int(saved['stamp_ns'])) / self.dt_ns))
-            if not 0 < gap <= self.get_parameter('checkpoint_max_gap_steps').value:
-                self.get_logger().info(f'checkpoint {gap} steps away: starting from the prior')
-                return
             x, P = restart_prior(saved['x'], saved['P'], gap, self.ekf.process_cov)
-        except (OSError, ValueError, KeyError, TypeError) as error:
+        except (ValueError, KeyError, TypeError) as error:
             self.get_logger().warning(f'checkpoint {self.checkpoint} unusable: {error}')
             return
         self.ekf.reset(x, P)
@@ -148,14 +144,8 @@ class Estimator(UwocNode):
 
     def write_checkpoint(self, stamp: int, x, P) -> None:
         """(x̂, P) of the last step, replaced atomically."""
-        tmp = self.checkpoint.with_name(self.checkpoint.name + '.tmp')
-        try:
-            tmp.write_text(json.dumps({'stamp_ns': stamp, 'x': [float(v) for v in x],
-                                       'P': [[float(v) for v in row] for row in P]}))
-            os.replace(tmp, self.checkpoint)
-        except OSError as error:
-            self.get_logger().warn(f'checkpoint not written: {error}',
-                                   throttle_duration_sec=5.0)
+        self.write_checkpoint_file(self.checkpoint, stamp, {
+            'x': [float(v) for v in x], 'P': [[float(v) for v in row] for row in P]})
 
     def heartbeat(self) -> None:
         """Rejections and predict-only steps."""
