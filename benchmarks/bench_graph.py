@@ -447,6 +447,12 @@ def verdict(ok: bool | None) -> str:
     return 'info' if ok is None else ('pass' if ok else 'FAIL')
 
 
+def table_row(measurement: str, measured: str, load: float, target: str = '-',
+              ok: bool | None = None) -> tuple[str, str, str, str, str]:
+    """One printed row: (measurement, target, measured, pass/FAIL/info, load)."""
+    return (measurement, target, measured, verdict(ok), f'{load:.2f}')
+
+
 def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
     """(measurement, target, measured, pass/fail, load) per row."""
     rows = []
@@ -458,18 +464,18 @@ def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
             target, ok = 'p99 ≤ 5 ms', r['p99_s'] <= TARGET_P99_MPC_10HZ_S
         elif r['dt_s'] == 0.01 and r['controller'] in ('lqr', 'mpc'):
             target, ok = '0 misses', r['done'] and r['deadline_misses'] == 0
-        rows.append((f'loop latency, {r["controller"]}, {hz}', target,
-                     f'p50 {ms(r["p50_s"])}, p99 {ms(r["p99_s"])} (max {ms(r["max_s"])}); '
-                     f'{r["deadline_misses"]} misses / {r["steps"]}', verdict(ok),
-                     f'{r["load"]:.2f}'))
+        rows.append(table_row(f'loop latency, {r["controller"]}, {hz}',
+                              f'p50 {ms(r["p50_s"])}, p99 {ms(r["p99_s"])} (max '
+                              f'{ms(r["max_s"])}); {r["deadline_misses"]} misses / {r["steps"]}',
+                              r['load'], target, ok))
     for r in results.get('lockstep', []):
         target, ok = '-', None
         if r['kind'] in ('processes', 'single process') and r['controller'] == 'lqr':
             target, ok = '≥ 300 steps/s', r['steps_per_s'] >= TARGET_LOCKSTEP_STEPS_PER_S
-        rows.append((f'lockstep, {r["controller"]}, {r["kind"]}', target,
-                     f'{r["steps_per_s"]:.0f} steps/s = {r["ratio_to_simulate"]:.3f} × '
-                     f'simulate() ({r["simulate_steps_per_s"]:.0f})', verdict(ok),
-                     f'{r["load"]:.2f}'))
+        rows.append(table_row(f'lockstep, {r["controller"]}, {r["kind"]}',
+                              f'{r["steps_per_s"]:.0f} steps/s = {r["ratio_to_simulate"]:.3f} × '
+                              f'simulate() ({r["simulate_steps_per_s"]:.0f})', r['load'],
+                              target, ok))
     for kind in ('processes', 'single process'):
         trials = [r for r in results.get('pairs', []) if r['kind'] == kind]
         if not trials:
@@ -487,17 +493,17 @@ def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
                                for r in trials)
         worst = next((r['worst_p99_latency_s'] for r in good if r['pairs'] == best),
                      float('nan'))
-        rows.append((f'pairs at 10 Hz, 0 misses, p99 latency < Δ, {kind}', target,
-                     f'{best}{"+" if capped else ""} (tried {tried_text}); worst p99 '
-                     f'{ms(worst)}; RSS {rss:.0f} MiB/pair', verdict(ok),
-                     f'{trials[-1]["load"]:.2f}'))
+        rows.append(table_row(f'pairs at 10 Hz, 0 misses, p99 latency < Δ, {kind}',
+                              f'{best}{"+" if capped else ""} (tried {tried_text}); worst p99 '
+                              f'{ms(worst)}; RSS {rss:.0f} MiB/pair', trials[-1]['load'],
+                              target, ok))
     for r in results.get('montecarlo', []):
         target, ok = '-', None
         if r['controller'] in EXPLICIT:
             target, ok = '≥ 50 000 steps/s', r['steps_per_s'] >= TARGET_MC_STEPS_PER_S
-        rows.append((f'Monte Carlo S={r["seeds"]}, {r["controller"]} ({r["steps"]} steps)',
-                     target, f'{r["steps_per_s"]:,.0f} steps/s = {r["ratio_to_one_seed"]:.0f} × '
-                     'one seed', verdict(ok), f'{r["load"]:.2f}'))
+        rows.append(table_row(f'Monte Carlo S={r["seeds"]}, {r["controller"]} ({r["steps"]} '
+                              'steps)', f'{r["steps_per_s"]:,.0f} steps/s = '
+                              f'{r["ratio_to_one_seed"]:.0f} × one seed', r['load'], target, ok))
     return rows
 
 

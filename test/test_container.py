@@ -9,43 +9,19 @@ from __future__ import annotations
 
 import json
 import os
-from pathlib import Path
 import subprocess
 import sys
 
+from graph_helpers import recorded_arrays  # test/graph_helpers.py
 import numpy as np
 import pytest
 
 from uwoc_ros.core.config import load_scenario
 from uwoc_ros.core.simulator import simulate
 from uwoc_ros.nodes.container import node_specs, pair_namespaces, per_pair
-from uwoc_ros.tools.bag import read_bag
 from uwoc_ros.tools.graph import graph_ros_args
 
-START_NS = 1_000_000_000       # start_time_s in config/graph.yaml
-DT_NS = 100_000_000            # sample_period_s in config/paper.yaml
 STEPS = 200
-
-
-def step_of(msg) -> int:
-    """Step index of a stamped message."""
-    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-    return round((stamp - START_NS) / DT_NS)
-
-
-def recorded_arrays(bag: Path, ns: str, steps: int):
-    """truth (N+1, 3), estimate (N+1, 3), command (N,) of a pair's bag."""
-    series: dict[str, dict] = {'truth': {}, 'estimate': {}, 'command': {}}
-    for topic, _, _, msg in read_bag(bag):
-        name = topic[len(ns) + 1:]
-        if name in series:
-            series[name][step_of(msg)] = msg
-    truth = np.array([series['truth'][k].position for k in range(steps + 1)])
-    estimate = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
-                          m.pose.pose.position.z]
-                         for m in (series['estimate'][k] for k in range(steps + 1))])
-    command = np.array([series['command'][k].accel.angular.z for k in range(steps)])
-    return truth, estimate, command
 
 
 def test_pair_namespaces_and_per_pair_values():

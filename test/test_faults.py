@@ -20,6 +20,18 @@ from pathlib import Path
 import re
 import time
 
+from graph_helpers import (  # test/graph_helpers.py
+    DT_NS,
+    START_NS,
+    probe_node,
+    read_recording,
+    ros_context,
+    run_pair,
+    spin_until,
+    stamp_of,
+    step_of,
+    wait_for_graph_ready,
+)
 import numpy as np
 import pytest
 
@@ -30,8 +42,6 @@ from uwoc_ros.tools.graph import Graph
 pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
-START_NS = 1_000_000_000       # start_time_s in config/graph.yaml
-DT_NS = 100_000_000            # sample_period_s in config/paper.yaml
 _counter = itertools.count()
 
 
@@ -43,14 +53,6 @@ def private_env(**extra) -> dict[str, str]:
                UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4', PYTHONUNBUFFERED='1')
     env.update(extra)
     return env
-
-
-def stamp_of(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-
-
-def step_of(msg) -> int:
-    return round((stamp_of(msg) - START_NS) / DT_NS)
 
 
 def covariance_trace(msg) -> float:
@@ -69,7 +71,6 @@ def test_estimator_rejects_bad_samples(tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseWithCovarianceStamped
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
     from uwoc_ros.nodes.common import QOS_STREAM, joint_state
@@ -103,15 +104,12 @@ def test_estimator_rejects_bad_samples(tmp_path):
     ns = '/fx'
     graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', env=env, nodes=('estimator',),
                   mode='lockstep', extra=['-p', 'expected_nodes:=[estimator]'])
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    context = ros_context(env['ROS_DOMAIN_ID'])
     estimates: dict[int, PoseWithCovarianceStamped] = {}
     received: list[int] = []
     diagnostics: list[dict[str, str]] = []
     try:
-        node = rclpy.create_node('injector', context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
+        node, executor = probe_node(context, 'injector')
         pub = node.create_publisher(JointState, f'{ns}/photodiode', QOS_STREAM)
 
         def on_estimate(msg) -> None:
@@ -183,25 +181,6 @@ def last_values(diagnostics, node: str) -> dict[str, str]:
     return [values for name, _, values, _ in diagnostics if name.endswith(node)][-1]
 
 
-def read_all(bag: Path, ns: str):
-    """Per-step series (step → msg) of the data topics, all diagnostics, and every message."""
-    from uwoc_ros.tools.bag import read_bag
-
-    series: dict[str, dict[int, object]] = {'truth': {}, 'estimate': {}, 'command': {},
-                                            'photodiode': {}}
-    diagnostics, messages = [], []
-    for topic, _, _, msg in read_bag(bag):
-        name = topic[len(ns) + 1:]
-        messages.append((name, msg))
-        if name in series:
-            series[name][step_of(msg)] = msg
-        elif name == 'diagnostics':
-            for status in msg.status:
-                diagnostics.append((status.name, step_of(msg),
-                                    {kv.key: kv.value for kv in status.values}, status.message))
-    return series, diagnostics, messages
-
-
 def numbers(msg):
     """Every float of a message, recursively (fields, sequences, nested messages)."""
     if isinstance(msg, float):
@@ -222,24 +201,20 @@ def fault_run(tmp_path_factory):
     """One 1000-step lockstep MPC run with NaN samples, a fade, a bearing jump and solver
     failures; returns (result, bag, series, diagnostics, messages)."""
     tmp_path = tmp_path_factory.mktemp('faults')
-    bag = tmp_path / 'bag'
     ns = '/fault'
-    graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', bag_dir=bag, env=private_env(),
-                  mode='lockstep', controller='mpc', extra=[
-                      '-p', f'steps:={FAULT_STEPS}',
-                      '-p', f'fault.vd_nan_start_step:={NAN_START}',
-                      '-p', f'fault.vd_nan_steps:={NAN_STEPS}',
-                      '-p', f'fault.fade_start_step:={FADE_START}',
-                      '-p', f'fault.fade_steps:={FADE_STEPS}', '-p', 'fault.fade_gain:=0.02',
-                      '-p', 'motion.kind:=step', '-p', f'motion.start_step:={JUMP_STEP}',
-                      '-p', f'motion.amplitude_rad:={JUMP_RAD}',
-                      '-p', f'controller.mpc.inject_failure_every:={FAIL_EVERY}'])
-    try:
-        result = graph.run_to_completion(120.0)
-    finally:
-        graph.stop()
-    assert result.ok, (result.exit_codes, {n: graph.log(n)[-2000:] for n in graph.processes})
-    return (result, bag) + read_all(bag, ns)
+    result, bag, _ = run_pair(tmp_path, private_env(), ns, timeout=120.0, mode='lockstep',
+                              controller='mpc', extra=[
+                                  '-p', f'steps:={FAULT_STEPS}',
+                                  '-p', f'fault.vd_nan_start_step:={NAN_START}',
+                                  '-p', f'fault.vd_nan_steps:={NAN_STEPS}',
+                                  '-p', f'fault.fade_start_step:={FADE_START}',
+                                  '-p', f'fault.fade_steps:={FADE_STEPS}',
+                                  '-p', 'fault.fade_gain:=0.02',
+                                  '-p', 'motion.kind:=step',
+                                  '-p', f'motion.start_step:={JUMP_STEP}',
+                                  '-p', f'motion.amplitude_rad:={JUMP_RAD}',
+                                  '-p', f'controller.mpc.inject_failure_every:={FAIL_EVERY}'])
+    return (result, bag) + read_recording(bag, ns)
 
 
 def test_nothing_non_finite_is_published(fault_run):
@@ -354,7 +329,6 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
 
     from geometry_msgs.msg import AccelStamped, PoseWithCovarianceStamped
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
 
     from uwoc_ros.tools.bag import bag_info
@@ -370,30 +344,23 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
              '-p', f'controller_checkpoint_path:={tmp_path / "controller_checkpoint.json"}']
     graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
                   controller='lqr', extra=extra)
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    context = ros_context(env['ROS_DOMAIN_ID'])
     latest = {'estimate': -1, 'command': -1}
     downtime = {}
     try:
         # subscribe only once the pair is running: a probe subscription would count among the
         # matches the nodes wait for before they start (when_outputs_matched)
-        deadline = time.monotonic() + 60.0
-        while 'graph ready' not in graph.log('channel') and time.monotonic() < deadline:
-            time.sleep(0.05)
-        probe = rclpy.create_node('probe', context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(probe)
+        assert wait_for_graph_ready(graph), graph.log('channel')
+        probe, executor = probe_node(context, 'probe')
         for topic, msg_type in (('estimate', PoseWithCovarianceStamped),
                                 ('command', AccelStamped)):
             probe.create_subscription(msg_type, f'{ns}/{topic}',
                                       lambda m, t=topic: latest.update({t: step_of(m)}),
                                       qos_profile_sensor_data)
 
-        def spin_until(topic: str, step: int, timeout: float = 60.0) -> None:
-            deadline = time.monotonic() + timeout
-            while latest[topic] < step and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.02)
-            assert latest[topic] >= step, (topic, latest, graph.log('channel')[-1500:])
+        def spin_until_step(topic: str, step: int, timeout: float = 60.0) -> None:
+            assert spin_until(executor, lambda: latest[topic] >= step, timeout), \
+                (topic, latest, graph.log('channel')[-1500:])
 
         def kill_and_restart(node: str) -> None:
             graph.send(node, signal.SIGKILL)
@@ -411,12 +378,12 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
             while time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.02)
             before = latest[topic]
-            spin_until(topic, before + 1)         # the restarted node publishes again
+            spin_until_step(topic, before + 1)         # the restarted node publishes again
             downtime[node] = time.monotonic() - killed_at
 
-        spin_until('command', 300)
+        spin_until_step('command', 300)
         kill_and_restart('estimator')
-        spin_until('command', latest['command'] + 300)
+        spin_until_step('command', latest['command'] + 300)
         kill_and_restart('controller')
         assert graph.wait_for('channel', 120.0) == 0, graph.log('channel')[-2000:]
         time.sleep(1.5)                              # > flush_interval_s: all is on disk
@@ -444,7 +411,7 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
     # the bag: unclosed (SIGKILL) but readable and scoreable, with both gaps reported
     info = bag_info(bag)
     assert info.truncated
-    series, diagnostics, _ = read_all(bag, ns)
+    series, diagnostics, _ = read_recording(bag, ns)
     assert sorted(series['truth']) == list(range(steps + 1))     # recorded throughout
     safe = [(step, values) for name, step, values, message in diagnostics
             if name.endswith('controller') and values['status'] == 'stale_estimate']
@@ -477,7 +444,6 @@ def test_stale_estimate_safe_command_and_recovery(tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from geometry_msgs.msg import AccelStamped, PoseWithCovarianceStamped
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     from uwoc_ros.nodes.common import QOS_STREAM, header
     from uwoc_ros.tools.set_param import set_parameters
@@ -488,14 +454,11 @@ def test_stale_estimate_safe_command_and_recovery(tmp_path):
                   mode='lockstep', controller='lqr', extra=[
                       '-p', 'expected_nodes:=[controller, estimator, channel]',
                       '-p', f'stale_estimate_timeout_s:={timeout_s}'])
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    context = ros_context(env['ROS_DOMAIN_ID'])
     commands: list[tuple[int, float, float]] = []
     statuses: list[tuple[int, int, dict[str, str]]] = []
     try:
-        node = rclpy.create_node('channel', namespace=ns, context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
+        node, executor = probe_node(context, 'channel', namespace=ns)
         pub = node.create_publisher(PoseWithCovarianceStamped, 'estimate', QOS_STREAM)
         node.create_subscription(AccelStamped, 'command', lambda m: commands.append(
             (step_of(m), m.accel.angular.z, time.monotonic())), QOS_STREAM)
@@ -579,7 +542,6 @@ def test_realtime_estimator_sigkill_safe_command_every_sample(tmp_path):
 
     from geometry_msgs.msg import PoseWithCovarianceStamped
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
 
     from uwoc_ros.tools.graph import graph_ros_args
@@ -592,27 +554,20 @@ def test_realtime_estimator_sigkill_safe_command_every_sample(tmp_path):
              '-p', f'checkpoint_path:={tmp_path / "checkpoint.json"}']
     graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='realtime',
                   controller='lqr', extra=extra)
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    context = ros_context(env['ROS_DOMAIN_ID'])
     count = {'estimate': 0}
     try:
-        deadline = time.monotonic() + 60.0
-        while 'graph ready' not in graph.log('channel') and time.monotonic() < deadline:
-            time.sleep(0.05)
-        probe = rclpy.create_node('probe', context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(probe)
+        assert wait_for_graph_ready(graph), graph.log('channel')
+        probe, executor = probe_node(context, 'probe')
         probe.create_subscription(PoseWithCovarianceStamped, f'{ns}/estimate',
                                   lambda m: count.update(estimate=count['estimate'] + 1),
                                   qos_profile_sensor_data)
 
-        def spin_until(n: int, timeout: float = 30.0) -> None:
-            deadline = time.monotonic() + timeout
-            while count['estimate'] < n and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.02)
-            assert count['estimate'] >= n, graph.log('estimator')[-1500:]
+        def spin_until_count(n: int, timeout: float = 30.0) -> None:
+            assert spin_until(executor, lambda: count['estimate'] >= n, timeout), \
+                graph.log('estimator')[-1500:]
 
-        spin_until(40)
+        spin_until_count(40)
         graph.send('estimator', signal.SIGKILL)
         graph.wait_for('estimator', 10.0)
         # Keep it down for 1.5 s of the real-time run (15 samples, three stale timeouts): on an
@@ -633,7 +588,7 @@ def test_realtime_estimator_sigkill_safe_command_every_sample(tmp_path):
     assert result.stats['channel']['steps'] == steps and result.stats['channel']['done']
     from uwoc_ros.tools.bag import read_bag
 
-    series, _, _ = read_all(bag, ns)
+    series, _, _ = read_recording(bag, ns)
     start_ns = min(stamp_of(m) for m in series['truth'].values())
 
     def rel(msg) -> int:   # step of a real-time stamp (t_0 = the channel's wall-clock start)
@@ -682,18 +637,13 @@ def test_actuator_times_out_without_a_controller(tmp_path, policy):
 
     ns, steps, hold = '/noctl', 30, 3
     u_max = load_scenario().controller.u_max
-    bag = tmp_path / 'bag'
-    graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', bag_dir=bag, env=private_env(),
-                  mode='lockstep', nodes=('transmitter', 'channel', 'estimator', 'recorder'),
-                  extra=['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.05',
-                         '-p', 'expected_nodes:=[transmitter, channel, estimator, recorder]',
-                         '-p', f'missing_command.hold_steps:={hold}',
-                         '-p', f'missing_command.policy:={policy}'])
-    try:
-        result = graph.run_to_completion(60.0)
-    finally:
-        graph.stop()
-    assert result.ok, (result.exit_codes, graph.log('channel')[-2000:])
+    result, bag, graph = run_pair(
+        tmp_path, private_env(), ns, timeout=60.0, mode='lockstep',
+        nodes=('transmitter', 'channel', 'estimator', 'recorder'),
+        extra=['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.05',
+               '-p', 'expected_nodes:=[transmitter, channel, estimator, recorder]',
+               '-p', f'missing_command.hold_steps:={hold}',
+               '-p', f'missing_command.policy:={policy}'])
     channel = result.stats['channel']
     assert channel['done'] and channel['deadline_misses'] == steps
     assert channel['timeout_commands'] == (0 if policy == 'hold' else steps - hold)
@@ -722,17 +672,11 @@ def test_step_0_waits_for_start_not_before(tmp_path):
     """``start_not_before_unix_s``: the channel is ready, waits, then starts step 0 at that
     wall-clock time (pairs started one after the other begin together)."""
     start_at = time.time() + 4.0
-    graph = Graph(namespace='/later', log_dir=tmp_path / 'logs', env=private_env(),
-                  mode='lockstep',
-                  nodes=('transmitter', 'channel', 'estimator'),
-                  extra=['-p', 'steps:=3', '-p', 'command_timeout_s:=0.05',
-                         '-p', 'expected_nodes:=[transmitter, channel, estimator]',
-                         '-p', f'start_not_before_unix_s:={start_at:.3f}'])
-    try:
-        result = graph.run_to_completion(60.0)
-    finally:
-        graph.stop()
-    assert result.ok, graph.log('channel')[-2000:]
+    _, _, graph = run_pair(tmp_path, private_env(), '/later', timeout=60.0, mode='lockstep',
+                           nodes=('transmitter', 'channel', 'estimator'),
+                           extra=['-p', 'steps:=3', '-p', 'command_timeout_s:=0.05',
+                                  '-p', 'expected_nodes:=[transmitter, channel, estimator]',
+                                  '-p', f'start_not_before_unix_s:={start_at:.3f}'])
     log = graph.log('channel')
     assert 'step 0 in' in log, log
     running = re.search(r'\[(\d+\.\d+)\] \[later\.channel\]: graph ready after [\d.]+ s; '

@@ -14,6 +14,17 @@ import signal
 import subprocess
 import time
 
+from graph_helpers import (  # test/graph_helpers.py
+    DT_NS,
+    arrays,
+    probe_node,
+    read_recording,
+    ros_context,
+    run_pair,
+    spin_until,
+    step_of,
+    wait_for_graph_ready,
+)
 import numpy as np
 import pytest
 
@@ -26,8 +37,6 @@ from uwoc_ros.tools.graph import Graph
 pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
-START_NS = 1_000_000_000       # start_time_s in config/graph.yaml
-DT_NS = 100_000_000            # sample_period_s in config/paper.yaml
 _counter = itertools.count()
 # Namespaces carry the pytest process id: concurrent runs of this file (other engineers) may
 # land on the same ROS_DOMAIN_ID, and must still not meet.
@@ -57,49 +66,11 @@ def scenario_file(tmp_path: Path, steps: int, change_step: int) -> Path:
     return path
 
 
-def step_of(msg) -> int:
-    """Step index of a stamped message."""
-    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-    return round((stamp - START_NS) / DT_NS)
-
-
 def read_series(bag: Path, ns: str) -> dict[str, dict]:
     """Per topic (relative name): step → message; diagnostics as a list of (node, dict)."""
-    series: dict[str, dict] = {'truth': {}, 'estimate': {}, 'command': {}, 'photodiode': {}}
-    diagnostics = []
-    for topic, _, _, msg in read_bag(bag):
-        name = topic[len(ns) + 1:]
-        if name in series:
-            series[name][step_of(msg)] = msg
-        elif name == 'diagnostics':
-            for status in msg.status:
-                diagnostics.append((status.name, step_of(msg),
-                                    {kv.key: kv.value for kv in status.values}, status.message))
+    series, diagnostics, _ = read_recording(bag, ns)
     series['diagnostics'] = diagnostics
     return series
-
-
-def arrays(series, steps: int):
-    """truth (N+1, 3), estimate (N+1, 3), command (N,) from the recorded messages."""
-    truth = np.array([series['truth'][k].position for k in range(steps + 1)])
-    estimate = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
-                          m.pose.pose.position.z]
-                         for m in (series['estimate'][k] for k in range(steps + 1))])
-    command = np.array([series['command'][k].accel.angular.z for k in range(steps)])
-    return truth, estimate, command
-
-
-def run_pair(tmp_path: Path, env, ns: str, params=(), timeout: float = 50.0, **kwargs):
-    """Run a pair to completion; return (result, bag path)."""
-    bag = tmp_path / 'bag'
-    graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', params=params, bag_dir=bag, env=env,
-                  **kwargs)
-    try:
-        result = graph.run_to_completion(timeout)
-    finally:
-        graph.stop()
-    assert result.ok, (result.exit_codes, {n: graph.log(n)[-2000:] for n in graph.processes})
-    return result, bag
 
 
 @pytest.fixture(scope='module')
@@ -110,7 +81,7 @@ def lockstep_run(tmp_path_factory):
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                UWOC_SKIP_SETUP='1')
     params = scenario_file(tmp_path, 300, 150)
-    result, bag = run_pair(tmp_path, env, LOCK, params=[params], mode='lockstep')
+    result, bag, _ = run_pair(tmp_path, env, LOCK, params=[params], mode='lockstep')
     return result, bag, params
 
 
@@ -160,7 +131,6 @@ def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env)
     """Swap lqr → pid mid-run through the parameter service; bad values are rejected."""
     from geometry_msgs.msg import AccelStamped
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
     from std_msgs.msg import Header  # noqa: F401 - message package import check
 
@@ -172,22 +142,17 @@ def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env)
     bag = tmp_path / 'bag'
     graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', params=[params], bag_dir=bag,
                   env=graph_env, mode='lockstep')
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(graph_env['ROS_DOMAIN_ID']))
+    context = ros_context(graph_env['ROS_DOMAIN_ID'])
     try:
-        probe = rclpy.create_node('probe', context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(probe)
+        probe, executor = probe_node(context)
         latest = {'step': -1}
         probe.create_subscription(AccelStamped, f'{ns}/command',
                                   lambda m: latest.update(step=step_of(m)),
                                   qos_profile_sensor_data)
 
         def spin_until_step(step: int, timeout: float = 40.0) -> None:
-            deadline = time.monotonic() + timeout
-            while latest['step'] < step and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.05)
-            assert latest['step'] >= step, graph.log('channel')[-2000:]
+            assert spin_until(executor, lambda: latest['step'] >= step, timeout), \
+                graph.log('channel')[-2000:]
 
         spin_until_step(200)
         # only the recorder sees the truth: once the probe has discovered the estimator's and
@@ -271,10 +236,7 @@ def test_signal_stops_every_node_cleanly(tmp_path, graph_env, signum):
     graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', bag_dir=bag, env=graph_env,
                   mode='lockstep', extra=['-p', 'steps:=1000000'])
     try:
-        deadline = time.monotonic() + 30.0
-        while 'graph ready' not in graph.log('channel') and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert 'graph ready' in graph.log('channel'), graph.log('channel')
+        assert wait_for_graph_ready(graph, 30.0), graph.log('channel')
         time.sleep(1.0)
         for node in graph.processes:
             graph.send(node, signum)
@@ -296,7 +258,7 @@ def test_realtime_run(tmp_path, graph_env):
     are wall-clock times and the set-point change of the transmitter's schedule takes effect."""
     params = scenario_file(tmp_path, 40, 30)
     started_ns = time.time_ns()
-    result, bag = run_pair(tmp_path, graph_env, RT, params=[params], mode='realtime')
+    result, bag, _ = run_pair(tmp_path, graph_env, RT, params=[params], mode='realtime')
     channel = result.stats['channel']
     assert channel['steps'] == 40 and channel['done']
     assert channel['run_wall_s'] >= 3.9
@@ -361,7 +323,7 @@ def test_transmitter_motion_disturbs_the_alignment(tmp_path, graph_env):
     )
 
     motion = MotionProfile('step', start_step=100, amplitude_rad=0.3)
-    result, bag = run_pair(tmp_path, graph_env, MOVE, mode='lockstep', extra=[
+    result, bag, _ = run_pair(tmp_path, graph_env, MOVE, mode='lockstep', extra=[
         '-p', 'steps:=200', '-p', 'motion.kind:=step', '-p', 'motion.start_step:=100',
         '-p', 'motion.amplitude_rad:=0.3'])
     series = read_series(bag, MOVE)
@@ -398,10 +360,7 @@ def test_recorder_sigkill_loses_at_most_a_second(tmp_path, graph_env):
     graph = Graph(namespace=KILL, log_dir=tmp_path / 'logs', bag_dir=bag, env=env,
                   mode='realtime', extra=['-p', 'steps:=100000'])
     try:
-        deadline = time.monotonic() + 30.0
-        while 'graph ready' not in graph.log('channel') and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert 'graph ready' in graph.log('channel'), graph.log('channel')
+        assert wait_for_graph_ready(graph, 30.0), graph.log('channel')
         time.sleep(3.0)
         killed_ns = time.time_ns()
         graph.send('recorder', signal.SIGKILL)
