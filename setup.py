@@ -19,6 +19,7 @@ CONSOLE_SCRIPTS = [
     'uwoc_set_param = uwoc_ros.graph.set_param:main',
     'uwoc_main = uwoc_ros.graph.main_job:main',
     'uwoc_replay = uwoc_ros.graph.replay:main',
+    'uwoc_foxglove = uwoc_ros.graph.foxglove_bridge:main',   # live Foxglove bridge (issue 13)
     # offline analysis (no rclpy)
     'uwoc_sim = uwoc_ros.analysis.sim_cli:main',
     'uwoc_score = uwoc_ros.analysis.score.cli:main',
@@ -35,6 +36,7 @@ setup(
         ('share/ament_index/resource_index/packages', [os.path.join('resource', PACKAGE)]),
         (os.path.join('share', PACKAGE), ['package.xml']),
         (os.path.join('share', PACKAGE, 'config'), glob('config/*.yaml') + glob('config/*.xml')),
+        (os.path.join('share', PACKAGE, 'foxglove'), glob('foxglove/*.json')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
