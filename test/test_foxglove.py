@@ -37,6 +37,9 @@ NUMERIC = {'double', 'float', 'int8', 'uint8', 'int16', 'uint16', 'int32', 'uint
            'uint64', 'octet', 'boolean'}
 _SEGMENT = re.compile(r'^(\w+)(?:\[(\d+)\])?$')
 _counter = itertools.count()
+#: Lead of the pair's step 0 over its start in the bridge test (discovery of the bridge may take
+#: 2–3 s on a machine with stale Fast DDS shared-memory files).
+START_LEAD_S = 5.0
 
 
 def load_layout() -> dict:
@@ -373,7 +376,11 @@ def test_bridge_serves_a_running_pair(tmp_path, bridge_env):
         assert advertised[photodiode]['schemaName'] == PHOTODIODE.type_name
         scenario = tmp_path / 'steps.yaml'
         scenario.write_text(f'/**:\n  ros__parameters:\n    steps: {steps}\n')
-        run_pair(tmp_path, bridge_env, ns, params=[scenario], mode='lockstep')
+        # The pair does not wait for a viewer: step 0 comes START_LEAD_S after the start, so
+        # that the bridge's subscriptions are matched first even when discovery is slow.
+        start_at = time.time() + START_LEAD_S
+        run_pair(tmp_path, bridge_env, ns, params=[scenario], mode='lockstep',
+                 extra=['-p', f'start_not_before_unix_s:={start_at:.3f}'])
         # Best effort: a viewer may miss samples, but on localhost it gets most of them.
         assert client.wait(lambda: len(client.received[photodiode]) >= steps // 2, 10), (
             {topic: len(data) for topic, data in client.received.items()}, client.error,
@@ -393,10 +400,10 @@ def test_bridge_serves_a_running_pair(tmp_path, bridge_env):
             data, msgs.message_class(SETPOINT.type_name))) for data in late.received[setpoint]]
         assert entries and all(e.count == len(entries) for e in entries), entries
 
-        with pytest.raises(InvalidStatus) as refused:
-            connect(f'ws://{fb.HOST}:{port}', subprotocols=['foxglove.websocket.v1'],
-                    open_timeout=10)
-        assert refused.value.response.status_code == 400
+        for offered in (['foxglove.websocket.v1'], None):    # the older protocol, or none
+            with pytest.raises(InvalidStatus) as refused:
+                connect(f'ws://{fb.HOST}:{port}', subprotocols=offered, open_timeout=10)
+            assert refused.value.response.status_code == 400
     finally:
         for each in (client, late):
             if each is not None:
@@ -407,3 +414,20 @@ def test_bridge_serves_a_running_pair(tmp_path, bridge_env):
     forwarded = json.loads(next(line for line in lines if 'forwarded' in line).split(
         'forwarded ', 1)[1])
     assert forwarded[photodiode] >= len(client.received[photodiode])
+
+
+@pytest.mark.graph
+def test_port_in_use_one_line_exit_1(bridge_env):
+    """A port already taken: one line naming the address, exit 1, no traceback."""
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind((fb.HOST, 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        done = subprocess.run([sys.executable, '-m', 'uwoc_ros.graph.foxglove_bridge',
+                               '--port', str(port)], env=bridge_env, capture_output=True,
+                              text=True, timeout=60)
+    assert done.returncode == 1, done
+    assert f'cannot serve on {fb.HOST}:{port}' in done.stderr, done.stderr
+    assert done.stderr.count('\n') == 1 and 'Traceback' not in done.stderr
