@@ -10,8 +10,8 @@ decodes the messages exactly as it decodes a recorded bag.
 * **Localhost only**: the server binds 127.0.0.1; there is no option to bind anything else.
 * **Off by default**: nothing starts it but ``uwoc_foxglove`` / ``scripts/foxglove.sh``.
 * **Subprotocol**: foxglove-sdk's server speaks the WebSocket subprotocol ``foxglove.sdk.v1``
-  only; a client that offers just ``foxglove.websocket.v1`` (older Foxglove / Lichtblick
-  releases, or ``foxglove_bridge`` clients) is refused with HTTP 400.
+  only; a client that offers just ``foxglove.websocket.v1`` (older Foxglove Studio or
+  Lichtblick releases, tools with that name built in) or nothing is refused with HTTP 400.
 * **QoS**: streams are subscribed best effort (a slow viewer never back-pressures the
   lockstep graph; it may miss samples, the bag does not); latched topics (set-point schedule,
   link parameters) reliable and transient local, and their messages are sent again to each
@@ -23,7 +23,8 @@ Usage::
     uwoc_foxglove --print-layout --ns /pair2 > pair2.json    # foxglove/uwoc.json for /pair2
 
 On a full ROS install prefer ``foxglove_bridge`` (C++, ``ros-jazzy-foxglove-bridge``): it
-bridges every topic of the domain, services and parameters too (docs/graph.md, Foxglove).
+bridges every topic of the domain, services and parameters too; its 3.x releases speak the
+same subprotocol (docs/graph.md, Foxglove).
 """
 
 from __future__ import annotations
