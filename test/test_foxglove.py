@@ -10,7 +10,6 @@ changes, this test names the layout's path that no longer exists.
 from __future__ import annotations
 
 import contextlib
-import itertools
 import json
 import os
 from pathlib import Path
@@ -36,7 +35,6 @@ SCRIPT_PREFIX = '/studio_script/'
 NUMERIC = {'double', 'float', 'int8', 'uint8', 'int16', 'uint16', 'int32', 'uint32', 'int64',
            'uint64', 'octet', 'boolean'}
 _SEGMENT = re.compile(r'^(\w+)(?:\[(\d+)\])?$')
-_counter = itertools.count()
 #: Lead of the pair's step 0 over its start in the bridge test (discovery of the bridge may take
 #: 2–3 s on a machine with stale Fast DDS shared-memory files).
 START_LEAD_S = 5.0
@@ -198,6 +196,49 @@ def test_layout_names_only_real_topics_and_fields():
     assert any(v.endswith('.available') for v in values)
 
 
+def message_value(msg, segments: list[str]):
+    """The value at ``a.b[i]`` of a decoded message."""
+    for segment in segments:
+        name, index = _SEGMENT.match(segment).groups()
+        msg = getattr(msg, name)
+        if index is not None:
+            msg = msg[int(index)]
+    return msg
+
+
+def test_layout_paths_read_numbers_from_a_recorded_bag(tmp_path):
+    """Every plotted path of the layout reads a number from each message of its topic in a bag
+    recorded as the graph records it (graph/sim_bag.py), and the script's inputs are there
+    with what it reads (vd, vmin_v)."""
+    from uwoc_ros.bag.reader import read_bag
+    from uwoc_ros.core.sim import simulate
+    from uwoc_ros.graph.sim_bag import write_simulation_bag
+    from uwoc_ros.params import load_scenario
+
+    scenario = load_scenario().with_overrides(steps=20)
+    bag = write_simulation_bag(tmp_path / 'bag', simulate(scenario, 'lqr', seeds=[1]), scenario,
+                               namespace=fb.LAYOUT_NAMESPACE)
+    by_topic: dict[str, list] = {}
+    for topic, _, _, msg in read_bag(bag):
+        by_topic.setdefault(topic, []).append(msg)
+    layout = load_layout()
+    checked = 0
+    for value in sorted(plotted(layout)):
+        if value.startswith(SCRIPT_PREFIX):
+            continue
+        topic = max((t for t in by_topic if value.startswith(t + '.')), key=len, default=None)
+        assert topic is not None, f'{value}: no such topic in the bag ({sorted(by_topic)})'
+        segments = value[len(topic) + 1:].split('.')
+        numbers = [message_value(msg, segments) for msg in by_topic[topic]]
+        assert numbers and all(isinstance(n, (int, float)) for n in numbers), (value, numbers)
+        checked += 1
+    assert checked >= 8
+    info = script_info(next(iter(layout['userNodes'].values()))['sourceCode'])
+    assert set(info['inputs']) <= set(by_topic)
+    link = msgs.unpack_link(by_topic[fb.topic_path(fb.LAYOUT_NAMESPACE, 'transmitter/link')][0])
+    assert float(link[msgs.VMIN_KEY]) > 0
+
+
 @pytest.mark.parametrize('change, expected', [
     (lambda s: s.replace('/truth.position[1]', '/truth.position[7]'), 'named values'),
     (lambda s: s.replace('/truth.position[1]', '/trut.position[1]'), 'no topic'),
@@ -326,11 +367,8 @@ class WsClient:
 
 
 @pytest.fixture
-def bridge_env(monkeypatch):
-    """A private ROS_DOMAIN_ID in 61–80 (test_graph uses 40–60), localhost discovery."""
-    domain = 61 + (os.getpid() * 11 + next(_counter)) % 20
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+def bridge_env(ros_domain_id):  # noqa: ARG001 - conftest: a private ROS_DOMAIN_ID, localhost
+    """The environment of the bridge and the pair (namespaces carry the process id too)."""
     return dict(os.environ, UWOC_SKIP_SETUP='1')
 
 
