@@ -469,3 +469,14 @@ def test_port_in_use_one_line_exit_1(bridge_env):
     assert done.returncode == 1, done
     assert f'cannot serve on {fb.HOST}:{port}' in done.stderr, done.stderr
     assert done.stderr.count('\n') == 1 and 'Traceback' not in done.stderr
+
+
+def test_installed_script_prints_the_installed_layout(tmp_path):
+    """The console script outside the source tree, without an ament index in the environment,
+    prints the layout installed under share/uwoc_ros/foxglove."""
+    script = Path(sys.executable).parent / 'uwoc_foxglove'
+    env = {k: v for k, v in os.environ.items() if k != 'AMENT_PREFIX_PATH'}
+    done = subprocess.run([str(script), '--print-layout', '--ns', '/pair4'], cwd=tmp_path,
+                          env=env, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert check_layout(json.loads(done.stdout), '/pair4') == []

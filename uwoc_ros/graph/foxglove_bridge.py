@@ -222,7 +222,7 @@ def layout_file() -> Path:
         from ament_index_python.packages import get_package_share_directory
 
         places.append(Path(get_package_share_directory('uwoc_ros')) / 'foxglove' / 'uwoc.json')
-    except (ImportError, LookupError, ValueError):
+    except (ImportError, LookupError, OSError, ValueError):   # not in an ament index
         pass
     for place in places:
         if place.is_file():
