@@ -35,9 +35,10 @@ SCRIPT_PREFIX = '/studio_script/'
 NUMERIC = {'double', 'float', 'int8', 'uint8', 'int16', 'uint16', 'int32', 'uint32', 'int64',
            'uint64', 'octet', 'boolean'}
 _SEGMENT = re.compile(r'^(\w+)(?:\[(\d+)\])?$')
-#: Lead of the pair's step 0 over its start in the bridge test (discovery of the bridge may take
-#: 2–3 s on a machine with stale Fast DDS shared-memory files).
-START_LEAD_S = 5.0
+#: Leads of the pair's step 0 over its start in the bridge test, tried in turn while the graph
+#: was ready only after the chosen start (discovery of the bridge may take 2–3 s on a machine
+#: with stale Fast DDS shared-memory files; readiness up to start_timeout_s on a busy one).
+START_LEADS_S = (8.0, 16.0, 30.0)
 
 
 def load_layout() -> dict:
@@ -414,16 +415,25 @@ def test_bridge_serves_a_running_pair(tmp_path, bridge_env):
         assert advertised[photodiode]['schemaName'] == PHOTODIODE.type_name
         scenario = tmp_path / 'steps.yaml'
         scenario.write_text(f'/**:\n  ros__parameters:\n    steps: {steps}\n')
-        # The pair does not wait for a viewer: step 0 comes START_LEAD_S after the start, so
-        # that the bridge's subscriptions are matched first even when discovery is slow.
-        start_at = time.time() + START_LEAD_S
-        run_pair(tmp_path, bridge_env, ns, params=[scenario], mode='lockstep',
-                 extra=['-p', f'start_not_before_unix_s:={start_at:.3f}'])
-        # Best effort: a viewer may miss samples, but on localhost it gets most of them.
-        assert client.wait(lambda: len(client.received[photodiode]) >= steps // 2, 10), (
-            {topic: len(data) for topic, data in client.received.items()}, client.error,
-            client.server_info, ''.join(lines))
-        assert client.received[fb.topic_path(ns, 'command')]
+        command = fb.topic_path(ns, 'command')
+        # The pair does not wait for a viewer: its step 0 comes a lead after its start, so
+        # that the bridge is matched first. A run whose graph was ready only after that
+        # moment (a busy machine) proves nothing: run again with twice the lead.
+        for lead_s in START_LEADS_S:
+            for received in client.received.values():
+                received.clear()
+            start_at = time.time() + lead_s
+            _, _, graph = run_pair(tmp_path / f'lead{lead_s:g}', bridge_env, ns,
+                                   params=[scenario], mode='lockstep',
+                                   extra=['-p', f'start_not_before_unix_s:={start_at:.3f}'])
+            late_start = 'after start_not_before_unix_s: starting now' in graph.log('channel')
+            # Best effort: a viewer may miss samples, but on localhost it gets most of them.
+            got = client.wait(lambda: len(client.received[photodiode]) >= steps // 2
+                              and len(client.received[command]) >= steps // 2, 10)
+            if got or not late_start:
+                break
+        assert got, ({topic: len(data) for topic, data in client.received.items()},
+                     client.error, late_start, ''.join(lines))
         message_type = msgs.message_class(PHOTODIODE.type_name)
         samples = [msgs.unpack_photodiode(deserialize_message(data, message_type))
                    for data in client.received[photodiode]]
@@ -436,7 +446,7 @@ def test_bridge_serves_a_running_pair(tmp_path, bridge_env):
         assert late.wait(lambda: late.received[setpoint], 10), 'no latched set-point'
         entries = [msgs.unpack_setpoint(deserialize_message(
             data, msgs.message_class(SETPOINT.type_name))) for data in late.received[setpoint]]
-        assert entries and all(e.count == len(entries) for e in entries), entries
+        assert entries and {e.index for e in entries} == set(range(entries[-1].count)), entries
 
         for offered in (['foxglove.websocket.v1'], None):    # the older protocol, or none
             with pytest.raises(InvalidStatus) as refused:
@@ -480,3 +490,19 @@ def test_installed_script_prints_the_installed_layout(tmp_path):
                           env=env, capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert check_layout(json.loads(done.stdout), '/pair4') == []
+
+
+def test_foxglove_sdk_pin_and_missing_package(monkeypatch, capsys):
+    """The version named in the messages is the one pinned and installed; without the package
+    the bridge says how to get it (one line, exit 2)."""
+    import importlib.metadata
+
+    pin = re.search(r'^foxglove-sdk==(\S+)', (ROOT / 'requirements.txt').read_text(), re.M)
+    assert pin and pin.group(1) == fb.FOXGLOVE_SDK_VERSION
+    assert importlib.metadata.version('foxglove-sdk') == fb.FOXGLOVE_SDK_VERSION
+    monkeypatch.setattr(fb, 'foxglove', None)
+    with pytest.raises(SystemExit) as stopped:
+        fb.main(['--ns', '/pair1'])
+    err = capsys.readouterr().err
+    assert stopped.value.code == 2 and err.count('\n') == 1
+    assert f'pip install foxglove-sdk=={fb.FOXGLOVE_SDK_VERSION}' in err

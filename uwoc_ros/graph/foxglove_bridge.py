@@ -39,7 +39,10 @@ import sys
 import threading
 from typing import Any
 
-import foxglove
+try:
+    import foxglove
+except ImportError:      # a full ROS install without the pip package: main() says so
+    foxglove = None
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
@@ -52,6 +55,8 @@ from uwoc_ros.nodes.qos import qos_profile
 #: The only address the server binds.
 HOST = '127.0.0.1'
 DEFAULT_PORT = 8765
+#: The foxglove-sdk release pinned in requirements.txt (measured with it).
+FOXGLOVE_SDK_VERSION = '0.30.3'
 #: The one WebSocket subprotocol foxglove-sdk's server accepts.
 SUBPROTOCOL = 'foxglove.sdk.v1'
 #: Streams: best effort, the last samples only (a viewer may lose samples, never slow the loop).
@@ -122,8 +127,9 @@ def ros2msg_schema(type_name: str) -> foxglove.Schema:
                            data=message_definition(type_name).encode())
 
 
-class Bridge(foxglove.websocket.ServerListener):
-    """Raw subscriptions of a pair's topics, each forwarded to its Foxglove channel.
+class Bridge:
+    """Raw subscriptions of a pair's topics, each forwarded to its Foxglove channel; the
+    server's listener (``foxglove.websocket.ServerListener``: ``on_subscribe``).
 
     Parameters
     ----------
@@ -279,6 +285,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     except ValueError as error:
         print(f'uwoc_foxglove: {error}', file=sys.stderr)
         raise SystemExit(2) from None
+    if foxglove is None and not args.print_layout:
+        print(f'uwoc_foxglove: needs the Python package foxglove-sdk (pip install '
+              f'foxglove-sdk=={FOXGLOVE_SDK_VERSION}; no rosdep key exists)', file=sys.stderr)
+        raise SystemExit(2)
     if args.print_layout:
         try:
             print_layout(namespace)
@@ -298,6 +308,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     except RuntimeError as error:
         print(f'uwoc_foxglove: cannot serve on {HOST}:{args.port}: {error}', file=sys.stderr)
         code = 1
+    except ValueError as error:      # a message type or its .msg definition not installed
+        print(f'uwoc_foxglove: {error}', file=sys.stderr)
+        code = 2
     finally:
         rclpy.try_shutdown()
     raise SystemExit(code)
