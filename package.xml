@@ -13,29 +13,31 @@
 
   <buildtool_depend>ament_python</buildtool_depend>
 
+  <!-- Only what the code imports or names (checked by test/test_package.py), each by a rosdep
+       key that exists. osqp, mcap and dask have no rosdep key: a full-install user installs
+       them with `pip install -r requirements-ros.txt` (README). -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-filterpy-pip</exec_depend>
-  <exec_depend>python3-osqp-pip</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-filterpy-pip</test_depend>
   <test_depend>python3-cvxpy-pip</test_depend>
-  <test_depend>python3-clarabel-pip</test_depend>
   <test_depend>mcap-ros2-support</test_depend>
-  <test_depend>ruff</test_depend>
+  <test_depend>python3-ruff-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

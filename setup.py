@@ -35,6 +35,7 @@ setup(
         ('share/ament_index/resource_index/packages', [os.path.join('resource', PACKAGE)]),
         (os.path.join('share', PACKAGE), ['package.xml']),
         (os.path.join('share', PACKAGE, 'config'), glob('config/*.yaml') + glob('config/*.xml')),
+        (os.path.join('share', PACKAGE, 'launch'), glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -42,7 +43,6 @@ setup(
     maintainer_email='uwoc-ros@users.noreply.github.com',
     description='Alignment control of an underwater optical link (EKF + tracking MPC) on ROS 2.',
     license='Apache-2.0',
-    tests_require=['pytest'],
     extras_require={'test': ['pytest']},
     entry_points={'console_scripts': CONSOLE_SCRIPTS},
 )

@@ -5,4 +5,4 @@ set -euo pipefail
 # shellcheck disable=SC1091
 source "$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/env.sh"
 cd "$UWOC_ROOT"
-exec python -m uwoc_ros.analysis.reproduce "$@"
+exec python3 -m uwoc_ros.analysis.reproduce "$@"

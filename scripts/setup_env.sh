@@ -32,7 +32,7 @@ if [ "$(cat "$venv/.uwoc_requirements" 2>/dev/null)" != "$req_hash" ]; then
     echo "$req_hash" > "$venv/.uwoc_requirements"
 fi
 
-pkg_files=$(cd "$root" && find setup.py setup.cfg package.xml resource config uwoc_ros \
+pkg_files=$(cd "$root" && find setup.py setup.cfg package.xml resource config launch uwoc_ros \
     -type f ! -name '*.pyc' 2>/dev/null | sort)
 pkg_hash="$(cd "$root" && hash_of $pkg_files)"
 if [ "$(cat "$venv/.uwoc_package" 2>/dev/null)" != "$pkg_hash" ]; then
@@ -40,7 +40,7 @@ if [ "$(cat "$venv/.uwoc_package" 2>/dev/null)" != "$pkg_hash" ]; then
     # `pip install .` (not -e) so that the package lands in the ament index.
     build_dir="$(mktemp -d)"
     cp -r "$root/setup.py" "$root/setup.cfg" "$root/package.xml" "$root/resource" \
-        "$root/config" "$root/uwoc_ros" "$build_dir/"
+        "$root/config" "$root/launch" "$root/uwoc_ros" "$build_dir/"
     "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
         --no-build-isolation --force-reinstall "$build_dir" >/dev/null
     rm -rf "$build_dir"

@@ -7,4 +7,4 @@ cd "$UWOC_ROOT"
 # Fast DDS shared-memory segments left by killed processes slow later discovery: drop the
 # zombies (segments of live processes are kept).
 fastdds shm clean >/dev/null 2>&1 || true
-exec python -m pytest -q -rs "$@"
+exec python3 -m pytest -q -rs "$@"

@@ -11,6 +11,8 @@ _domain_counter = itertools.count()
 def pytest_configure(config):
     config.addinivalue_line('markers', 'graph: starts real ROS 2 nodes as processes')
     config.addinivalue_line('markers', 'slow: takes more than a few seconds')
+    config.addinivalue_line('markers', 'colcon: builds and tests the package with colcon '
+                            '(test_colcon.py)')
     config.addinivalue_line('markers', 'netns: needs root, iproute2 and nftables (network '
                             'namespaces)')
 
