@@ -252,7 +252,10 @@ def test_launch_arguments_are_the_graph_scripts():
         mapped[dest] = (name, default)
         if options[dest].choices:
             assert default == '' or default in options[dest].choices
-    assert set(options) - runner_only == set(mapped)
+    missing = sorted(set(options) - runner_only - set(mapped))
+    assert not missing, (f'graph.sh options {missing} have no argument in {LAUNCH.name}: add '
+                         'them to its ARGUMENTS (or, if they are about the runner process '
+                         'only, to runner_only here)')
     assert mapped['mode'][1] == 'lockstep'   # config/graph.yaml's mode
 
 
