@@ -59,10 +59,16 @@ def _colcon() -> str:
 def say(request):
     """Write a line to the terminal even while pytest captures output (CI's log shows it)."""
     capture = request.config.pluginmanager.getplugin('capturemanager')
+    reporter = request.config.pluginmanager.getplugin('terminalreporter')
 
     def write(line: str) -> None:
         with capture.global_and_fixture_disabled():
-            print(f'\n[colcon] {line}', flush=True)
+            if reporter is None:
+                print(f'[colcon] {line}', flush=True)
+            else:   # after the progress dots: a line of its own
+                if getattr(reporter._tw, 'width_of_current_line', 0):
+                    reporter.write('\n')
+                reporter.write_line(f'[colcon] {line}')
     return write
 
 
