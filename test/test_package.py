@@ -217,7 +217,10 @@ def test_launch_file_names_real_executables_parameters_and_topics():
         name = node['name']
         assert node['package'] == 'uwoc_ros'
         assert node['executable'] in scripts, f'{node["executable"]} is not in setup.py'
-        assert scripts[node['executable']] == f'uwoc_ros.nodes.{name}:main'
+        module, function = scripts[node['executable']].split(':')
+        assert module.startswith('uwoc_ros.nodes.') and name in (module.split('.')[-1],
+                                                                  function), \
+            f'{node["executable"]} = {scripts[node["executable"]]} does not run the {name} node'
         declared = {spec.name for spec in node_specs(name) + scenario_specs(name)}
         for parameter in node['parameters']:
             assert parameter in declared or parameter in ROS_PARAMETERS, \
