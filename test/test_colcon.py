@@ -10,6 +10,9 @@ sourced Jazzy install). Then, in the environment of ``source install/setup.bash`
 * the five node executables of ``install/uwoc_ros/lib/uwoc_ros`` run a short lockstep pair
   with no params file given (they read ``share/uwoc_ros/config``), and it equals the
   in-process simulator;
+* where launch_ros imports (a full install; skipped with the PyPI wheels), the installed
+  ``launch/pair.launch.py`` runs a pid pair through launch's LaunchService, equal to the
+  simulator too;
 * ``colcon test`` runs a quick subset of this suite (:data:`COLCON_TEST_SUBSET`; colcon test
   imports the source tree, the rest of the suite runs in the same CI job anyway) and
   ``colcon test-result`` reports it.
@@ -21,6 +24,7 @@ with a failure).
 
 from __future__ import annotations
 
+import importlib.util
 import itertools
 import os
 from pathlib import Path
@@ -223,6 +227,46 @@ def test_lockstep_pair_from_the_install_space_equals_the_simulator(workspace, in
     error = max(np.abs(truth - sim.truth[0]).max(), np.abs(estimate - sim.estimate[0]).max(),
                 np.abs(command - sim.command[0]).max())
     say(f'    {STEPS} steps recorded; max |graph - simulator| = {error:.1e}')
+    assert error <= 1e-9
+
+
+LAUNCH_RUNNER = """
+import sys
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchService
+from launch.actions import IncludeLaunchDescription
+from launch.launch_description_sources import PythonLaunchDescriptionSource
+service = LaunchService()
+service.include_launch_description(IncludeLaunchDescription(PythonLaunchDescriptionSource(
+    get_package_share_directory('uwoc_ros') + '/launch/pair.launch.py'),
+    launch_arguments=dict(arg.split(':=', 1) for arg in sys.argv[1:]).items()))
+sys.exit(service.run())
+"""
+
+
+@pytest.mark.skipif(importlib.util.find_spec('launch_ros') is None,
+                    reason='launch_ros is not on PyPI (full install only)')
+def test_launch_file_runs_a_pair_from_the_install_space(workspace, install_env, tmp_path, say):
+    """On a full install (launch_ros importable): the installed pair.launch.py, run by
+    launch's LaunchService with graph.sh-style arguments, runs a pid pair to the end (the
+    launch exits 0 when the channel is done) and its bag equals simulate(). Skipped with the
+    PyPI wheels (no launch there)."""
+    ws, _ = workspace
+    ns = f'/colcon_launch_{os.getpid()}'
+    params = tmp_path / 'steps.yaml'
+    params.write_text(f'/**:\n  ros__parameters:\n    steps: {STEPS}\n')
+    domain = 61 + (os.getpid() * 5 + next(_counter)) % 20
+    env = dict(install_env, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    result = run_logged(say, [sys.executable, '-c', LAUNCH_RUNNER, f'ns:={ns}',
+                              'controller:=pid', f'params_file:={params}',
+                              f'bag_dir:={tmp_path / "bag"}', 'mode:=lockstep'], ws, env,
+                        timeout=300.0)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    truth, estimate, command = recorded_arrays(tmp_path / 'bag', ns, STEPS)
+    sim = simulate(load_scenario(overrides={'steps': STEPS}), 'pid', steps=STEPS)
+    error = max(np.abs(truth - sim.truth[0]).max(), np.abs(estimate - sim.estimate[0]).max(),
+                np.abs(command - sim.command[0]).max())
+    say(f'    pair.launch.py: {STEPS} steps recorded; max |graph - simulator| = {error:.1e}')
     assert error <= 1e-9
 
 
