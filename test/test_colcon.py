@@ -10,6 +10,7 @@ sourced Jazzy install). Then, in the environment of ``source install/setup.bash`
 * the five node executables of ``install/uwoc_ros/lib/uwoc_ros`` run a short lockstep pair
   with no params file given (they read ``share/uwoc_ros/config``), and it equals the
   in-process simulator;
+* ``scripts/graph.sh`` runs a pair in a shell set up as a sourced Jazzy install (no venv);
 * where launch_ros imports (a full install; skipped with the PyPI wheels), the installed
   ``launch/pair.launch.py`` runs a pid pair through launch's LaunchService, equal to the
   simulator too;
@@ -228,6 +229,31 @@ def test_lockstep_pair_from_the_install_space_equals_the_simulator(workspace, in
                 np.abs(command - sim.command[0]).max())
     say(f'    {STEPS} steps recorded; max |graph - simulator| = {error:.1e}')
     assert error <= 1e-9
+
+
+def test_scripts_run_on_the_sourced_install(workspace, install_env, tmp_path, say):
+    """scripts/graph.sh in a shell where ROS 2 Jazzy and the workspace are sourced
+    (ROS_DISTRO=jazzy, python3 imports rclpy, no venv on PATH): env.sh builds and activates
+    no venv, the installed uwoc_graph runs a 20-step lockstep pair to the end, exit 0."""
+    ws, _ = workspace
+    bin_dir = tmp_path / 'system_bin'
+    bin_dir.mkdir()
+    (bin_dir / 'python3').write_text(f'#!/bin/sh\nexec {sys.executable} "$@"\n')
+    (bin_dir / 'python3').chmod(0o755)
+    venv_bin = str(Path(sys.executable).parent)
+    path = ':'.join(p for p in install_env['PATH'].split(':') if p != venv_bin)
+    env = {name: value for name, value in install_env.items() if name != 'VIRTUAL_ENV'}
+    no_venv = tmp_path / 'no_venv'
+    ns = f'/colcon_script_{os.getpid()}'
+    domain = 61 + (os.getpid() * 5 + next(_counter)) % 20
+    env.update(PATH=f'{bin_dir}:{path}', ROS_DISTRO='jazzy', UWOC_VENV=str(no_venv),
+               ROS_DOMAIN_ID=str(domain), ROS_HOME=str(tmp_path / 'ros'))
+    result = run_logged(say, ['bash', str(ws / 'src' / 'uwoc_ros' / 'scripts' / 'graph.sh'),
+                              '--ns', ns, '--bag', str(tmp_path / 'bag'), '--', '-p',
+                              'steps:=20'], ws, env, timeout=300.0)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert 'steps: 20' in result.stdout and (tmp_path / 'bag' / 'metadata.yaml').is_file()
+    assert not no_venv.exists(), 'env.sh built a venv on a sourced Jazzy install'
 
 
 LAUNCH_RUNNER = """
