@@ -246,15 +246,24 @@ def test_launch_arguments_are_the_graph_scripts():
     options = {action.dest: action for action in build_parser()._actions}
     runner_only = {'help', 'log_dir', 'timeout', 'print_parameter_tables', 'update_docs',
                    'pin_loop', 'single_process'}
+    # graph.sh gains --respawn, --respawn-delay, --respawn-max-retries with issue 12 item 4
+    # (helper "runner", merged separately); until then their launch arguments stand alone
+    arriving = {'respawn', 'respawn_delay', 'respawn_max_retries'}
     mapped = {}
     for name, default, description in arguments:
         match = re.search(r'graph\.sh (--[a-z-]+)', description)
         assert match, f'launch argument {name}: its description names no graph.sh option'
         dest = match.group(1)[2:].replace('-', '_')
+        if dest in arriving and dest not in options:
+            continue
         assert dest in options, f'launch argument {name}: graph.sh has no {match.group(1)}'
         mapped[dest] = (name, default)
         if options[dest].choices:
             assert default == '' or default in options[dest].choices
+        elif options[dest].default not in (None, []):
+            assert default == str(options[dest].default), \
+                f'launch argument {name} defaults to {default}, graph.sh to ' \
+                f'{options[dest].default}'
     missing = sorted(set(options) - runner_only - set(mapped))
     assert not missing, (f'graph.sh options {missing} have no argument in {LAUNCH.name}: add '
                          'them to its ARGUMENTS (or, if they are about the runner process '
@@ -321,8 +330,17 @@ def test_launch_file_runs_with_the_scripts_defaults_and_arguments(monkeypatch):
     assert nodes['channel']['parameters'][2] == {'mode': 'lockstep', 'use_sim_time': True}
     assert nodes['controller']['parameters'][2] == {'mode': 'lockstep', 'use_sim_time': True}
     assert nodes['recorder']['remappings'] == [('/clock', '/clock')]
-    (handler,) = others
-    assert handler.args[0].kwargs['target_action'].kwargs['name'] == 'channel'
+    assert not any('respawn' in n for n in nodes.values())
+    handlers = {h.args[0].kwargs['target_action'].kwargs['name']: h.args[0].kwargs['on_exit']
+                for h in others}
+    assert sorted(handlers) == sorted(NODES)
+    running, stopping = types.SimpleNamespace(is_shutdown=False), types.SimpleNamespace(
+        is_shutdown=True)
+    (done,) = handlers['channel'](types.SimpleNamespace(returncode=0), running)
+    assert done.kwargs['event'].kwargs['reason'] == 'the channel finished the run'
+    (died,) = handlers['estimator'](types.SimpleNamespace(returncode=-9), running)
+    assert died.kwargs['event'].kwargs['reason'] == 'estimator ended with exit -9'
+    assert handlers['recorder'](types.SimpleNamespace(returncode=0), stopping) is None
 
     nodes, _ = _run_launch_file(monkeypatch, {
         'ns': '/pair1', 'controller': 'pid', 'params_file': 'a.yaml,b.yaml', 'bag_dir': '/b',
@@ -333,6 +351,22 @@ def test_launch_file_runs_with_the_scripts_defaults_and_arguments(monkeypatch):
         'mode': 'realtime', 'use_sim_time': False, 'controller': 'pid'}]
     assert nodes['recorder']['parameters'][-1]['bag_dir'] == '/b'
     assert 'controller' not in nodes['channel']['parameters'][-1]
+
+    nodes, others = _run_launch_file(monkeypatch, {
+        'respawn': 'estimator, controller', 'respawn_delay': '0.5', 'respawn_max_retries': '2'})
+    policy = {'respawn': True, 'respawn_delay': 0.5, 'respawn_max_retries': 2}
+    assert {name for name in NODES if nodes[name].get('respawn')} == {'estimator', 'controller'}
+    assert {key: nodes['estimator'][key] for key in policy} == policy
+    handlers = {h.args[0].kwargs['target_action'].kwargs['name']: h.args[0].kwargs['on_exit']
+                for h in others}
+    died = types.SimpleNamespace(returncode=1)
+    running = types.SimpleNamespace(is_shutdown=False)
+    # launch respawns the estimator twice; its third death ends the launch
+    assert handlers['estimator'](died, running) is None
+    assert handlers['estimator'](died, running) is None
+    assert handlers['estimator'](died, running) is not None
+    with pytest.raises(ValueError, match='respawn: unknown node.*tx'):
+        _run_launch_file(monkeypatch, {'respawn': 'tx'})
 
 
 def test_launch_file_loads_in_real_launch():
