@@ -17,6 +17,7 @@
        key that exists. osqp, mcap and dask have no rosdep key: a full-install user installs
        them with `pip install -r requirements-ros.txt` (README). -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
@@ -38,6 +39,7 @@
   <test_depend>python3-cvxpy-pip</test_depend>
   <test_depend>mcap-ros2-support</test_depend>
   <test_depend>python3-ruff-pip</test_depend>
+  <test_depend>python3-websockets</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
