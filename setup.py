@@ -37,6 +37,7 @@ setup(
         (os.path.join('share', PACKAGE), ['package.xml']),
         (os.path.join('share', PACKAGE, 'config'), glob('config/*.yaml') + glob('config/*.xml')),
         (os.path.join('share', PACKAGE, 'foxglove'), glob('foxglove/*.json')),
+        (os.path.join('share', PACKAGE, 'launch'), glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -44,7 +45,6 @@ setup(
     maintainer_email='uwoc-ros@users.noreply.github.com',
     description='Alignment control of an underwater optical link (EKF + tracking MPC) on ROS 2.',
     license='Apache-2.0',
-    tests_require=['pytest'],
     extras_require={'test': ['pytest']},
     entry_points={'console_scripts': CONSOLE_SCRIPTS},
 )
