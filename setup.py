@@ -22,6 +22,7 @@ CONSOLE_SCRIPTS = [
     # offline analysis (no rclpy)
     'uwoc_sim = uwoc_ros.analysis.sim_cli:main',
     'uwoc_score = uwoc_ros.analysis.score.cli:main',
+    'uwoc_bag = uwoc_ros.bag.cli:main',              # recover / info (no rclpy)
     'uwoc_ablation = uwoc_ros.analysis.ablation:main',
     'uwoc_reproduce = uwoc_ros.analysis.reproduce.cli:main',
     'uwoc_sweep = uwoc_ros.analysis.sweep:main',      # field Monte Carlo sweep (issue 16)

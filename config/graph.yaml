@@ -53,4 +53,4 @@
     bag_dir: ''                   # '' -> $ROS_HOME/bags/<namespace>_<date>
     discovery_period_s: 0.1
     chunk_size: 4096              # bytes; small chunks survive SIGKILL
-    flush_interval_s: 0.5         # at most ~0.5 s of data lost on SIGKILL
+    flush_interval_s: 0.2         # SIGKILL: at most ~0.25 s lost (issue 12: <= 0.5 s)

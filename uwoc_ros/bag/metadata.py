@@ -156,26 +156,41 @@ def qos_profiles(qos: Any, topic: str) -> list[dict[str, Any]]:
 
 
 
+def file_entry(file_name: str, message_count: int, start_ns: int | None,
+               end_ns: int | None) -> dict[str, Any]:
+    """One entry of rosbag2's ``files`` list (start and duration 0 without messages)."""
+    start = start_ns if start_ns is not None else 0
+    return {'path': file_name, 'starting_time': {'nanoseconds_since_epoch': start},
+            'duration': {'nanoseconds': (end_ns - start) if end_ns is not None else 0},
+            'message_count': message_count}
+
+
 def bag_metadata(*, file_name: str, topics: Sequence[Mapping[str, Any]], message_count: int,
                  start_ns: int | None, end_ns: int | None,
-                 custom_data: Mapping[str, str] | None = None) -> dict[str, Any]:
-    """The rosbag2 v9 ``BagMetadata`` of one MCAP file.
+                 custom_data: Mapping[str, str] | None = None,
+                 files: Sequence[Mapping[str, Any]] | None = None) -> dict[str, Any]:
+    """The rosbag2 v9 ``BagMetadata`` of a bag (one MCAP file, or several split files).
 
     Parameters
     ----------
     file_name : str
-        The MCAP file, relative to the bag directory.
+        The (last) MCAP file, relative to the bag directory.
     topics : sequence of mapping
         Per topic: ``name``, ``type_name``, ``qos_profiles`` (rosbag2 form), ``type_hash``,
-        ``message_count``.
+        ``message_count`` (over every file).
     message_count : int
-        All messages.
+        All messages (every file).
     start_ns, end_ns : int or None
         First and last log time (None without messages).
     custom_data : mapping of str to str, optional
+    files : sequence of mapping, optional
+        The :func:`file_entry` of every file, in order (default: ``file_name`` alone, holding
+        every message).
     """
     start = start_ns if start_ns is not None else 0
     duration = (end_ns - start) if end_ns is not None else 0
+    if files is None:
+        files = [file_entry(file_name, message_count, start_ns, end_ns)]
     return {
         'version': ROSBAG2_VERSION,
         'storage_identifier': 'mcap',
@@ -197,13 +212,8 @@ def bag_metadata(*, file_name: str, topics: Sequence[Mapping[str, Any]], message
         ],
         'compression_format': '',
         'compression_mode': '',
-        'relative_file_paths': [file_name],
-        'files': [{
-            'path': file_name,
-            'starting_time': {'nanoseconds_since_epoch': start},
-            'duration': {'nanoseconds': duration},
-            'message_count': message_count,
-        }],
+        'relative_file_paths': [entry['path'] for entry in files],
+        'files': [dict(entry) for entry in files],
         'custom_data': dict(custom_data) if custom_data else None,
         'ros_distro': ROS_DISTRO,
     }

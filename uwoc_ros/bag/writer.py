@@ -29,7 +29,15 @@ from typing import Any
 
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
-from uwoc_ros.bag.metadata import bag_metadata, dump_yaml, qos_profiles, write_metadata_yaml
+from uwoc_ros.bag.metadata import (
+    METADATA_FILE,
+    bag_metadata,
+    dump_yaml,
+    file_entry,
+    qos_profiles,
+    write_metadata_yaml,
+)
+from uwoc_ros.bag.recover import BagContents, bag_files, recover_bag, split_index
 from uwoc_ros.bag.schemas import (
     message_definition,
     normalize_type_name,
@@ -58,16 +66,39 @@ class _WriterTopic:
     qos_profiles: list[dict[str, Any]]
     type_hash: str
     message_count: int = 0
+    sequence_offset: int = 0    # messages of this topic in the bag's earlier split files
 
 
-def _check_bag_dir(bag_dir: Path) -> None:
-    """Raise ValueError if ``bag_dir`` exists and is not an empty directory."""
+#: What a bag directory may hold for :class:`BagWriter` ``append=True`` to continue it.
+_BAG_FILES = (METADATA_FILE, f'.{METADATA_FILE}.tmp')
+
+
+def _check_bag_dir(bag_dir: Path, append: bool) -> None:
+    """Raise ValueError if ``bag_dir`` exists and is not an empty directory (with ``append``:
+    nor a directory holding only a bag's files)."""
     if not bag_dir.exists():
         return
     if not bag_dir.is_dir():
         raise ValueError(f'bag directory {bag_dir} exists and is not a directory')
-    if any(bag_dir.iterdir()):
+    entries = list(bag_dir.iterdir())
+    if not append and entries:
         raise ValueError(f'bag directory {bag_dir} exists and is not empty')
+    foreign = sorted(p.name for p in entries
+                     if p.name not in _BAG_FILES and not p.name.endswith('.mcap')
+                     and not p.name.endswith('.recovering'))
+    if foreign:
+        raise ValueError(f"bag directory {bag_dir} holds files that are not a bag's: "
+                         f'{", ".join(foreign[:5])}')
+
+
+def _previous_files(bag_dir: Path) -> tuple[BagContents, int]:
+    """Recover the files already in ``bag_dir`` (a killed writer's last file is completed);
+    their contents and the next split index."""
+    if not bag_dir.is_dir() or not bag_files(bag_dir):
+        return BagContents(), 0
+    recovery = recover_bag(bag_dir)
+    indices = [split_index(f.path) for f in recovery.files]
+    return recovery.contents, 1 + max((i for i in indices if i is not None), default=-1)
 
 
 def _compression_type(compression: str | None) -> CompressionType:
@@ -108,11 +139,17 @@ class BagWriter:
         rosbag2 ``custom_data``.
     share_dirs : iterable of path-like, optional
         Where to find message definitions (see :func:`message_definition`).
+    append : bool
+        A directory that already holds a bag is continued, as rosbag2 splits a bag: its files
+        are recovered (:func:`uwoc_ros.bag.recover.recover_bag`: a killed writer's file is
+        completed), the data goes to the next split file ``<name>_<i+1>.mcap``, every topic's
+        sequence numbers go on from the earlier files, and ``metadata.yaml`` lists every file.
 
     Raises
     ------
     ValueError
-        If the directory exists and is not empty, or an argument is invalid.
+        If the directory exists and is not empty (with ``append``: holds other files than a
+        bag's), or an argument is invalid.
     """
 
     def __init__(
@@ -126,6 +163,7 @@ class BagWriter:
         background_flush: bool = True,
         custom_data: Mapping[str, str] | None = None,
         share_dirs: Iterable[str | os.PathLike[str]] | None = None,
+        append: bool = False,
     ) -> None:
         self.bag_dir = Path(bag_dir)
         if not isinstance(chunk_size, int) or chunk_size < 1:
@@ -138,9 +176,11 @@ class BagWriter:
                 isinstance(k, str) and isinstance(v, str) for k, v in custom_data.items()):
             raise ValueError(f'bag {self.bag_dir}: custom_data must map str to str')
         compression_type = _compression_type(compression)
-        _check_bag_dir(self.bag_dir)
+        _check_bag_dir(self.bag_dir, append)
+        self._previous, split = _previous_files(self.bag_dir) if append else (BagContents(), 0)
         name = Path(os.path.abspath(self.bag_dir)).name
-        self.file_name = f'{name}_0.mcap'
+        self.split_index = split
+        self.file_name = f'{name}_{split}.mcap'
         self.path = self.bag_dir / self.file_name
         self._share_dirs = resolve_share_dirs(share_dirs)
         self._custom_data = dict(custom_data) if custom_data else None
@@ -257,7 +297,10 @@ class BagWriter:
                     'topic_type_hash': hash_string,
                 },
             )
-            self._topics[name] = _WriterTopic(name, canonical, channel_id, profiles, hash_string)
+            earlier = self._previous.topics.get(name)
+            self._topics[name] = _WriterTopic(name, canonical, channel_id, profiles, hash_string,
+                                              sequence_offset=earlier.message_count
+                                              if earlier is not None else 0)
 
     def write(
         self,
@@ -302,7 +345,7 @@ class BagWriter:
             info.message_count += 1
             self._writer.add_message(
                 channel_id=info.channel_id, log_time=log_time_ns, data=data,
-                publish_time=publish, sequence=info.message_count,
+                publish_time=publish, sequence=info.sequence_offset + info.message_count,
             )
             self._message_count += 1
             if self._start_ns is None or log_time_ns < self._start_ns:
@@ -387,13 +430,26 @@ class BagWriter:
                     return
 
     def _bag_metadata(self) -> dict[str, Any]:
-        """Return the rosbag2 v9 BagMetadata of what has been written."""
-        topics = [{'name': t.name, 'type_name': t.type_name, 'qos_profiles': t.qos_profiles,
-                   'type_hash': t.type_hash, 'message_count': t.message_count}
-                  for t in self._topics.values()]
-        return bag_metadata(file_name=self.file_name, topics=topics,
-                            message_count=self._message_count, start_ns=self._start_ns,
-                            end_ns=self._end_ns, custom_data=self._custom_data)
+        """Return the rosbag2 v9 BagMetadata of what has been written (earlier files too)."""
+        previous = self._previous
+        topics = {t.name: {'name': t.name, 'type_name': t.type_name,
+                           'qos_profiles': t.qos_profiles, 'type_hash': t.type_hash,
+                           'message_count': t.message_count}
+                  for t in previous.topics.values()}
+        for t in self._topics.values():
+            earlier = topics.get(t.name, {}).get('message_count', 0)
+            topics[t.name] = {'name': t.name, 'type_name': t.type_name,
+                              'qos_profiles': t.qos_profiles, 'type_hash': t.type_hash,
+                              'message_count': earlier + t.message_count}
+        starts = [v for v in (previous.start_ns, self._start_ns) if v is not None]
+        ends = [v for v in (previous.end_ns, self._end_ns) if v is not None]
+        files = [*previous.files, file_entry(self.file_name, self._message_count,
+                                             self._start_ns, self._end_ns)]
+        return bag_metadata(file_name=self.file_name, topics=list(topics.values()),
+                            message_count=previous.message_count + self._message_count,
+                            start_ns=min(starts) if starts else None,
+                            end_ns=max(ends) if ends else None, custom_data=self._custom_data,
+                            files=files)
 
     def _write_metadata_yaml(self) -> None:
         """Write ``metadata.yaml`` atomically (temporary file + rename)."""
