@@ -24,8 +24,15 @@ from uwoc_ros.params import load_scenario
 
 #: Topics whose stamps give the samples (N + 1 of them).
 SAMPLE_TOPICS = (contract.ESTIMATE.name, contract.TRUTH.name, contract.PHOTODIODE.name)
-#: Topics whose gaps are reported (``missing_messages``): the samples and the commands.
-GAP_TOPICS = (*SAMPLE_TOPICS, contract.COMMAND.name)
+#: Topics whose gaps are reported (``missing_messages``): the samples, the commands and the
+#: transmitter's motion report (one per sample: a restarted transmitter leaves a gap).
+GAP_TOPICS = (*SAMPLE_TOPICS, contract.COMMAND.name, contract.TRANSMITTER_MOTION.name)
+#: Topics with one message per command (steps 0 … N − 1); the others of GAP_TOPICS: 0 … N.
+COMMAND_TOPICS = (contract.COMMAND.name,)
+#: A stamp farther than this fraction of Δ from the sample grid t_0 + k Δ is not the run's.
+GRID_TOLERANCE = 0.25
+#: Stamps beyond this many runs' lengths after the run's end are not the run's either.
+FAR_AFTER_RUNS = 2
 
 
 def infer_sample_period(series: TopicSeries) -> float | None:
@@ -117,6 +124,49 @@ def setpoint_by_step(series: TopicSeries, steps: np.ndarray, samples: int,
     return out
 
 
+def run_start_ns(data: BagData, sample_period_s: float) -> int:
+    """t_0: as ``transmitter/link`` records it when a sample is stamped there, else the first
+    sample stamp of the largest group of sample stamps without a gap of 100 Δ or more (a
+    foreign stamp 0 is not the run's start)."""
+    stamps = np.unique(np.concatenate([data.series[name].stamps_ns for name in SAMPLE_TOPICS
+                                       if name in data.series]))
+    recorded = link_number(data.link, msgs.START_TIME_KEY)
+    if recorded is not None and stamps.size and np.any(stamps == int(recorded)):
+        return int(recorded)
+    if stamps.size == 0:
+        return 0
+    breaks = np.flatnonzero(np.diff(stamps) >= 100 * sample_period_s * NS_PER_S) + 1
+    groups = np.split(stamps, breaks)
+    return int(max(groups, key=len)[0])
+
+
+def foreign_stamps(stamps_ns: np.ndarray, start_ns: int, sample_period_s: float,
+                   last_step: int | None = None) -> np.ndarray:
+    """Which stamps are not of the run: before t_0, off the grid t_0 + k Δ, or (given the
+    run's last step N) later than step N + FAR_AFTER_RUNS (N + 1)."""
+    position = (np.asarray(stamps_ns) - start_ns) / (sample_period_s * NS_PER_S)
+    foreign = (np.rint(position) < 0) | (np.abs(position - np.rint(position)) > GRID_TOLERANCE)
+    if last_step is not None:
+        foreign |= np.rint(position) > last_step + FAR_AFTER_RUNS * (last_step + 1)
+    return foreign
+
+
+def nonfinite_spans(values: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) steps of each run of rows holding a non-finite value (NaN rows of
+    missing messages included: call it on the rows of messages present)."""
+    bad = ~np.isfinite(np.asarray(values, dtype=float).reshape(len(values), -1)).all(axis=1)
+    edges = np.flatnonzero(np.diff(np.r_[0, bad.astype(np.int8), 0]))
+    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def format_spans(spans: list[tuple[int, int]], limit: int = 5) -> str:
+    """``'100–120, 150'`` (the first ``limit`` spans, then how many more)."""
+    parts = [f'{a}' if a == b else f'{a}–{b}' for a, b in spans[:limit]]
+    if len(spans) > limit:
+        parts.append(f'… {len(spans) - limit} more')
+    return ', '.join(parts)
+
+
 @dataclass
 class RunArrays:
     """A bag aligned by step: what :func:`score_run` needs, plus context.
@@ -141,6 +191,8 @@ class RunArrays:
     controller_setpoint: np.ndarray | None = None
     schedule_setpoint: np.ndarray | None = None
     setpoint_source: str = ''
+    foreign_stamps: dict[str, int] = field(default_factory=dict)
+    nonfinite: dict[str, tuple[int, list[tuple[int, int]]]] = field(default_factory=dict)
 
 
 def link_number(link: Mapping[str, str], key: str) -> float | None:
@@ -166,12 +218,48 @@ def sample_period(data: BagData, scenario: Scenario | None, notes: list[str]) ->
     return configured
 
 
+def _drop_foreign_stamps(data: BagData, start_ns: int, sample_period_s: float
+                         ) -> dict[str, int]:
+    """Take the messages whose stamps are not the run's out of ``data.series``; their count
+    per topic."""
+    counts: dict[str, int] = {}
+    sample_steps = [step_indices(data.series[name].stamps_ns, start_ns, sample_period_s)
+                    for name in SAMPLE_TOPICS if name in data.series]
+    on_grid = [steps[~foreign_stamps(data.series[name].stamps_ns, start_ns, sample_period_s)]
+               for name, steps in zip([n for n in SAMPLE_TOPICS if n in data.series],
+                                      sample_steps)]
+    last = max((int(steps.max()) for steps in on_grid if steps.size), default=None)
+    for name, series in list(data.series.items()):
+        foreign = foreign_stamps(series.stamps_ns, start_ns, sample_period_s, last)
+        if foreign.any():
+            counts[name] = int(foreign.sum())
+            data.series[name] = series.select(~foreign)
+    return counts
+
+
+def _gap_reports(arrays: RunArrays, data: BagData, steps_of: Mapping[str, np.ndarray]) -> None:
+    """Per gap topic: the gaps of its in-run steps (0 … N, commands 0 … N − 1), the messages
+    after the run and those with foreign stamps, counted apart."""
+    for name, steps in steps_of.items():
+        if name not in GAP_TOPICS:
+            continue
+        last = arrays.steps - 1 if name in COMMAND_TOPICS else arrays.steps
+        report = gap_report(steps[steps <= last])
+        report['after_run'] = int(np.count_nonzero(steps > last))
+        report['foreign_stamps'] = arrays.foreign_stamps.get(name, 0)
+        arrays.topic_gaps[data.series[name].topic] = report
+
+
 def _samples_and_commands(data: BagData, sample_period_s: float, notes: list[str]
                           ) -> tuple[RunArrays, dict[str, np.ndarray]]:
     """The arrays of the samples (estimate, truth, photodiode) and of the commands."""
+    start_ns = run_start_ns(data, sample_period_s)
+    foreign = _drop_foreign_stamps(data, start_ns, sample_period_s)
     series = data.series
-    start_ns = int(min(series[name].stamps_ns.min() for name in SAMPLE_TOPICS
-                       if name in series and series[name].stamps_ns.size))
+    for name in (contract.ESTIMATE.name, contract.COMMAND.name):
+        if series[name].stamps_ns.size == 0:
+            raise ValueError(f'bag {data.path}: topic {series[name].topic} has no message '
+                             'with a stamp of the run')
     steps_of = {name: step_indices(s.stamps_ns, start_ns, sample_period_s)
                 for name, s in series.items()}
     # N: commands the channel applied, i.e. those followed by a sample (the controller also
@@ -184,7 +272,7 @@ def _samples_and_commands(data: BagData, sample_period_s: float, notes: list[str
         steps=n_steps, sample_period_s=sample_period_s, start_ns=start_ns,
         estimate=place(steps_of['estimate'], series['estimate'].values[:, :3], samples),
         command=place(steps_of['command'], series['command'].values[:, 0], n_steps),
-        raw_command=None, setpoint_rad=np.zeros(samples), notes=notes)
+        raw_command=None, setpoint_rad=np.zeros(samples), notes=notes, foreign_stamps=foreign)
     if 'truth' in series:
         arrays.truth = place(steps_of['truth'], series['truth'].values[:, :3], samples)
     if 'photodiode' in series:
@@ -192,9 +280,16 @@ def _samples_and_commands(data: BagData, sample_period_s: float, notes: list[str
         arrays.vd = place(steps, diode.column('vd', 0), samples)
         arrays.psi = place(steps, diode.column('psi', 1), samples)
         arrays.applied = place(steps, diode.column('applied_command', 2), samples)
-    for name, steps in steps_of.items():
-        if name in GAP_TOPICS:
-            arrays.topic_gaps[series[name].topic] = gap_report(steps)
+    for name in (contract.TRUTH.name, contract.ESTIMATE.name):
+        if name in series:
+            in_run = (steps_of[name] >= 0) & (steps_of[name] <= n_steps)
+            order = np.argsort(steps_of[name][in_run], kind='stable')
+            rows = series[name].values[in_run][order, :3]
+            bad = ~np.isfinite(rows).all(axis=1)
+            steps = steps_of[name][in_run][order]
+            arrays.nonfinite[name] = (int(bad.sum()), [(int(steps[a]), int(steps[b]))
+                                                       for a, b in nonfinite_spans(rows)])
+    _gap_reports(arrays, data, steps_of)
     return arrays, steps_of
 
 

@@ -10,8 +10,9 @@ decoder agrees on its first and last message (:mod:`uwoc_ros.bag.columns`).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from collections import Counter
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
 import functools
 import math
 from pathlib import Path
@@ -21,6 +22,7 @@ import numpy as np
 
 from uwoc_ros.bag import columns
 from uwoc_ros.bag.decode import Decoder
+from uwoc_ros.bag.mcap_records import MCAP_MAGIC
 from uwoc_ros.bag.reader import BagReader, bag_info
 from uwoc_ros.contract import messages as msgs
 from uwoc_ros.contract import topics as contract
@@ -29,7 +31,7 @@ from uwoc_ros.contract import topics as contract
 #: per-step figure has a typed topic of its own).
 STEP_TOPICS = (contract.ESTIMATE, contract.TRUTH, contract.PHOTODIODE, contract.COMMAND,
                contract.SETPOINT, contract.CONTROLLER_STEP, contract.ESTIMATOR_STEP,
-               contract.CHANNEL_STEP)
+               contract.CHANNEL_STEP, contract.TRANSMITTER_MOTION)
 #: Every topic the scorer reads.
 SCORED_TOPICS = (*STEP_TOPICS, contract.TRANSMITTER_LINK)
 #: Topics without which a bag cannot be scored.
@@ -74,6 +76,11 @@ class TopicSeries:
         if index is None or index >= self.values.shape[1]:
             raise ValueError(f'topic {self.topic}: no field {label!r} (names {self.labels})')
         return self.values[:, index]
+
+    def select(self, keep: np.ndarray) -> TopicSeries:
+        """The messages where ``keep`` (a boolean mask) is true."""
+        return TopicSeries(self.topic, self.stamps_ns[keep], self.values[keep], self.labels,
+                           None if self.log_times_ns is None else self.log_times_ns[keep])
 
 
 def _unpack_rows(topic: str, messages: Sequence[Any],
@@ -155,6 +162,58 @@ def decode_series(topic: str, type_name: str, datas: Sequence[bytes],
         raise ValueError(f'topic {topic}: {error}') from error
 
 
+def _count(rejected: dict[str, int], reason: str, count: int = 1) -> None:
+    rejected[reason] = rejected.get(reason, 0) + count
+
+
+#: What a contract unpack function raises on a message that is not of the topic's form.
+_UNPACK_ERRORS = (ValueError, TypeError, IndexError, AttributeError, KeyError)
+
+
+def tolerant_series(topic: str, type_name: str, datas: Sequence[bytes],
+                    log_times_ns: Sequence[int], decoder: Decoder,
+                    rejected: dict[str, int]) -> TopicSeries:
+    """The series of a per-step topic, skipping what does not belong to it: messages that do
+    not decode or unpack (counted as ``malformed``) and messages whose field names are not
+    those of most messages of the topic (``field names``); the counts go to ``rejected``.
+
+    Raises
+    ------
+    ValueError
+        If the type is not a per-step type (names the topic).
+    """
+    unpack = _ROW_UNPACKERS.get(type_name)
+    if unpack is None:
+        raise ValueError(f'topic {topic}: type {type_name} is not a per-step type '
+                         f'({", ".join(_ROW_UNPACKERS)})')
+    try:
+        series = decode_series(topic, type_name, datas, decoder)
+        series.log_times_ns = np.asarray(log_times_ns, dtype=np.int64)
+        return series
+    except ValueError:
+        pass            # some message does not fit: one by one below
+    rows: list[tuple[int, int, tuple[str, ...], Sequence[float]]] = []
+    for index, data in enumerate(datas):
+        try:
+            stamp, names, row = unpack(decoder.decode(type_name, data))
+            row = [float(v) for v in row]
+        except _UNPACK_ERRORS:
+            _count(rejected, 'malformed')
+            continue
+        rows.append((index, int(stamp), tuple(names), row))
+    layouts = Counter(names for _, _, names, _ in rows)
+    layout = layouts.most_common(1)[0][0] if layouts else ()
+    kept = [r for r in rows if r[2] == layout]
+    if len(kept) < len(rows):
+        _count(rejected, 'field names', len(rows) - len(kept))
+    width = max((len(r[3]) for r in kept), default=0)
+    values = np.full((len(kept), width), np.nan)
+    for place, (_, _, _, row) in enumerate(kept):
+        values[place, :len(row)] = row
+    return TopicSeries(topic, np.array([r[1] for r in kept], dtype=np.int64), values, layout,
+                       np.asarray(log_times_ns, dtype=np.int64)[[r[0] for r in kept]])
+
+
 def series_of(topic: str, type_name: str, messages: Sequence[Any]) -> TopicSeries:
     """The series of a per-step topic from its decoded messages.
 
@@ -223,6 +282,9 @@ class BagData:
     truncated : bool
     reason : str
     message_count : int
+    rejected : dict of str to dict of str to int
+        Per bag topic, the messages skipped as foreign or malformed, by reason
+        (``malformed``, ``field names``, ``type <other type>``).
     """
 
     path: Path
@@ -232,6 +294,7 @@ class BagData:
     truncated: bool = False
     reason: str = ''
     message_count: int = 0
+    rejected: dict[str, dict[str, int]] = field(default_factory=dict)
 
 
 def _missing_topics_error(path: Path, missing: Sequence[str], with_messages: Iterable[str],
@@ -252,31 +315,58 @@ def _missing_topics_error(path: Path, missing: Sequence[str], with_messages: Ite
 
 @functools.lru_cache(maxsize=256)
 def _scored_topic(bag_topic: str) -> bool:
-    """Whether the scorer reads this bag topic (the clock and the motion report it does not)."""
+    """Whether the scorer reads this bag topic (the clock and the diagnostics it does not)."""
     return any(topic_matches(bag_topic, topic.name) for topic in SCORED_TOPICS)
+
+
+def _check_mcap_files(reader: BagReader) -> None:
+    """Raise ValueError when no file of the bag is more than an MCAP magic long."""
+    sizes = {path: path.stat().st_size for path in reader.files}
+    if all(size < len(MCAP_MAGIC) for size in sizes.values()):
+        first = reader.files[0]
+        raise ValueError(f'{first} is not an MCAP file ({sizes[first]} bytes'
+                         + (', and so are the other files of the bag)' if len(sizes) > 1
+                            else ')'))
+
+
+def _main_types(raw: Mapping[str, Mapping[str, Any]],
+                rejected: dict[str, dict[str, int]]) -> dict[str, str]:
+    """The type of each topic: that of most of its messages; the others counted foreign."""
+    types = {}
+    for topic, by_type in raw.items():
+        main = max(by_type, key=lambda name: len(by_type[name][0]))
+        types[topic] = main
+        for other, (datas, _) in by_type.items():
+            if other != main:
+                _count(rejected.setdefault(topic, {}), f'type {other}', len(datas))
+    return types
 
 
 def read_bag_data(path: str | Path, namespace: str | None = None) -> BagData:
     """Read and decode the topics the scorer needs from a bag directory or ``.mcap`` file.
 
+    A cut file (a killed recorder) is read up to its last complete record, without changing
+    it. Messages that are not of their topic's form are skipped and counted
+    (:attr:`BagData.rejected`).
+
     Raises
     ------
     ValueError
-        For a missing path, a bag without the required topics (names them), or a malformed
-        message (names the topic).
+        For a missing path, a file that is not MCAP, or a bag without the required topics
+        (names them).
     """
     path = Path(path)
     if not path.exists():
         raise ValueError(f'bag {path} does not exist')
     reader = BagReader(path)
-    raw: dict[str, list[bytes]] = {}
-    log_times: dict[str, list[int]] = {}
-    types: dict[str, str] = {}
+    _check_mcap_files(reader)
+    raw: dict[str, dict[str, tuple[list[bytes], list[int]]]] = {}
     for topic, type_name, log_time, data in reader.read_raw(_scored_topic):
-        if topic not in raw:
-            raw[topic], log_times[topic], types[topic] = [], [], type_name
-        raw[topic].append(data)
-        log_times[topic].append(log_time)
+        datas, logs = raw.setdefault(topic, {}).setdefault(type_name, ([], []))
+        datas.append(data)
+        logs.append(log_time)
+    rejected: dict[str, dict[str, int]] = {}
+    types = _main_types(raw, rejected)
     decoder = reader.decoder()
     found = match_topics(raw, namespace)
     missing = [name for name in REQUIRED if name not in found]
@@ -286,11 +376,18 @@ def read_bag_data(path: str | Path, namespace: str | None = None) -> BagData:
     for topic in STEP_TOPICS:
         if topic.name in found:
             name = found[topic.name]
-            series[topic.name] = decode_series(name, types[name], raw[name], decoder)
-            series[topic.name].log_times_ns = np.asarray(log_times[name], dtype=np.int64)
+            datas, logs = raw[name][types[name]]
+            series[topic.name] = tolerant_series(name, types[name], datas, logs, decoder,
+                                                 rejected.setdefault(name, {}))
     link: dict[str, str] = {}
     link_topic = found.get(contract.TRANSMITTER_LINK.name)
-    for data in raw.get(link_topic, ()):
-        link.update(msgs.unpack_link(decoder.decode(types[link_topic], data)))
+    if link_topic is not None:
+        for data in raw[link_topic][types[link_topic]][0]:
+            try:
+                link.update(msgs.unpack_link(decoder.decode(types[link_topic], data)))
+            except _UNPACK_ERRORS:
+                _count(rejected.setdefault(link_topic, {}), 'malformed')
+    rejected = {topic: counts for topic, counts in rejected.items() if counts}
     return BagData(path, series, link, found, reader.truncated, reader.reason,
-                   sum(len(v) for v in raw.values()))
+                   sum(len(d) for by_type in raw.values() for d, _ in by_type.values()),
+                   rejected)

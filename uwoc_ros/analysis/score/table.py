@@ -36,10 +36,12 @@ TABLE_COLUMNS = (
 )
 
 
-def _format(value: float | None, spec: str) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+def _format(value: float | None, spec: str, key: str = '') -> str:
+    """A figure as printed: n/a when not available, ``never`` for a time never reached."""
+    shown = _json_number(value, key)
+    if shown is None:
         return 'n/a'
-    return format(value, spec)
+    return shown if isinstance(shown, str) else format(value, spec)
 
 
 def run_label(path: str) -> str:
@@ -53,7 +55,8 @@ def format_table(scores: Sequence[BagScore]) -> str:
                if any(c[0] in s.figures for s in scores)]
     header = ['run'] + [c[1] for c in columns]
     rows = [[run_label(s.bag) + (' (cut)' if s.truncated else '')]
-            + [_format(s.figures.get(key), spec) for key, _, spec in columns] for s in scores]
+            + [_format(s.figures.get(key), spec, key) for key, _, spec in columns]
+            for s in scores]
     widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
     lines = ['  '.join(cell.rjust(w) if i else cell.ljust(w)
                        for i, (cell, w) in enumerate(zip(row, widths)))
@@ -88,10 +91,21 @@ def format_details(score: BagScore) -> str:
     for topic, gaps in score.topic_gaps.items():
         lines.append(f'  {topic}: {gaps["count"]} msgs, steps {gaps["first_step"]}–'
                      f'{gaps["last_step"]}, missing {gaps["missing"]} in {gaps["gaps"]} gap(s) '
-                     f'(longest {gaps["longest_gap"]}), duplicates {gaps["duplicates"]}')
+                     f'(longest {gaps["longest_gap"]}), duplicates {gaps["duplicates"]}'
+                     + (f', after the run {gaps["after_run"]}' if gaps.get('after_run') else '')
+                     + (f', foreign stamps {gaps["foreign_stamps"]}'
+                        if gaps.get('foreign_stamps') else ''))
     for key in ('estimator_predict_only', 'solve_time_median_ms'):
         lines.append(f'  {key}: {_format(score.figures.get(key), ".4g")}')
     return '\n'.join(lines)
+
+
+def _csv_value(value: float, key: str) -> str:
+    """A figure in the CSV: empty when not available, ``never`` for a time never reached."""
+    shown = _json_number(value, key)
+    if shown is None:
+        return ''
+    return shown if isinstance(shown, str) else repr(value)
 
 
 def write_outputs(scores: Sequence[BagScore], out_dir: str | Path) -> list[Path]:
@@ -106,11 +120,10 @@ def write_outputs(scores: Sequence[BagScore], out_dir: str | Path) -> list[Path]
     csv_path = out_dir / 'scores.csv'
     with csv_path.open('w', newline='') as handle:
         writer = csv.writer(handle)
-        writer.writerow(['bag', 'truncated'] + keys)
+        writer.writerow(['bag', 'truncated', 'reacquire'] + keys)
         for score in scores:
-            writer.writerow([score.bag, int(score.truncated)]
-                            + ['' if _json_number(score.figures.get(k, math.nan)) is None
-                               else repr(score.figures[k]) for k in keys])
+            writer.writerow([score.bag, int(score.truncated), score.reacquire]
+                            + [_csv_value(score.figures.get(k, math.nan), k) for k in keys])
     written = [json_path, csv_path]
     from uwoc_ros.analysis.plots import plot_bag_runs
 
