@@ -54,3 +54,4 @@
     discovery_period_s: 0.1
     chunk_size: 4096              # bytes; small chunks survive SIGKILL
     flush_interval_s: 0.2         # SIGKILL: at most ~0.25 s lost (issue 12: <= 0.5 s)
+    namespaces: ['.']             # recorded namespaces, matched exactly; '.' = the pair's own

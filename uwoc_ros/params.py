@@ -259,6 +259,9 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'byte', min_value=1),
     ParamSpec('flush_interval_s', 'double', 'flush the bag to the OS at least this often',
               's', min_value=0.0, exclusive_min=True),
+    ParamSpec('namespaces', 'string_array', 'namespaces to record, matched exactly (N/<topic> '
+              "and N/<node>/<topic>, not deeper): absolute, or relative to the recorder's own "
+              "('.' = its own, the pair's)"),
 )
 NODE_PARAMETER_SPECS: dict[str, ParamSpec] = {spec.name: spec for spec in NODE_PARAMETERS}
 
@@ -277,7 +280,8 @@ NODE_PARAMETER_NAMES: dict[str, tuple[str, ...]] = {
     'controller': ('start_time_s', 'deferred_publish_s', 'controller',
                    'controller_checkpoint_path', 'controller_checkpoint_max_gap_steps',
                    'stale_estimate_timeout_s'),
-    'recorder': ('bag_dir', 'discovery_period_s', 'chunk_size', 'flush_interval_s'),
+    'recorder': ('bag_dir', 'discovery_period_s', 'chunk_size', 'flush_interval_s',
+                 'namespaces'),
 }
 SCENARIO_KEYS_OF: dict[str, tuple[str, ...]] = {
     'transmitter': ('sample_period_s', 'setpoint.', 'link.'),

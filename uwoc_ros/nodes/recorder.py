@@ -1,23 +1,32 @@
 """Recorder node: every topic of the pair into a rosbag2 (MCAP) bag via ``BagWriter``.
 
-Discovers topics periodically (every ``discovery_period_s``): each topic inside the node's
-namespace (the pair's ``clock`` included, remapped there) that has a publisher is added to the
-bag with the publishers' offered QoS (``get_publishers_info_by_topic``) and subscribed raw
-(``raw=True``: the CDR bytes are stored as sent) with reliable, KEEP_ALL QoS, transient-local
+Discovers topics periodically (every ``discovery_period_s``): each topic of the namespaces in
+``namespaces`` (default ``['.']``: the recorder's own, i.e. its pair's; the pair's ``clock``
+included, remapped there) that has a publisher is added to the bag with the publishers'
+offered QoS (``get_publishers_info_by_topic``) and subscribed raw (``raw=True``: the CDR
+bytes are stored as sent) with reliable, KEEP_ALL QoS, transient-local
 when every publisher is (latched topics). Log time is the wall-clock receive time, publish
 time the publisher's source timestamp. The channel waits for this node's subscriptions before
 step 0, so nothing of the run is missed.
 
+A topic is of namespace N when it is N/<name> or N/<node>/<name> for a node of the pair
+(:data:`uwoc_ros.contract.topics.NODES`: ``controller/step``, ``transmitter/link``): matched
+exactly, so a pair in ``/nest`` does not record ``/nest/inner/*`` and a pair in the root
+namespace does not record the other pairs (:func:`in_namespaces`).
+
 On SIGINT/SIGTERM the node takes what is still queued, then closes the bag (summary, footer,
 ``metadata.yaml``). The writer uses small chunks and flushes every ``flush_interval_s``, so a
-SIGKILL loses at most about that much.
+SIGKILL loses at most about that much. A recorder started again on the same ``bag_dir``
+continues the bag as its next split file (``BagWriter(append=True)``: the killed file is
+completed first), so the bag holds one run in several files.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from datetime import datetime
 import os
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 import time
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -35,6 +44,43 @@ def default_bag_dir(namespace: str) -> Path:
     return home / 'bags' / f'{label}_{datetime.now():%Y%m%d_%H%M%S}'
 
 
+#: Topics of the ROS graph itself, never a pair's (the root namespace has them).
+GLOBAL_TOPICS = ('/rosout', '/parameter_events')
+
+
+def resolve_namespaces(own: str, given: Iterable[str]) -> tuple[str, ...]:
+    """Absolute namespaces from the ``namespaces`` parameter: absolute names as they are,
+    relative ones under ``own`` (``'.'`` is ``own`` itself).
+
+    Raises
+    ------
+    ValueError
+        For an empty list or an empty name.
+    """
+    resolved = []
+    for name in given:
+        if not name or not name.strip():
+            raise ValueError(f'namespaces: empty namespace name in {list(given)!r}')
+        path = PurePosixPath(name if name.startswith('/') else f'{own.rstrip("/")}/{name}')
+        parts = [part for part in path.parts if part not in ('/', '.')]
+        resolved.append('/' + '/'.join(parts))
+    if not resolved:
+        raise ValueError("namespaces: empty list (give ['.'] for the recorder's own)")
+    return tuple(dict.fromkeys(resolved))
+
+
+def in_namespaces(topic: str, namespaces: Iterable[str]) -> bool:
+    """Whether ``topic`` is N/<name> or N/<node>/<name> (a node of the pair) for some N."""
+    if topic in GLOBAL_TOPICS:
+        return False
+    parent = PurePosixPath(topic).parent
+    for namespace in namespaces:
+        if str(parent) == namespace or (parent.name in topics.NODES
+                                        and str(parent.parent) == namespace):
+            return True
+    return False
+
+
 class Recorder(UwocNode):
     """Record the pair's topics."""
 
@@ -42,13 +88,17 @@ class Recorder(UwocNode):
         super().__init__('recorder')
         bag_dir = self.get_parameter('bag_dir').value
         self.bag_dir = Path(bag_dir) if bag_dir else default_bag_dir(self.get_namespace())
+        self.namespaces = resolve_namespaces(self.get_namespace(),
+                                             self.get_parameter('namespaces').value)
         self.writer = BagWriter(self.bag_dir, chunk_size=self.get_parameter('chunk_size').value,
-                                flush_interval_s=self.get_parameter('flush_interval_s').value)
+                                flush_interval_s=self.get_parameter('flush_interval_s').value,
+                                append=True)
         self.subscriptions_by_topic: dict[str, object] = {}
         self.make_publisher('diagnostics', topics.DIAGNOSTICS)
-        ns = self.get_namespace()
-        self.prefix = '/' if ns == '/' else ns + '/'
-        self.get_logger().info(f'recording {self.prefix}* into {self.bag_dir}')
+        continued = (f' (continued as split file {self.writer.file_name})'
+                     if self.writer.split_index else '')
+        self.get_logger().info(f'recording namespaces {", ".join(self.namespaces)} into '
+                               f'{self.bag_dir}{continued}')
         self.discover()
         self.create_timer(self.get_parameter('discovery_period_s').value, self.discover,
                           clock=self.steady_clock)
@@ -56,9 +106,7 @@ class Recorder(UwocNode):
     def discover(self) -> None:
         """Subscribe to every new topic of the namespace that has a publisher."""
         for topic, types in self.get_topic_names_and_types():
-            if topic in self.subscriptions_by_topic or not topic.startswith(self.prefix):
-                continue
-            if self.prefix == '/' and topic in ('/rosout', '/parameter_events'):
+            if topic in self.subscriptions_by_topic or not in_namespaces(topic, self.namespaces):
                 continue
             infos = self.get_publishers_info_by_topic(topic)
             if not infos or len(types) != 1:

@@ -1,0 +1,141 @@
+"""The recorder: namespaces matched exactly (issue 12 item 7) and a restarted recorder that
+continues its bag as the next split file (items 6 and 14), with real recorder processes and an
+in-test publisher."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import time
+
+from graph_helpers import probe_node, ros_context, spin_until
+from mcap.reader import make_reader
+import pytest
+from rosbags.rosbag2 import Reader as RosbagsReader
+
+from uwoc_ros.contract import messages as msgs
+from uwoc_ros.graph.runner import Graph
+from uwoc_ros.nodes.recorder import in_namespaces, resolve_namespaces
+
+SUFFIX = f'_{os.getpid()}'
+DISCOVERY_PERIOD_S = 0.1           # config/graph.yaml discovery_period_s
+
+
+def test_namespace_matching_is_exact():
+    nest = resolve_namespaces('/nest', ['.'])
+    assert nest == ('/nest',)
+    assert in_namespaces('/nest/estimate', nest)
+    assert in_namespaces('/nest/controller/step', nest)
+    assert in_namespaces('/nest/transmitter/link', nest)
+    for other in ('/nest/inner/estimate', '/nest/inner/controller/step', '/nestle/estimate',
+                  '/estimate'):
+        assert not in_namespaces(other, nest), other
+    root = resolve_namespaces('/', ['.'])
+    assert root == ('/',)
+    assert in_namespaces('/estimate', root) and in_namespaces('/controller/step', root)
+    for other in ('/pair1/estimate', '/pair1/controller/step', '/rosout', '/parameter_events'):
+        assert not in_namespaces(other, root), other
+    assert resolve_namespaces('/a', ['.', 'b', '/c/', '/a']) == ('/a', '/a/b', '/c')
+    with pytest.raises(ValueError, match='empty'):
+        resolve_namespaces('/a', [''])
+
+
+def _bag_topics(bag: Path) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    with RosbagsReader(bag) as reader:
+        for connection, _, _ in reader.messages():
+            counts[connection.topic] = counts.get(connection.topic, 0) + 1
+    return counts
+
+
+@pytest.mark.graph
+def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
+        tmp_path, ros_domain_id):
+    """A recorder in /nest records /nest/* and /nest/<node>/*, not /nest/inner/*; one in the
+    root namespace records /* and not the other pairs. The /nest recorder SIGKILLed and started
+    again on its bag directory goes on in <bag>_1.mcap; rosbags reads the two files as one bag
+    whose MCAP sequence numbers continue."""
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from sensor_msgs.msg import JointState
+
+    env = dict(os.environ, UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
+    nest = f'/nest{SUFFIX}'
+    extra = ['-p', 'expected_nodes:=[recorder]', '-p', 'start_timeout_s:=0.5']
+    bags = {'nest': tmp_path / 'nest', 'root': tmp_path / 'root'}
+    graphs = {'nest': Graph(namespace=nest, log_dir=tmp_path / 'nest_logs',
+                            bag_dir=bags['nest'], env=env, nodes=('recorder',), extra=extra),
+              'root': Graph(namespace='/', log_dir=tmp_path / 'root_logs',
+                            bag_dir=bags['root'], env=env, nodes=('recorder',), extra=extra)}
+    context = ros_context(ros_domain_id)
+    node, executor = probe_node(context, f'publisher{SUFFIX}')
+    wanted = {f'{nest}/estimate': PoseWithCovarianceStamped, '/estimate':
+              PoseWithCovarianceStamped, f'{nest}/controller/step': JointState,
+              '/controller/step': JointState}
+    unwanted = {f'{nest}/inner/estimate': PoseWithCovarianceStamped,
+                f'{nest}/inner/controller/step': JointState,
+                f'/other{SUFFIX}/estimate': PoseWithCovarianceStamped}
+    publishers = {topic: node.create_publisher(kind, topic, 100)
+                  for topic, kind in {**wanted, **unwanted}.items()}
+    sent = {'count': 0}
+
+    def publish_batch(count: int) -> None:
+        for _ in range(count):
+            stamp = 1_000_000_000 + sent['count'] * 100_000_000
+            for publisher in publishers.values():
+                if publisher.msg_type is JointState:
+                    publisher.publish(msgs.joint_state(stamp, ['a'], [1.0]))
+                else:
+                    publisher.publish(msgs.pack_estimate(stamp, [5.0, 0.0, 0.0],
+                                                         [[1, 0, 0], [0, 1, 0], [0, 0, 1]]))
+            sent['count'] += 1
+            spin_until(executor, lambda: False, 0.02)
+
+    def matched(topics) -> bool:
+        return all(publishers[t].get_subscription_count() >= 1 for t in topics)
+
+    try:
+        assert spin_until(executor, lambda: matched(wanted), 60.0), \
+            {name: g.log('recorder')[-1500:] for name, g in graphs.items()}
+        spin_until(executor, lambda: False, 20 * DISCOVERY_PERIOD_S)   # time to take more
+        assert not any(publishers[t].get_subscription_count() for t in unwanted), \
+            {t: publishers[t].get_subscription_count() for t in unwanted}
+        publish_batch(20)
+        spin_until(executor, lambda: False, 1.0)
+        graphs['nest'].send('recorder', signal.SIGKILL)
+        assert graphs['nest'].wait_for('recorder', 10.0) == -signal.SIGKILL
+        restarted = Graph(namespace=nest, log_dir=tmp_path / 'nest_logs2', bag_dir=bags['nest'],
+                          env=env, nodes=('recorder',), extra=extra)
+        graphs['nest2'] = restarted
+        deadline = time.monotonic() + 60.0
+        while f'recording {nest}/estimate' not in restarted.log('recorder'):
+            assert restarted.poll()['recorder'] is None, restarted.log('recorder')
+            assert time.monotonic() < deadline, restarted.log('recorder')
+            spin_until(executor, lambda: False, 0.1)
+        spin_until(executor, lambda: False, 0.5)
+        publish_batch(20)
+        spin_until(executor, lambda: False, 1.0)
+    finally:
+        node.destroy_node()
+        import rclpy
+        rclpy.try_shutdown(context=context)
+        codes = {}
+        for name in ('nest2', 'root'):
+            if name in graphs:
+                graphs[name].stop()
+                codes[name] = graphs[name].poll()['recorder']
+    assert codes == {'nest2': 0, 'root': 0}, codes
+    assert 'continued as split file nest_1.mcap' in graphs['nest2'].log('recorder')
+    assert sorted(p.name for p in bags['nest'].glob('*.mcap')) == ['nest_0.mcap', 'nest_1.mcap']
+    nest_topics = _bag_topics(bags['nest'])
+    assert nest_topics[f'{nest}/estimate'] == 40 and nest_topics[f'{nest}/controller/step'] == 40
+    assert not [t for t in nest_topics if '/inner/' in t or t.startswith('/other')]
+    root_topics = _bag_topics(bags['root'])
+    assert root_topics['/estimate'] == 40 and root_topics['/controller/step'] == 40
+    assert not [t for t in root_topics if t.startswith((nest, '/other'))], root_topics
+    sequences = []
+    for name in ('nest_0.mcap', 'nest_1.mcap'):
+        with open(bags['nest'] / name, 'rb') as handle:
+            sequences += [m.sequence for _, c, m in make_reader(handle).iter_messages(
+                log_time_order=False) if c.topic == f'{nest}/estimate']
+    assert sequences == list(range(1, 41))
