@@ -4,10 +4,12 @@ continued as the next split file when the writer is started again (issue 12 item
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 import random
 import shutil
 import struct
+import subprocess
 
 from bag_kill import KILL_TOPICS, kill_writer, lost_seconds, recorder_writer_settings
 from mcap.reader import make_reader
@@ -86,7 +88,8 @@ def test_killed_writer_recovered_at_random_instants(tmp_path):
         assert meta['message_count'] == len(values)
         assert bag_cli.main(['recover', str(bag)]) == 0        # again: nothing left to do
     assert unreadable_before >= KILL_INSTANTS // 2, 'the killed bags were readable anyway?'
-    print(f'worst loss {worst:.3f} s over {KILL_INSTANTS} kills')
+    print(f'worst loss {worst:.3f} s over {KILL_INSTANTS} kills; {unreadable_before} killed '
+          'bags unreadable by rosbags before the recovery')
 
 
 def test_recover_to_another_directory_leaves_the_input(tmp_path, capsys):
@@ -159,3 +162,21 @@ def test_append_refuses_a_directory_that_is_not_a_bag(tmp_path):
     shutil.rmtree(tmp_path / 'other')
     with BagWriter(tmp_path / 'other', append=True) as writer:      # a new bag
         assert writer.file_name == 'other_0.mcap'
+
+
+def test_recover_script_runs(tmp_path):
+    """``scripts/recover_bag.sh`` (the user's entry point) recovers a killed bag."""
+    killed = kill_writer(tmp_path / 'bag', 0.6)
+    assert killed.written
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, UWOC_SKIP_SETUP='1')
+    proc = subprocess.run(['bash', str(root / 'scripts' / 'recover_bag.sh'),
+                           str(tmp_path / 'bag')],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert 'metadata.yaml written' in proc.stdout
+    values, _ = _rosbags_numbers(tmp_path / 'bag')
+    assert values
+    usage = subprocess.run(['bash', str(root / 'scripts' / 'recover_bag.sh'), '--help'],
+                           capture_output=True, text=True, env=env, timeout=120)
+    assert usage.returncode == 0 and '--out' in usage.stdout
