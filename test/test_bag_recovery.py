@@ -101,6 +101,10 @@ def test_recover_to_another_directory_leaves_the_input(tmp_path, capsys):
     assert bag_cli.main(['recover', str(tmp_path / 'bag'), '--out', str(tmp_path / 'out')]) == 0
     assert 'rewritten with' in capsys.readouterr().out
     assert _digest(tmp_path / 'bag') == before
+    assert bag_cli.main(['info', str(tmp_path / 'bag')]) == 0
+    assert 'Truncated:         True' in capsys.readouterr().out
+    assert bag_cli.main(['info', str(tmp_path / 'out')]) == 0
+    assert 'Truncated:         False' in capsys.readouterr().out
     values, _ = _rosbags_numbers(tmp_path / 'out')
     assert values and sorted(values) == [float(i) for i in range(len(values))]
     assert bag_cli.main(['recover', str(tmp_path / 'bag'), '--out', str(tmp_path / 'out')]) == 2

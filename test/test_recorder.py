@@ -139,3 +139,17 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
             sequences += [m.sequence for _, c, m in make_reader(handle).iter_messages(
                 log_time_order=False) if c.topic == f'{nest}/estimate']
     assert sequences == list(range(1, 41))
+
+
+def test_graph_refuses_a_bag_directory_of_another_run(tmp_path, capsys):
+    """A recorder restarted within a run continues its bag; a new ``graph.sh --bag`` run on a
+    directory that holds a bag would merge two runs: refused before anything starts."""
+    from uwoc_ros.graph import runner
+
+    (tmp_path / 'bag').mkdir()
+    (tmp_path / 'bag' / 'bag_0.mcap').write_bytes(b'')
+    with pytest.raises(SystemExit) as exit_info:
+        runner.main(['--bag', str(tmp_path / 'bag')])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert 'is not empty: a new run needs a new bag directory' in err and err.count('\n') == 1

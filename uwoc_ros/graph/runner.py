@@ -283,6 +283,9 @@ def main(argv: Sequence[str] | None = None) -> None:
             raise ValueError('--pin-loop pins separate processes; not with --single-process')
         for path in args.params:     # unknown keys stop the run before anything starts
             check_params_file(path)
+        if args.bag and Path(args.bag).is_dir() and any(Path(args.bag).iterdir()):
+            raise ValueError(f'--bag {args.bag} is not empty: a new run needs a new bag '
+                             'directory (a recorder restarted within a run continues its bag)')
         pinning = loop_pinning(os.sched_getaffinity(0)) if args.pin_loop else None
     except ValueError as error:
         print(f'configuration error: {error}', file=sys.stderr)
