@@ -153,3 +153,78 @@ def test_graph_refuses_a_bag_directory_of_another_run(tmp_path, capsys):
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert 'is not empty: a new run needs a new bag directory' in err and err.count('\n') == 1
+
+
+#: Issue 12 item 6: recorder SIGKILLs, each at a random instant, and the loss allowed per kill.
+RECORDER_KILLS = 20
+MAX_LOST_S = 0.5
+
+
+@pytest.mark.graph
+def test_recorder_killed_at_random_instants_every_bag_recovered(tmp_path, ros_domain_id):
+    """A real recorder SIGKILLed 20 times, each at a random instant 0.1–1.5 s after it
+    subscribed, and started again on the same bag directory each time: every killed file is
+    completed by the next start (the last by ``recover_bag``), rosbags reads the 20 files as
+    one bag without error, and each file ends at most MAX_LOST_S before its kill."""
+    import random
+
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    import rclpy
+
+    from uwoc_ros.bag.recover import recover_bag
+
+    env = dict(os.environ, UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
+    ns = f'/kill{SUFFIX}'
+    bag = tmp_path / 'kill'
+    extra = ['-p', 'expected_nodes:=[recorder]', '-p', 'start_timeout_s:=0.5']
+    rng = random.Random(12)
+    context = ros_context(ros_domain_id)
+    node, executor = probe_node(context, f'publisher{SUFFIX}')
+    publisher = node.create_publisher(PoseWithCovarianceStamped, f'{ns}/estimate', 1000)
+    sent = {'count': 0}
+
+    def publish_for(seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            publisher.publish(msgs.pack_estimate(1_000_000_000 + sent['count'] * 10_000_000,
+                                                 [5.0, 0.0, 0.0], [[1, 0, 0], [0, 1, 0],
+                                                                   [0, 0, 1]]))
+            sent['count'] += 1
+            executor.spin_once(timeout_sec=0.01)
+
+    kills_ns = []
+    try:
+        for index in range(RECORDER_KILLS):
+            graph = Graph(namespace=ns, log_dir=tmp_path / f'logs{index}', bag_dir=bag, env=env,
+                          nodes=('recorder',), extra=extra)
+            deadline = time.monotonic() + 60.0
+            while f'recording {ns}/estimate' not in graph.log('recorder'):
+                assert graph.poll()['recorder'] is None, graph.log('recorder')
+                assert time.monotonic() < deadline, graph.log('recorder')
+                publish_for(0.05)
+            publish_for(rng.uniform(0.1, 1.5))
+            kills_ns.append(time.time_ns())
+            graph.send('recorder', signal.SIGKILL)
+            assert graph.wait_for('recorder', 10.0) == -signal.SIGKILL
+            if index:
+                assert f'continued as split file kill_{index}.mcap' in graph.log('recorder')
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    recovery = recover_bag(bag)
+    assert [f.path.name for f in recovery.files] == [f'kill_{i}.mcap'
+                                                     for i in range(RECORDER_KILLS)]
+    assert sum(not f.complete for f in recovery.files) == 1      # the others: by the restarts
+    last_log: dict[int, int] = {}
+    with RosbagsReader(bag) as reader:
+        count = sum(1 for _ in reader.messages())
+    assert count == recovery.contents.message_count > 0
+    for index in range(RECORDER_KILLS):
+        with open(bag / f'kill_{index}.mcap', 'rb') as handle:
+            stats = make_reader(handle).get_summary().statistics
+        assert stats.message_count > 0, index
+        last_log[index] = stats.message_end_time
+    lost = {i: (kills_ns[i] - last_log[i]) / 1e9 for i in range(RECORDER_KILLS)}
+    print(f'loss per kill (s): worst {max(lost.values()):.3f}, '
+          f'median {sorted(lost.values())[RECORDER_KILLS // 2]:.3f}')
+    assert max(lost.values()) <= MAX_LOST_S, lost
