@@ -137,6 +137,19 @@ def test_foreign_and_malformed_messages_are_skipped_and_counted(tmp_path, lqr_ru
     assert result.as_json()['foreign_messages'] == result.foreign
 
 
+def test_a_topic_of_foreign_messages_only_is_left_out(tmp_path, lqr_run, scenario):
+    """Most messages on ``photodiode`` of a type the scorer cannot read: those are foreign,
+    the one of the right type is the topic."""
+    bag = write_simulation_bag(tmp_path / 'only', lqr_run, scenario,
+                               drop={'photodiode': range(STEPS + 1)})
+    _append(bag, [('/pair1/photodiode', 'std_msgs/msg/Float64', Float64(data=float(i)), i)
+                  for i in range(5)])
+    result = bag_score.score_bag(bag, scenario=scenario)
+    assert result.foreign == {'/pair1/photodiode': {'type std_msgs/msg/Float64': 5}}
+    assert math.isnan(result.figures.get('ber_met_fraction', math.nan))   # none scored
+    assert any('no photodiode topic' in note for note in result.notes)
+
+
 # ---- item 9: failures not hidden ----------------------------------------------------------
 
 def test_never_reacquired_is_said_and_differs_from_no_fault(tmp_path, lqr_run, scenario,

@@ -9,7 +9,10 @@ records themselves are written by the ``mcap`` library's ``Writer``.
 Durability: the MCAP data is chunked in small chunks and the file is flushed to the operating
 system whenever the oldest unflushed message is ``flush_interval_s`` old (by the writing thread
 and by a background thread), so a SIGKILLed writer loses at most about that much data.
-``metadata.yaml`` is rewritten atomically every ``metadata_interval_s``. rosbags' rosbag2
+``metadata.yaml`` is rewritten atomically every ``metadata_interval_s``. What a SIGKILL leaves
+is read by :mod:`uwoc_ros.bag.reader` as it is, made complete by
+:func:`uwoc_ros.bag.recover.recover_bag` (``uwoc_bag recover``), and continued as the next
+split file by a writer opened with ``append=True``. rosbags' rosbag2
 ``Writer`` keeps 1 MiB chunks in memory and writes ``metadata.yaml`` only at ``close()``: it
 loses far more on SIGKILL (measured in ``benchmarks/bench_bag_writers.py``, docs/architecture.md).
 
@@ -122,8 +125,9 @@ class BagWriter:
     Parameters
     ----------
     bag_dir : path-like
-        The bag directory; created, and it must not exist or be empty. The data goes to
-        ``<bag_dir>/<bag_dir.name>_0.mcap``, the bag metadata to ``<bag_dir>/metadata.yaml``.
+        The bag directory; created, and it must not exist or be empty (see ``append``). The
+        data goes to ``<bag_dir>/<bag_dir.name>_0.mcap``, the bag metadata to
+        ``<bag_dir>/metadata.yaml``.
     chunk_size : int
         MCAP chunk size in bytes (rosbag2 uses 768 KiB; small chunks keep a SIGKILLed file
         readable up to its last second).

@@ -11,7 +11,7 @@ decoder agrees on its first and last message (:mod:`uwoc_ros.bag.columns`).
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 import functools
 import math
@@ -329,16 +329,23 @@ def _check_mcap_files(reader: BagReader) -> None:
                             else ')'))
 
 
-def _main_types(raw: Mapping[str, Mapping[str, Any]],
+def _main_types(raw: dict[str, dict[str, Any]],
                 rejected: dict[str, dict[str, int]]) -> dict[str, str]:
-    """The type of each topic: that of most of its messages; the others counted foreign."""
+    """The type of each topic: of most of its messages among the types the scorer reads (a
+    per-step topic needs a per-step type); the others are counted foreign, and a per-step topic
+    without a message of a per-step type is left out (as if not recorded)."""
     types = {}
-    for topic, by_type in raw.items():
-        main = max(by_type, key=lambda name: len(by_type[name][0]))
-        types[topic] = main
+    for topic, by_type in list(raw.items()):
+        step_topic = any(topic_matches(topic, t.name) for t in STEP_TOPICS)
+        readable = [name for name in by_type if not step_topic or name in _ROW_UNPACKERS]
+        main = max(readable, key=lambda name: len(by_type[name][0])) if readable else None
         for other, (datas, _) in by_type.items():
             if other != main:
                 _count(rejected.setdefault(topic, {}), f'type {other}', len(datas))
+        if main is None:
+            del raw[topic]
+        else:
+            types[topic] = main
     return types
 
 
