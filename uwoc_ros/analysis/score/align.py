@@ -223,12 +223,14 @@ def _drop_foreign_stamps(data: BagData, start_ns: int, sample_period_s: float
     """Take the messages whose stamps are not the run's out of ``data.series``; their count
     per topic."""
     counts: dict[str, int] = {}
-    sample_steps = [step_indices(data.series[name].stamps_ns, start_ns, sample_period_s)
-                    for name in SAMPLE_TOPICS if name in data.series]
-    on_grid = [steps[~foreign_stamps(data.series[name].stamps_ns, start_ns, sample_period_s)]
-               for name, steps in zip([n for n in SAMPLE_TOPICS if n in data.series],
-                                      sample_steps)]
-    last = max((int(steps.max()) for steps in on_grid if steps.size), default=None)
+    last = None     # the last sample step on the grid
+    for name in SAMPLE_TOPICS:
+        if name in data.series:
+            stamps = data.series[name].stamps_ns
+            steps = step_indices(stamps, start_ns, sample_period_s)[
+                ~foreign_stamps(stamps, start_ns, sample_period_s)]
+            if steps.size:
+                last = int(steps.max()) if last is None else max(last, int(steps.max()))
     for name, series in list(data.series.items()):
         foreign = foreign_stamps(series.stamps_ns, start_ns, sample_period_s, last)
         if foreign.any():
