@@ -108,6 +108,8 @@ def test_restarted_recorder_second_file_continues_the_numbering(tmp_path, lqr_ru
     assert (gaps['first_step'], gaps['last_step']) == (0, STEPS)
     assert (gaps['missing'], gaps['gaps'], gaps['longest_gap']) == (10, 1, 10)
     assert result.figures['steps'] == STEPS
+    assert any('bag of 2 split files (restarted_0.mcap, restarted_1.mcap' in note
+               for note in result.notes), result.notes
 
 
 # ---- item 8: foreign and malformed messages ---------------------------------------------

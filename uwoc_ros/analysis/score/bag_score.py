@@ -84,6 +84,10 @@ def _health_notes(data: BagData, arrays: RunArrays) -> list[str]:
     not of the run, messages after the run, non-finite truth or estimates, gaps of the
     transmitter's motion report."""
     notes = []
+    if len(data.files) > 1:
+        names = ', '.join(path.name for path in data.files)
+        notes.append(f'bag of {len(data.files)} split files ({names}; a restarted recorder '
+                     'continues its bag): read as one run')
     for topic, counts in data.rejected.items():
         reasons = ', '.join(f'{reason} {count}' for reason, count in counts.items())
         notes.append(f'{topic}: {sum(counts.values())} foreign or malformed message(s) '

@@ -285,6 +285,8 @@ class BagData:
     rejected : dict of str to dict of str to int
         Per bag topic, the messages skipped as foreign or malformed, by reason
         (``malformed``, ``field names``, ``type <other type>``).
+    files : list of Path
+        The MCAP files read, in order (several: split files, e.g. a restarted recorder's).
     """
 
     path: Path
@@ -295,6 +297,7 @@ class BagData:
     reason: str = ''
     message_count: int = 0
     rejected: dict[str, dict[str, int]] = field(default_factory=dict)
+    files: list[Path] = field(default_factory=list)
 
 
 def _missing_topics_error(path: Path, missing: Sequence[str], with_messages: Iterable[str],
@@ -397,4 +400,4 @@ def read_bag_data(path: str | Path, namespace: str | None = None) -> BagData:
     rejected = {topic: counts for topic, counts in rejected.items() if counts}
     return BagData(path, series, link, found, reader.truncated, reader.reason,
                    sum(len(d) for by_type in raw.values() for d, _ in by_type.values()),
-                   rejected)
+                   rejected, list(reader.files))
