@@ -228,3 +228,57 @@ def test_recorder_killed_at_random_instants_every_bag_recovered(tmp_path, ros_do
     print(f'loss per kill (s): worst {max(lost.values()):.3f}, '
           f'median {sorted(lost.values())[RECORDER_KILLS // 2]:.3f}')
     assert max(lost.values()) <= MAX_LOST_S, lost
+
+
+@pytest.mark.graph
+def test_transmitter_restart_motion_gap_is_scored(tmp_path, ros_domain_id):
+    """SIGKILL the transmitter of a lockstep pair mid-run and start it again with its script:
+    the run completes and the scorer reports the steps without a motion report (one gap) and
+    names them in a note (issue 12 item 14)."""
+    import subprocess
+
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from uwoc_ros.analysis.score.bag_score import score_bag
+    from uwoc_ros.graph.args import graph_ros_args
+
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4',
+               PYTHONUNBUFFERED='1')
+    ns, steps = f'/txrestart{SUFFIX}', 3000     # long enough for the restart (~100 steps/s)
+    bag, logs = tmp_path / 'bag', tmp_path / 'logs'
+    extra = ['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.3']
+    graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
+                  controller='lqr', extra=extra)
+    context = ros_context(ros_domain_id)
+    latest = {'motion': -1}
+    try:
+        deadline = time.monotonic() + 60.0
+        while 'graph ready' not in graph.log('channel'):
+            assert time.monotonic() < deadline, graph.log('channel')
+            time.sleep(0.05)
+        probe, executor = probe_node(context, 'probe')
+        probe.create_subscription(JointState, f'{ns}/transmitter/motion',
+                                  lambda m: latest.update(motion=latest['motion'] + 1), 100)
+        assert spin_until(executor, lambda: latest['motion'] >= 50, 60.0), graph.log('channel')
+        graph.send('transmitter', signal.SIGKILL)
+        assert graph.wait_for('transmitter', 10.0) == -signal.SIGKILL
+        (logs / 'transmitter.log').rename(logs / 'transmitter.killed.log')
+        args = graph_ros_args('transmitter', ns, mode='lockstep', controller='lqr', extra=extra)
+        log = open(logs / 'transmitter.log', 'w')  # noqa: SIM115 - closed by the child
+        graph.processes['transmitter'] = subprocess.Popen(
+            [str(root / 'scripts' / 'transmitter.sh'), '--ros-args', *args], stdout=log,
+            stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        log.close()
+        result = graph.run_to_completion(240.0)
+    finally:
+        graph.stop()
+        rclpy.try_shutdown(context=context)
+    assert result.stats['channel']['done'], graph.log('channel')[-2000:]
+    score = score_bag(bag)
+    gaps = score.topic_gaps[f'{ns}/transmitter/motion']
+    assert gaps['gaps'] == 1 and gaps['missing'] >= 1, gaps
+    assert gaps['first_step'] == 0 and gaps['last_step'] == steps, gaps
+    note = next(n for n in score.notes if 'without a motion report' in n)
+    print(note)
