@@ -1,0 +1,299 @@
+"""The recorder: namespaces matched exactly (issue 12 item 7) and a restarted recorder that
+continues its bag as the next split file (items 6 and 14), with real recorder processes and an
+in-test publisher."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import time
+
+from graph_helpers import probe_node, ros_context, spin_until
+from mcap.reader import make_reader
+import pytest
+from rosbags.rosbag2 import Reader as RosbagsReader
+
+from uwoc_ros.bag.reader import BagReader
+from uwoc_ros.contract import messages as msgs
+from uwoc_ros.graph.runner import Graph
+from uwoc_ros.nodes.recorder import in_namespaces, resolve_namespaces
+
+SUFFIX = f'_{os.getpid()}'
+DISCOVERY_PERIOD_S = 0.1           # config/graph.yaml discovery_period_s
+
+
+def test_namespace_matching_is_exact():
+    nest = resolve_namespaces('/nest', ['.'])
+    assert nest == ('/nest',)
+    assert in_namespaces('/nest/estimate', nest)
+    assert in_namespaces('/nest/controller/step', nest)
+    assert in_namespaces('/nest/transmitter/link', nest)
+    for other in ('/nest/inner/estimate', '/nest/inner/controller/step', '/nestle/estimate',
+                  '/estimate'):
+        assert not in_namespaces(other, nest), other
+    root = resolve_namespaces('/', ['.'])
+    assert root == ('/',)
+    assert in_namespaces('/estimate', root) and in_namespaces('/controller/step', root)
+    for other in ('/pair1/estimate', '/pair1/controller/step', '/rosout', '/parameter_events'):
+        assert not in_namespaces(other, root), other
+    assert resolve_namespaces('/a', ['.', 'b', '/c/', '/a']) == ('/a', '/a/b', '/c')
+    with pytest.raises(ValueError, match='empty'):
+        resolve_namespaces('/a', [''])
+
+
+def _on_disk(bag: Path, topic: str) -> int:
+    """Messages of ``topic`` in the bag's files as they are on disk now."""
+    if not any(bag.glob('*.mcap')):
+        return 0
+    return sum(1 for message in BagReader(bag).read_raw([topic]))
+
+
+def _bag_topics(bag: Path) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    with RosbagsReader(bag) as reader:
+        for connection, _, _ in reader.messages():
+            counts[connection.topic] = counts.get(connection.topic, 0) + 1
+    return counts
+
+
+@pytest.mark.graph
+def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
+        tmp_path, ros_domain_id):
+    """A recorder in /nest records /nest/* and /nest/<node>/*, not /nest/inner/*; one in the
+    root namespace records /* and not the other pairs. The /nest recorder SIGKILLed and started
+    again on its bag directory goes on in <bag>_1.mcap; rosbags reads the two files as one bag
+    whose MCAP sequence numbers continue."""
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from sensor_msgs.msg import JointState
+
+    env = dict(os.environ, UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
+    nest = f'/nest{SUFFIX}'
+    extra = ['-p', 'expected_nodes:=[recorder]', '-p', 'start_timeout_s:=0.5']
+    bags = {'nest': tmp_path / 'nest', 'root': tmp_path / 'root'}
+    graphs = {'nest': Graph(namespace=nest, log_dir=tmp_path / 'nest_logs',
+                            bag_dir=bags['nest'], env=env, nodes=('recorder',), extra=extra),
+              'root': Graph(namespace='/', log_dir=tmp_path / 'root_logs',
+                            bag_dir=bags['root'], env=env, nodes=('recorder',), extra=extra)}
+    context = ros_context(ros_domain_id)
+    node, executor = probe_node(context, f'publisher{SUFFIX}')
+    wanted = {f'{nest}/estimate': PoseWithCovarianceStamped, '/estimate':
+              PoseWithCovarianceStamped, f'{nest}/controller/step': JointState,
+              '/controller/step': JointState}
+    unwanted = {f'{nest}/inner/estimate': PoseWithCovarianceStamped,
+                f'{nest}/inner/controller/step': JointState,
+                f'/other{SUFFIX}/estimate': PoseWithCovarianceStamped}
+    publishers = {topic: node.create_publisher(kind, topic, 100)
+                  for topic, kind in {**wanted, **unwanted}.items()}
+    sent = {'count': 0}
+
+    def publish_batch(count: int) -> None:
+        for _ in range(count):
+            stamp = 1_000_000_000 + sent['count'] * 100_000_000
+            for publisher in publishers.values():
+                if publisher.msg_type is JointState:
+                    publisher.publish(msgs.joint_state(stamp, ['a'], [1.0]))
+                else:
+                    publisher.publish(msgs.pack_estimate(stamp, [5.0, 0.0, 0.0],
+                                                         [[1, 0, 0], [0, 1, 0], [0, 0, 1]]))
+            sent['count'] += 1
+            spin_until(executor, lambda: False, 0.02)
+
+    def matched(topics) -> bool:
+        return all(publishers[t].get_subscription_count() >= 1 for t in topics)
+
+    try:
+        assert spin_until(executor, lambda: matched(wanted), 60.0), \
+            {name: g.log('recorder')[-1500:] for name, g in graphs.items()}
+        spin_until(executor, lambda: False, 20 * DISCOVERY_PERIOD_S)   # time to take more
+        assert not any(publishers[t].get_subscription_count() for t in unwanted), \
+            {t: publishers[t].get_subscription_count() for t in unwanted}
+        publish_batch(20)
+        # on disk before the kill (flushed every flush_interval_s): what a SIGKILL keeps
+        assert spin_until(executor, lambda: _on_disk(bags['nest'], f'{nest}/estimate') >= 20,
+                          60.0, period_s=0.1)
+        graphs['nest'].send('recorder', signal.SIGKILL)
+        assert graphs['nest'].wait_for('recorder', 10.0) == -signal.SIGKILL
+        restarted = Graph(namespace=nest, log_dir=tmp_path / 'nest_logs2', bag_dir=bags['nest'],
+                          env=env, nodes=('recorder',), extra=extra)
+        graphs['nest2'] = restarted
+        deadline = time.monotonic() + 60.0
+        while f'recording {nest}/estimate' not in restarted.log('recorder'):
+            assert restarted.poll()['recorder'] is None, restarted.log('recorder')
+            assert time.monotonic() < deadline, restarted.log('recorder')
+            spin_until(executor, lambda: False, 0.1)
+        spin_until(executor, lambda: False, 0.5)
+        publish_batch(20)
+        spin_until(executor, lambda: False, 1.0)
+    finally:
+        node.destroy_node()
+        import rclpy
+        rclpy.try_shutdown(context=context)
+        codes = {}
+        for name in ('nest2', 'root'):
+            if name in graphs:
+                graphs[name].stop()
+                codes[name] = graphs[name].poll()['recorder']
+    assert codes == {'nest2': 0, 'root': 0}, codes
+    assert 'continued as split file nest_1.mcap' in graphs['nest2'].log('recorder')
+    assert sorted(p.name for p in bags['nest'].glob('*.mcap')) == ['nest_0.mcap', 'nest_1.mcap']
+    nest_topics = _bag_topics(bags['nest'])
+    assert nest_topics[f'{nest}/estimate'] == 40 and nest_topics[f'{nest}/controller/step'] == 40
+    assert not [t for t in nest_topics if '/inner/' in t or t.startswith('/other')]
+    root_topics = _bag_topics(bags['root'])
+    assert root_topics['/estimate'] == 40 and root_topics['/controller/step'] == 40
+    assert not [t for t in root_topics if t.startswith((nest, '/other'))], root_topics
+    sequences = []
+    for name in ('nest_0.mcap', 'nest_1.mcap'):
+        with open(bags['nest'] / name, 'rb') as handle:
+            sequences += [m.sequence for _, c, m in make_reader(handle).iter_messages(
+                log_time_order=False) if c.topic == f'{nest}/estimate']
+    assert sequences == list(range(1, 41))
+
+
+def test_graph_refuses_a_bag_directory_of_another_run(tmp_path, capsys):
+    """A recorder restarted within a run continues its bag; a new ``graph.sh --bag`` run on a
+    directory that holds a bag would merge two runs: refused before anything starts."""
+    from uwoc_ros.graph import runner
+
+    (tmp_path / 'bag').mkdir()
+    (tmp_path / 'bag' / 'bag_0.mcap').write_bytes(b'')
+    with pytest.raises(SystemExit) as exit_info:
+        runner.main(['--bag', str(tmp_path / 'bag')])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert 'is not empty: a new run needs a new bag directory' in err and err.count('\n') == 1
+
+
+#: Issue 12 item 6: recorder SIGKILLs, each at a random instant.
+RECORDER_KILLS = 20
+#: The loss allowed per kill, measured from the kill: the target (0.5 s, met by the writer
+#: itself whatever the load: test_bag_recovery.py) plus the DDS delivery to a recorder process
+#: that a loaded machine may not run for a while (observed: worst 0.152 s).
+MAX_LOST_S = 0.5 + 1.0
+
+
+@pytest.mark.graph
+def test_recorder_killed_at_random_instants_every_bag_recovered(tmp_path, ros_domain_id):
+    """A real recorder SIGKILLed 20 times, each at a random instant 0.1–1.5 s after it
+    subscribed, and started again on the same bag directory each time: every killed file is
+    completed by the next start (the last by ``recover_bag``), rosbags reads the 20 files as
+    one bag without error, and each file ends at most MAX_LOST_S before its kill."""
+    import random
+
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    import rclpy
+
+    from uwoc_ros.bag.recover import recover_bag
+
+    env = dict(os.environ, UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
+    ns = f'/kill{SUFFIX}'
+    bag = tmp_path / 'kill'
+    extra = ['-p', 'expected_nodes:=[recorder]', '-p', 'start_timeout_s:=0.5']
+    rng = random.Random(12)
+    context = ros_context(ros_domain_id)
+    node, executor = probe_node(context, f'publisher{SUFFIX}')
+    publisher = node.create_publisher(PoseWithCovarianceStamped, f'{ns}/estimate', 1000)
+    sent = {'count': 0}
+
+    def publish_for(seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            publisher.publish(msgs.pack_estimate(1_000_000_000 + sent['count'] * 10_000_000,
+                                                 [5.0, 0.0, 0.0], [[1, 0, 0], [0, 1, 0],
+                                                                   [0, 0, 1]]))
+            sent['count'] += 1
+            executor.spin_once(timeout_sec=0.01)
+
+    kills_ns, subscribed_ns = [], []
+    try:
+        for index in range(RECORDER_KILLS):
+            graph = Graph(namespace=ns, log_dir=tmp_path / f'logs{index}', bag_dir=bag, env=env,
+                          nodes=('recorder',), extra=extra)
+            deadline = time.monotonic() + 60.0
+            while f'recording {ns}/estimate' not in graph.log('recorder'):
+                assert graph.poll()['recorder'] is None, graph.log('recorder')
+                assert time.monotonic() < deadline, graph.log('recorder')
+                publish_for(0.05)
+            subscribed_ns.append(time.time_ns())
+            publish_for(rng.uniform(0.1, 1.5))
+            kills_ns.append(time.time_ns())
+            graph.send('recorder', signal.SIGKILL)
+            assert graph.wait_for('recorder', 10.0) == -signal.SIGKILL
+            if index:
+                assert f'continued as split file kill_{index}.mcap' in graph.log('recorder')
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    recovery = recover_bag(bag)
+    assert [f.path.name for f in recovery.files] == [f'kill_{i}.mcap'
+                                                     for i in range(RECORDER_KILLS)]
+    assert sum(not f.complete for f in recovery.files) == 1      # the others: by the restarts
+    last_log: dict[int, int] = {}
+    with RosbagsReader(bag) as reader:
+        count = sum(1 for _ in reader.messages())
+    assert count == recovery.contents.message_count > 0
+    for index in range(RECORDER_KILLS):
+        with open(bag / f'kill_{index}.mcap', 'rb') as handle:
+            stats = make_reader(handle).get_summary().statistics
+        # a recorder killed within its first flush interval may have nothing on disk yet
+        last_log[index] = stats.message_end_time if stats.message_count else 0
+    lost = {i: (kills_ns[i] - max(last_log[i], subscribed_ns[i])) / 1e9
+            for i in range(RECORDER_KILLS)}
+    print(f'loss per kill (s): worst {max(lost.values()):.3f}, '
+          f'median {sorted(lost.values())[RECORDER_KILLS // 2]:.3f}')
+    assert max(lost.values()) <= MAX_LOST_S, lost
+
+
+@pytest.mark.graph
+def test_transmitter_restart_motion_gap_is_scored(tmp_path, ros_domain_id):
+    """SIGKILL the transmitter of a lockstep pair mid-run and start it again with its script:
+    the run completes and the scorer reports the steps without a motion report (one gap) and
+    names them in a note (issue 12 item 14)."""
+    import subprocess
+
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from uwoc_ros.analysis.score.bag_score import score_bag
+    from uwoc_ros.graph.args import graph_ros_args
+
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4',
+               PYTHONUNBUFFERED='1')
+    ns, steps = f'/txrestart{SUFFIX}', 3000     # long enough for the restart (~100 steps/s)
+    bag, logs = tmp_path / 'bag', tmp_path / 'logs'
+    extra = ['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.3']
+    graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
+                  controller='lqr', extra=extra)
+    context = ros_context(ros_domain_id)
+    latest = {'motion': -1}
+    try:
+        deadline = time.monotonic() + 60.0
+        while 'graph ready' not in graph.log('channel'):
+            assert time.monotonic() < deadline, graph.log('channel')
+            time.sleep(0.05)
+        probe, executor = probe_node(context, 'probe')
+        probe.create_subscription(JointState, f'{ns}/transmitter/motion',
+                                  lambda m: latest.update(motion=latest['motion'] + 1), 100)
+        assert spin_until(executor, lambda: latest['motion'] >= 50, 60.0), graph.log('channel')
+        graph.send('transmitter', signal.SIGKILL)
+        assert graph.wait_for('transmitter', 10.0) == -signal.SIGKILL
+        (logs / 'transmitter.log').rename(logs / 'transmitter.killed.log')
+        args = graph_ros_args('transmitter', ns, mode='lockstep', controller='lqr', extra=extra)
+        log = open(logs / 'transmitter.log', 'w')  # noqa: SIM115 - closed by the child
+        graph.processes['transmitter'] = subprocess.Popen(
+            [str(root / 'scripts' / 'transmitter.sh'), '--ros-args', *args], stdout=log,
+            stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        log.close()
+        result = graph.run_to_completion(240.0)
+    finally:
+        graph.stop()
+        rclpy.try_shutdown(context=context)
+    assert result.stats['channel']['done'], graph.log('channel')[-2000:]
+    score = score_bag(bag)
+    gaps = score.topic_gaps[f'{ns}/transmitter/motion']
+    assert gaps['gaps'] == 1 and gaps['missing'] >= 1, gaps
+    assert gaps['first_step'] == 0 and gaps['last_step'] == steps, gaps
+    note = next(n for n in score.notes if 'without a motion report' in n)
+    print(note)
