@@ -156,3 +156,70 @@ def test_config_dir_override(tmp_path, monkeypatch):
     monkeypatch.setenv(CONFIG_DIR_ENV, str(tmp_path / 'nowhere'))
     with pytest.raises(ValueError, match='UWOC_CONFIG_DIR=.*nowhere'):
         load_scenario()
+
+
+@pytest.mark.parametrize('text, message', [
+    ('steps: 5\n', 'not a ROS 2 params file'),
+    ('', 'not a ROS 2 params file'),
+    ('controler:\n  ros__parameters:\n    controller: pid\n',
+     "section 'controler' names no node.*did you mean 'controller'"),
+    ('/**/controler:\n  ros__parameters:\n    controller: pid\n',
+     "section '/\\*\\*/controler' names no node"),
+    ('/**:\n  ros__parameters:\n    controler: pid\n',
+     "unknown parameter 'controler'.*did you mean 'controller'"),
+    ('/**:\n  ros__parameters: {}\n/**/channel:\n  ros__parameters:\n    comand_timeout_s: 1\n',
+     "unknown parameter 'comand_timeout_s'.*did you mean 'command_timeout_s'"),
+])
+def test_params_file_sections_and_keys_checked_everywhere(tmp_path, text, message):
+    """Every section names a node, every key of every section is in the whole schema."""
+    from uwoc_ros.params import read_params_file
+
+    bad = tmp_path / 'typo.yaml'
+    bad.write_text(text)
+    for read in (lambda: read_params_file(bad), lambda: read_params_file(bad, '/pair1/estimator'),
+                 lambda: load_scenario([bad])):
+        with pytest.raises(ValueError, match=message) as info:
+            read()
+        assert 'typo.yaml' in str(info.value) and '\n' not in str(info.value)
+
+
+def test_node_sections_of_a_params_file_are_accepted(tmp_path):
+    from uwoc_ros.params import read_params_file
+
+    good = tmp_path / 'good.yaml'
+    good.write_text('/**:\n  ros__parameters:\n    steps: 50\n/pair1/channel:\n'
+                    '  ros__parameters:\n    command_timeout_s: 1.0e-1\n'
+                    '/**/estimator:\n  ros__parameters:\n'
+                    '    validation:\n      vd_max_v: 1e2\n')
+    assert read_params_file(good, '/pair1/channel') == {'steps': 50, 'command_timeout_s': 0.1}
+    assert read_params_file(good, '/pair2/estimator')['validation.vd_max_v'] == 100.0
+
+
+def test_override_errors_name_the_override_not_paper_yaml():
+    with pytest.raises(ValueError, match=r"in --set steps='abc'") as info:
+        load_scenario(overrides={'steps': 'abc'}, overrides_source='--set')
+    assert 'paper.yaml' not in str(info.value)
+    with pytest.raises(ValueError, match='in override'):
+        load_scenario(overrides={'controller.u_max': -1.0})
+
+
+def test_given_parameters_are_the_final_values_in_order(tmp_path):
+    """Files and ``-p`` in their order, the later winning; a ``-p`` value of another type
+    than the file's is kept as given (rcl would keep the file's) and checked by its spec."""
+    from uwoc_ros.params import check_given, default_params_path, given_parameters
+
+    paper = str(default_params_path())
+    given = given_parameters(['node', '--ros-args', '-r', '__ns:=/a', '--params-file', paper,
+                              '-p', 'steps:=abc', '-p', 'sample_period_s:=1e-3', '--',
+                              '-p', 'seed:=5'], '/a/channel')
+    assert given['steps'] == ('abc', '-p steps:=abc')
+    assert given['sample_period_s'] == (0.001, '-p sample_period_s:=1e-3')
+    assert given['seed'] == (0, paper)                  # after `--`: not a ROS argument
+    with pytest.raises(ValueError, match=r"'steps' \(in -p steps:=abc\): expected a number"):
+        check_given(given)
+    later = given_parameters(['--ros-args', '-p', 'steps:=7', '--params-file', paper])
+    assert later['steps'] == (1200, paper)
+    assert check_given(given_parameters(['--ros-args', '--params-file', paper,
+                                         '-p', 'steps:=20.0']))['steps'] == 20
+    with pytest.raises(ValueError, match="'controler' \\(in -p controler:=pid\\).*controller"):
+        check_given(given_parameters(['--ros-args', '-p', 'controler:=pid']))

@@ -189,3 +189,69 @@ def test_graph_runner_checks_params_files_before_starting(tmp_path):
     assert done.returncode == 2, done.stderr
     assert 'command_timout_s' in done.stderr and 'typo.yaml' in done.stderr
     assert not (tmp_path / 'logs').exists()
+
+
+SECTION_TYPO = '/**/controler:\n  ros__parameters:\n    controller: pid\n'
+KEY_TYPO = '/**:\n  ros__parameters:\n    controler: pid\n'
+
+
+@pytest.mark.parametrize('args, reasons', [
+    (['--params', 'config/paper.yaml', '--params', 'config/graph.yaml', '--',
+      '-p', 'steps:=abc'], ["'steps'", '-p steps:=abc']),
+    (['--', '-p', 'steps:=abc'], ['-p steps:=abc']),
+    (['--', '-p', 'steps:=7.5'], ['expected an integer']),
+    (['--', '-p', 'controller:=mpx'], ['mpx']),
+    (['--', '-p', 'controler:=pid'], ['-p controler:=pid', "did you mean 'controller'"]),
+    (['--', '-p', 'setpoint.steps:=[0, 5]'], ['same length']),
+    (['--params', '{section}'], ["section '/**/controler'", 'typo.yaml',
+                                 "did you mean 'controller'"]),
+    (['--', '--params-file', '{section}'], ["section '/**/controler'"]),
+    (['--', '--params-file', '{key}'], ["unknown parameter 'controler'", 'typo_key.yaml']),
+])
+def test_graph_runner_validates_final_values_before_starting(tmp_path, args, reasons):
+    """Bad final values (files, then ``-p``, in order) and unknown keys or sections anywhere
+    stop ``uwoc_graph`` with exit 2 and one line, before any node starts (issue 12 items 10,
+    11: ``-p steps:=abc`` after the standard files ran 1200 steps and exited 0)."""
+    (tmp_path / 'typo.yaml').write_text(SECTION_TYPO)
+    (tmp_path / 'typo_key.yaml').write_text(KEY_TYPO)
+    args = [a.format(section=tmp_path / 'typo.yaml', key=tmp_path / 'typo_key.yaml')
+            for a in args]
+    done = subprocess.run([sys.executable, '-m', 'uwoc_ros.graph.runner', '--log-dir',
+                           str(tmp_path / 'logs'), '--timeout', '60', *args],
+                          capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert all(reason in done.stderr for reason in reasons), done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert not (tmp_path / 'logs').exists()
+
+
+@pytest.mark.graph
+@pytest.mark.parametrize('node', ['channel', 'estimator'])
+def test_node_validates_final_values_and_params_file_sections(tmp_path, node):
+    """A node started on its own checks the same: ``-p steps:=abc`` after the standard
+    files (rcl would silently keep the file's 1200), a section typo in a params file."""
+    typo = tmp_path / 'typo.yaml'
+    typo.write_text(SECTION_TYPO)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(40 + (os.getpid() + next(_counter)) % 21),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    standard = ['--params-file', 'config/paper.yaml', '--params-file', 'config/graph.yaml']
+    for args, reason in (([*standard, '-p', 'steps:=abc'], '-p steps:=abc'),
+                         ([*standard, '-p', 'sample_period_s:=fast'], 'sample_period_s'),
+                         ([*standard, '--params-file', str(typo)], "'/**/controler'")):
+        done = subprocess.run([sys.executable, '-m', f'uwoc_ros.nodes.{node}', '--ros-args',
+                               *args], env=env, capture_output=True, text=True, timeout=60,
+                              cwd=ROOT)
+        assert done.returncode == 2, done.stderr
+        assert reason in done.stderr, done.stderr
+
+
+@pytest.mark.graph
+def test_graph_uses_the_final_value_of_a_parameter(tmp_path, ros_domain_id):
+    """``-p steps:=20.0`` after the standard files: rcl keeps the file's integer 1200; the
+    nodes take the value as given (20 steps)."""
+    done = subprocess.run([sys.executable, '-m', 'uwoc_ros.graph.runner', '--ns', '/final',
+                           '--log-dir', str(tmp_path / 'logs'), '--bag', str(tmp_path / 'bag'),
+                           '--timeout', '240', '--', '-p', 'steps:=20.0'],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert 'steps: 20 in' in done.stdout, done.stdout

@@ -132,3 +132,74 @@ def test_publish_in_order_on_a_private_domain(bag):
     finally:
         rclpy.try_shutdown(context=context)
     assert received == expected
+
+
+def _copy_bag(source, target, log_time=lambda ns: ns, topics=None):
+    """A copy of a bag with other receive times (``log_time`` of the recorded one)."""
+    from uwoc_ros.bag.reader import BagReader, bag_info
+    from uwoc_ros.bag.writer import BagWriter
+
+    info = bag_info(source)
+    chosen = sorted(info.topics) if topics is None else topics
+    with BagWriter(target) as writer:
+        for name in chosen:
+            writer.add_topic(name, info.topics[name].type_name)
+        for message in BagReader(source).read_raw(chosen):
+            writer.write(message.topic, message.data, log_time(message.log_time_ns))
+    return target
+
+
+def test_lockstep_bag_is_replayed_by_its_sim_clock(bag, scenario, tmp_path):
+    """A lockstep graph receives its 300 steps in a few wall-clock seconds (here compressed 20
+    times); replayed "at the recorded timing" it must take the simulated 300 × Δ = 30 s."""
+    from uwoc_ros.bag.reader import BagReader, bag_info
+
+    start = 10**9
+    fast = _copy_bag(bag, tmp_path / 'fast', lambda ns: start + (ns - start) // 20)
+    info = bag_info(fast)
+    types = {t: v.type_name for t, v in info.topics.items()}
+    messages = list(BagReader(fast).read_raw(sorted(info.topics)))
+    steps, period = scenario.steps, scenario.sample_period_s
+    by_sim = replay.message_schedule(fast, messages, 1.0, 'auto', list(info.topics), types)
+    assert by_sim[-1] == pytest.approx(steps * period, abs=1e-9)
+    assert np.all(np.diff(by_sim) >= 0)
+    assert replay.message_schedule(fast, messages, 2.0, 'sim', list(info.topics),
+                                   types)[-1] == pytest.approx(steps * period / 2)
+    by_wall = replay.message_schedule(fast, messages, 1.0, 'wall', list(info.topics), types)
+    assert by_wall[-1] < steps * period / 10
+    no_clock = [t for t in info.topics if not t.endswith('/clock')]
+    assert replay.message_schedule(fast, messages, 1.0, 'auto', no_clock, types)[-1] == (
+        pytest.approx(by_wall[-1]))
+    with pytest.raises(ValueError, match='needs a /clock'):
+        replay.message_schedule(fast, messages, 1.0, 'sim', no_clock, types)
+    text = replay.build_parser().format_help()
+    assert '--timing' in text and 'recorded /clock' in text
+
+
+def test_sim_clock_times():
+    times = replay.sim_clock_times([5, 10, 11, 25, 31], clock_log_ns=[10, 20, 30],
+                                   clock_ns=[100, 200, 300])
+    assert list(times) == [100, 100, 100, 200, 300]
+
+
+@pytest.mark.parametrize('rate', ['nan', 'inf', '-1'])
+def test_replay_rejects_a_bad_rate(bag, rate, capsys):
+    assert replay.main([str(bag), '--rate', rate]) == 2
+    err = capsys.readouterr().err
+    assert '--rate' in err and len(err.strip().splitlines()) == 1
+
+
+def test_replay_of_an_empty_bag_is_an_error(bag, tmp_path, capsys):
+    empty = _copy_bag(bag, tmp_path / 'empty', topics=[])
+    assert replay.main([str(empty), '--rate', '0']) == 2
+    assert 'no messages' in capsys.readouterr().err
+
+
+def test_replay_namespace_selects_the_pair_exactly(bag, capsys):
+    topics = ['/nest/estimate', '/nest/inner/estimate', '/nest/transmitter/link', '/estimate']
+    assert replay.namespace_topics(topics, '/nest') == ['/nest/estimate',
+                                                         '/nest/transmitter/link']
+    assert replay.namespace_topics(topics, '/') == ['/estimate']
+    assert replay.main([str(bag), '--rate', '0', '--namespace', '/other']) == 2
+    err = capsys.readouterr().err
+    assert '--namespace /other' in err and '/pair1' in err

@@ -84,3 +84,16 @@ def test_graph_cross_check_equals_in_process(tmp_path):
     assert check.graph['tracking_rmse_x2'] == pytest.approx(
         check.in_process['tracking_rmse_x2'], abs=1e-12)
     assert '| LQR | ok |' in report.format_graph_markdown([check])
+
+
+def test_command_leaves_the_tracked_docs_alone_without_docs(tmp_path, monkeypatch, capsys):
+    """By default the report and figures go to runs/reproduce/ (untracked), not docs/: a run
+    of scripts/reproduce_paper.sh no longer leaves the tree dirty (issue 12 item 15)."""
+    monkeypatch.chdir(tmp_path)
+    code = cli.main(['--seeds', '2', '--steps', '100', '--setpoint-seeds', '1',
+                     '--controllers', 'p', '--noise', '0.00025', '--jobs', '1', '--no-graph'])
+    assert code == 0
+    assert (tmp_path / 'runs' / 'reproduce' / 'reproduction.md').is_file()
+    assert (tmp_path / 'runs' / 'reproduce' / 'figures' / 'fig3_x2.png').is_file()
+    assert not (tmp_path / 'docs').exists()
+    assert '--docs' in cli.build_parser().format_help()

@@ -213,3 +213,43 @@ def test_missing_command_holds_then_applies_the_policy():
         missing_command('coast', 4, 3, 0.7, state, 1.5)
     with pytest.raises(ValueError, match='missed_in_a_row'):
         missing_command('zero', 0, 3, 0.7, state, 1.5)
+
+
+# ---- uwoc_sim: bad command lines are one-line errors (issue 12 item 13) ----------------------
+
+@pytest.mark.parametrize('args, message', [
+    (['--steps', '-3'], '--steps must be >= 1'),
+    (['--steps', '0'], '--steps must be >= 1'),
+    (['--set', 'steps=abc'], "(in --set steps='abc')"),
+    (['--set', 'controler.name=pid'], "did you mean 'controller.name'"),
+])
+def test_sim_cli_rejects_bad_arguments(args, message, capsys):
+    from uwoc_ros.analysis import sim_cli
+
+    assert sim_cli.main(['-c', 'p', *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1, err
+    assert 'paper.yaml' not in err
+
+
+def test_sim_cli_out_must_be_a_writable_directory(tmp_path, capsys):
+    from uwoc_ros.analysis import sim_cli
+
+    afile = tmp_path / 'scores.txt'
+    afile.write_text('x')
+    for out, message in ((afile, 'exists and is not a directory'),
+                         (afile / 'sub', 'cannot create the directory')):
+        assert sim_cli.main(['-c', 'p', '--steps', '5', '--out', str(out)]) == 2
+        err = capsys.readouterr().err
+        assert message in err and str(out) in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_sim_cli_params_must_be_a_ros_params_file(tmp_path, capsys):
+    """A YAML that is not a ROS 2 params file (no ``/**: ros__parameters:``) is not ignored."""
+    from uwoc_ros.analysis import sim_cli
+
+    flat = tmp_path / 'flat.yaml'
+    flat.write_text('steps: 5\nseed: 3\n')
+    assert sim_cli.main(['-c', 'p', '--params', str(flat)]) == 2
+    err = capsys.readouterr().err
+    assert 'not a ROS 2 params file' in err and 'flat.yaml' in err

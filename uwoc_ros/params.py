@@ -16,8 +16,10 @@ module is where files are read and where the nodes' parameters are named:
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
+import difflib
 import os
 from pathlib import Path
+import re
 import sys
 from typing import Any
 
@@ -38,8 +40,45 @@ from uwoc_ros.core.schema import (
 from uwoc_ros.core.world.motion import MOTION_KINDS
 
 
+class _RosLoader(yaml.SafeLoader):
+    """YAML as rcl reads a params file or a ``-p`` value: ``1e-3`` is a number (PyYAML's
+    YAML 1.1 resolver wants a dot), the rest as :class:`yaml.SafeLoader`."""
+
+
+_RosLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$'), list('-+0123456789'))
+
+
+def parse_ros_value(text: str) -> Any:
+    """A ``-p name:=value`` value as rcl reads it (YAML: ``abc``, ``3``, ``[1.0, 2.0]``)."""
+    try:
+        return yaml.load(text, Loader=_RosLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError:
+        return text
+
+
+def _suggestion(name: str, candidates: Iterable[str]) -> str:
+    close = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.75)
+    return f" (did you mean '{close[0]}'?)" if close else ''
+
+
+def _check_section(path: Path, section: Any) -> None:
+    """A section names ``/**`` or a node of the graph (``channel``, ``/**/channel``,
+    ``/pair1/channel``, ``/pair1/*``); anything else applies to no node (a typo)."""
+    last = str(section).rstrip('/').rsplit('/', 1)[-1]
+    if not isinstance(section, str) or last in ('*', '**', *NODES):
+        return
+    raise ValueError(f'{path}: section {section!r} names no node of the graph (nodes: '
+                     f'{", ".join(NODES)}){_suggestion(last, NODES)}')
+
+
 def read_params_file(path: str | Path, node_name: str | None = None) -> dict[str, Any]:
     """Read the parameters a node would get from a ROS 2 params file.
+
+    Every section must name ``/**`` or a node of the graph and hold a ``ros__parameters``
+    mapping, and every key of every section must be a parameter of the whole schema (a typo
+    is reported with the file, the key and the closest name).
 
     Parameters
     ----------
@@ -56,30 +95,39 @@ def read_params_file(path: str | Path, node_name: str | None = None) -> dict[str
     Raises
     ------
     ValueError
-        If the file cannot be read or is not in the params-file layout.
+        If the file cannot be read, is not in the params-file layout, or has an unknown key.
     """
     path = Path(path)
     try:
-        document = yaml.safe_load(path.read_text())
+        document = yaml.load(path.read_text(), Loader=_RosLoader)  # noqa: S506 - safe loader
     except (OSError, yaml.YAMLError) as error:
         raise ValueError(f'{path}: cannot read params file: {error}') from error
-    if not isinstance(document, Mapping):
-        raise ValueError(f'{path}: a params file is a mapping of node names to sections')
-    flat: dict[str, Any] = {}
-    sections = ['/**']
-    if node_name:
-        plain = node_name.rsplit('/', 1)[-1]
-        sections += [plain, f'/**/{plain}', node_name]
-    for section in sections:
-        body = document.get(section)
-        if body is None:
-            continue
+    if not isinstance(document, Mapping) or not document:
+        raise ValueError(f'{path}: not a ROS 2 params file (a mapping of node names, e.g. '
+                         "'/**', to sections with ros__parameters)")
+    sections: dict[str, dict[str, Any]] = {}
+    for section, body in document.items():
         if not isinstance(body, Mapping) or 'ros__parameters' not in body:
-            raise ValueError(f'{path}: section {section!r} has no ros__parameters mapping')
+            raise ValueError(f'{path}: not a ROS 2 params file: section {section!r} has no '
+                             "ros__parameters mapping (expected '/**:' or a node name, then "
+                             "'ros__parameters:')")
         params = body['ros__parameters']
         if not isinstance(params, Mapping):
             raise ValueError(f'{path}: {section}.ros__parameters must be a mapping')
-        flat.update(flatten_params(params))
+        _check_section(path, section)
+        sections[section] = flatten_params(params)
+        for name in sorted(sections[section]):
+            if not is_known_parameter(name):
+                raise ValueError(f'unknown parameter {name!r} in {path}'
+                                 f'{_suggestion(name, known_parameter_names())} (not in the '
+                                 'scenario schema nor a node parameter: see docs/graph.md)')
+    selected = ['/**']
+    if node_name:
+        plain = node_name.rsplit('/', 1)[-1]
+        selected += [plain, f'/**/{plain}', node_name]
+    flat: dict[str, Any] = {}
+    for section in selected:
+        flat.update(sections.get(section, {}))
     return flat
 
 
@@ -328,28 +376,130 @@ def is_known_parameter(name: str) -> bool:
             or name.startswith(ROS_PARAMETER_PREFIXES))
 
 
+def known_parameter_names() -> list[str]:
+    """Every parameter name of the whole schema (for suggestions)."""
+    return [*SCHEMA_BY_NAME, *NODE_PARAMETER_SPECS, *ROS_PARAMETERS]
+
+
 def unknown_parameters(names: Iterable[str]) -> list[str]:
     """The names that are no parameter of the whole schema (sorted)."""
     return sorted(name for name in set(names) if not is_known_parameter(name))
 
 
 def check_params_file(path: str | Path, node_name: str | None = None) -> dict[str, Any]:
-    """Read a params file and check every key against the whole schema; its flat content.
+    """Read a params file and check every section and key against the whole schema (what
+    :func:`read_params_file` does); its flat content.
 
     Raises
     ------
     ValueError
-        Naming the file and the unknown keys (or why the file cannot be read).
+        Naming the file and the unknown key or section (or why the file cannot be read).
     """
-    flat = read_params_file(path, node_name)
-    unknown = unknown_parameters(flat)
-    if unknown:
-        raise ValueError(f'unknown parameter(s) {", ".join(unknown)} in {path} (not in the '
-                         'scenario schema nor a node parameter: see docs/graph.md)')
-    return flat
+    return read_params_file(path, node_name)
+
+
+# ---- the final values of a node's parameters --------------------------------------------------
+
+#: The ``--ros-args`` flags that take one argument (rcl).
+_ROS_FLAGS_WITH_ARGUMENT = ('-r', '--remap', '-e', '--enclave', '--log-level',
+                            '--log-config-file', '--log-file-name')
+
+
+def ros_argument_tokens(argv: Sequence[str]) -> list[str]:
+    """The tokens of ``argv`` inside ``--ros-args`` sections (up to ``--``), as rcl sees them."""
+    tokens, inside = [], False
+    for token in argv:
+        if token == '--ros-args':
+            inside = True
+        elif token == '--':
+            inside = False
+        elif inside:
+            tokens.append(token)
+    return tokens
+
+
+def given_parameters(argv: Sequence[str], node_name: str | None = None
+                     ) -> dict[str, tuple[Any, str]]:
+    """The final value of every parameter given to a node, and where it came from.
+
+    Params files (``--params-file``) and overrides (``-p name:=value``) in their order, the
+    later winning, as the user meant them. rcl merges the same arguments into one value per
+    name, but keeps the first type it saw: ``-p steps:=abc`` after a file with ``steps: 1200``
+    gives the node 1200, silently. Every file is read by :func:`read_params_file` (unknown
+    keys and sections are errors).
+
+    Returns
+    -------
+    dict
+        Name → (value, source): the file's path or ``-p name:=value``.
+
+    Raises
+    ------
+    ValueError
+        For an unreadable or unknown file content, or a ``-p`` without ``name:=value``.
+    """
+    given: dict[str, tuple[Any, str]] = {}
+    tokens = iter(ros_argument_tokens(argv))
+    for token in tokens:
+        if token in _ROS_FLAGS_WITH_ARGUMENT:
+            next(tokens, None)
+        elif token == '--params-file':
+            path = next(tokens, '')
+            given.update({name: (value, path) for name, value in
+                          read_params_file(path, node_name).items()})
+        elif token in ('-p', '--param'):
+            text = next(tokens, '')
+            name, sep, value = text.partition(':=')
+            if not sep or not name:
+                raise ValueError(f'-p {text!r}: expected name:=value')
+            given[name] = (parse_ros_value(value), f'-p {text}')
+    return given
+
+
+def given_value(name: str, value: Any) -> Any:
+    """A given value as its spec reads it: ``-p cpu_affinity:=1`` is the one-CPU list '1'."""
+    return str(value) if name == 'cpu_affinity' and isinstance(value, int) else value
+
+
+def check_given(given: Mapping[str, tuple[Any, str]], where: str = '') -> dict[str, Any]:
+    """Check given parameters (:func:`given_parameters`) against the whole schema: each name
+    known, each value valid by its spec (scenario or node parameter). The plain values.
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter and its source (file or ``-p``), and ``where`` (a node).
+    """
+    prefix = f'{where}: ' if where else ''
+    values = {}
+    for name, (value, source) in given.items():
+        if not is_known_parameter(name):
+            raise ValueError(f'{prefix}unknown parameter {name!r} (in {source})'
+                             f'{_suggestion(name, known_parameter_names())}')
+        spec = SCHEMA_BY_NAME.get(name) or NODE_PARAMETER_SPECS.get(name)
+        value = given_value(name, value)
+        values[name] = value if spec is None else spec.validate(value, source)
+    return values
 
 
 # ---- the scenario -----------------------------------------------------------------------------
+
+def _merged(paths: Sequence[str | Path], overrides: Mapping[str, Any] | None,
+            node_name: str | None, overrides_source: str) -> tuple[dict[str, Any], dict[str, str]]:
+    """The merged scenario parameters and, per name, where its value came from."""
+    default = default_params_path()
+    params = read_params_file(default, node_name)
+    sources = dict.fromkeys(params, str(default))
+    for path in paths:
+        for name, value in read_params_file(path, node_name).items():
+            if name in SCHEMA_BY_NAME or name.startswith(DELEGATED_PREFIXES):
+                params[name] = value
+                sources[name] = str(path)
+    for name, value in (overrides or {}).items():
+        params[name] = value
+        sources[name] = f'{overrides_source} {name}={value!r}'
+    return params, sources
+
 
 def load_params(paths: Sequence[str | Path] = (), overrides: Mapping[str, Any] | None = None,
                 node_name: str | None = None) -> dict[str, Any]:
@@ -359,26 +509,29 @@ def load_params(paths: Sequence[str | Path] = (), overrides: Mapping[str, Any] |
     file that holds it); node parameters (e.g. ``command_timeout_s`` in a file also given to
     the graph) are left out of the scenario.
     """
-    params = read_params_file(default_params_path(), node_name)
-    for path in paths:
-        for name, value in read_params_file(path, node_name).items():
-            if not is_known_parameter(name):
-                raise ValueError(f'unknown parameter {name!r} in {path}')
-            if name in SCHEMA_BY_NAME or name.startswith(DELEGATED_PREFIXES):
-                params[name] = value
-    if overrides:
-        params.update(overrides)
-    return params
+    return _merged(paths, overrides, node_name, 'override')[0]
 
 
 def load_scenario(paths: Sequence[str | Path] = (),
-                  overrides: Mapping[str, Any] | None = None) -> Scenario:
+                  overrides: Mapping[str, Any] | None = None,
+                  overrides_source: str = 'override') -> Scenario:
     """Load and validate a scenario: ``config/paper.yaml``, then ``paths``, then ``overrides``.
+
+    Each value is checked first with the file or override it came from (``overrides_source``
+    names the option, e.g. ``--set``), then the scenario as a whole.
 
     Raises
     ------
     ValueError
-        Naming the file and key at fault.
+        Naming the file (or override) and key at fault.
     """
+    params, sources = _merged(paths, overrides, None, overrides_source)
+    for name, value in params.items():
+        spec = SCHEMA_BY_NAME.get(name)
+        if spec is None and not name.startswith(DELEGATED_PREFIXES):
+            raise ValueError(f'unknown parameter {name!r} (in {sources[name]})'
+                             f'{_suggestion(name, SCHEMA_BY_NAME)}')
+        if spec is not None:
+            spec.validate(value, sources[name])
     source = ', '.join(str(p) for p in paths) or str(default_params_path())
-    return scenario_from_params(load_params(paths, overrides), source)
+    return scenario_from_params(params, source)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 from pathlib import Path
 import sys
 import time
@@ -122,6 +123,25 @@ def write_outputs(out_dir: Path, rows: dict[str, list[dict[str, float]]],
     plt.close(fig)
 
 
+def check_out_dir(path: Path) -> None:
+    """Make sure ``--out`` is (or can be created as) a writable directory, before any run.
+
+    Raises
+    ------
+    ValueError
+        If it is a file, cannot be created or is not writable (names it and why).
+    """
+    if path.exists() and not path.is_dir():
+        raise ValueError(f'--out {path}: exists and is not a directory')
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ValueError(f'--out {path}: cannot create the directory: '
+                         f'{error.strerror or error}') from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise ValueError(f'--out {path}: directory not writable')
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='uwoc_sim', description=__doc__.split('\n')[0])
     parser.add_argument('--params', action='append', default=[], metavar='FILE',
@@ -149,9 +169,13 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         overrides = dict(parse_override(item) for item in args.set)
-        scenario = load_scenario(args.params, overrides)
-        if args.seeds < 1:
-            raise ValueError(f'--seeds must be >= 1, got {args.seeds}')
+        scenario = load_scenario(args.params, overrides, overrides_source='--set')
+        for flag, value in (('--seeds', args.seeds), ('--steps', args.steps),
+                            ('--runs', args.runs), ('--jobs', args.jobs)):
+            if value is not None and value < 1:
+                raise ValueError(f'{flag} must be >= 1, got {value}')
+        if args.out is not None:
+            check_out_dir(args.out)
     except ValueError as error:
         print(f'uwoc_sim: {error}', file=sys.stderr)
         return 2
@@ -198,7 +222,11 @@ def main(argv: list[str] | None = None) -> int:
           f'clip = {scenario.controller.clip_to_u_max}')
     print(format_table(summaries, with_std=len(seeds) > 1))
     if args.out and results:
-        write_outputs(args.out, rows, results, scenario)
+        try:
+            write_outputs(args.out, rows, results, scenario)
+        except OSError as error:
+            print(f'uwoc_sim: --out {args.out}: cannot write: {error}', file=sys.stderr)
+            return 1
         print(f'wrote {args.out}/scores.json, scores.csv, trajectories.png')
     return 0
 

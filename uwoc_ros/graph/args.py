@@ -10,7 +10,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from uwoc_ros.params import default_params_path, graph_params_path
+from uwoc_ros.core.schema import DELEGATED_PREFIXES, SCHEMA_BY_NAME, scenario_from_params
+from uwoc_ros.params import (
+    check_given,
+    default_params_path,
+    given_parameters,
+    graph_params_path,
+    packaged_defaults,
+)
 
 #: Start order of a pair's nodes (the recorder first, the channel, which starts the run, last).
 START_ORDER = ('recorder', 'transmitter', 'estimator', 'controller', 'channel')
@@ -38,6 +45,26 @@ def graph_ros_args(node: str, namespace: str = '/', params: Sequence[str | Path]
         args += ['-p', f'bag_dir:={bag_dir}']
     return args + list(extra)
 
+
+def check_ros_args(node: str, namespace: str, ros_args: Sequence[str]) -> None:
+    """Check the final parameters of ``node`` before it starts, as the node will: every params
+    file and ``-p`` in order (:func:`uwoc_ros.params.given_parameters`), every name known to
+    the whole schema, every value valid by its spec, the scenario valid as a whole.
+
+    Raises
+    ------
+    ValueError
+        Naming the node, the parameter and the file or ``-p`` it came from.
+    """
+    name = f'{namespace.rstrip("/")}/{node}'
+    given = given_parameters(['--ros-args', *ros_args], name)
+    values = check_given(given, name)
+    scenario = {key: value for key, value in packaged_defaults(name).items()
+                if key in SCHEMA_BY_NAME or key.startswith(DELEGATED_PREFIXES)}
+    scenario.update({key: value for key, value in values.items()
+                     if key in SCHEMA_BY_NAME or key.startswith(DELEGATED_PREFIXES)})
+    sources = sorted({source for key, (_, source) in given.items() if key in SCHEMA_BY_NAME})
+    scenario_from_params(scenario, f'{name}: ' + ', '.join(sources))
 
 
 def split_extra_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:

@@ -155,7 +155,7 @@ def instantiate(spec: NodeSpec, context=None, barrier: StartBarrier | None = Non
                 kwargs.setdefault('context', context)
             super().__init__(node_name, **kwargs)
 
-    attributes = {'__doc__': base.__doc__}
+    attributes = {'__doc__': base.__doc__, 'cli_ros_args': cli_args}
     if barrier is not None and spec.node == 'channel':
         def try_start(self) -> None:
             if barrier.open_for(self):

@@ -29,7 +29,13 @@ from typing import Any
 
 from uwoc_ros.contract.topics import STATS_PREFIX
 from uwoc_ros.core.schema import CONTROLLER_NAMES
-from uwoc_ros.graph.args import START_ORDER, STOP_ORDER, graph_ros_args, split_extra_ros_args
+from uwoc_ros.graph.args import (
+    START_ORDER,
+    STOP_ORDER,
+    check_ros_args,
+    graph_ros_args,
+    split_extra_ros_args,
+)
 from uwoc_ros.params import MODES, check_params_file
 
 
@@ -284,6 +290,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         for path in args.params:     # unknown keys stop the run before anything starts
             check_params_file(path)
         pinning = loop_pinning(os.sched_getaffinity(0)) if args.pin_loop else None
+        for node in START_ORDER:     # so do bad final values (files, then -p, in order)
+            check_ros_args(node, args.ns, graph_ros_args(
+                node, args.ns, args.params, args.mode, args.controller, args.bag, extra))
     except ValueError as error:
         print(f'configuration error: {error}', file=sys.stderr)
         raise SystemExit(2) from None

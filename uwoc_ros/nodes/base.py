@@ -65,6 +65,10 @@ class UwocNode(Node):
 
     #: The process's intra-process manager (set by the container), None: DDS only.
     intra_process = None
+    #: The process's arguments given to ``rclpy.init`` (None: ``sys.argv``), set by :func:`run`.
+    process_args: list[str] | None = None
+    #: The node's own ``cli_args`` (the container sets them; None: the process's arguments).
+    cli_ros_args: list[str] | None = None
 
     def __init__(self, node_name: str, scenario_read_only: bool = True,
                  writable: Callable[[str], bool] | None = None,
@@ -80,7 +84,8 @@ class UwocNode(Node):
         self._local_subscriptions: list = []
         self._deferred: list[Callable[[], None]] = []
         self._deferred_timer = None
-        self.parameters = NodeParameters(self, packaged_defaults(self.get_fully_qualified_name()))
+        self.parameters = NodeParameters(self, packaged_defaults(self.get_fully_qualified_name()),
+                                         self.command_line())
         self.scenario_specs = {spec.name: spec for spec in scenario_specs(node_name)}
         self.own_specs = {spec.name: spec for spec in node_specs(node_name)}
         for spec in self.scenario_specs.values():
@@ -105,6 +110,12 @@ class UwocNode(Node):
             clock=self.steady_clock)
 
     # ---- parameters ------------------------------------------------------------------------
+
+    def command_line(self) -> list[str]:
+        """The arguments rcl read this node's parameters from (its own, else the process's)."""
+        if self.cli_ros_args is not None:
+            return list(self.cli_ros_args)
+        return list(sys.argv if self.process_args is None else self.process_args)
 
     def declare_extra_parameters(self) -> None:
         """Hook: declare parameters beyond the specs of :mod:`uwoc_ros.params` (called at
@@ -356,6 +367,7 @@ def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
         0 on a clean stop, 2 on a configuration error, 1 on any other error.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    UwocNode.process_args = None if args is None else list(args)
     stop = threading.Event()
 
     def request_stop(signum, frame) -> None:  # noqa: ARG001

@@ -11,7 +11,7 @@ it does not use, so each node lists only its own.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 import math
 from typing import Any
 
@@ -24,7 +24,13 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
 from uwoc_ros.core.schema import ParamSpec
-from uwoc_ros.params import ROS_PARAMETER_PREFIXES, ROS_PARAMETERS, unknown_parameters
+from uwoc_ros.params import (
+    ROS_PARAMETER_PREFIXES,
+    ROS_PARAMETERS,
+    check_given,
+    given_parameters,
+    unknown_parameters,
+)
 
 _ROS_TYPES = {
     'double': ParameterType.PARAMETER_DOUBLE,
@@ -103,18 +109,30 @@ class NodeParameters:
         Created with ``automatically_declare_parameters_from_overrides=True``.
     defaults : mapping
         The packaged defaults of the node (:func:`uwoc_ros.params.packaged_defaults`).
+    argv : sequence of str, optional
+        The node's command line (its ``--ros-args``): the params files and ``-p`` in it
+        give the final values (:func:`uwoc_ros.params.given_parameters`), checked here.
 
     Raises
     ------
     ValueError
-        If a given parameter is unknown to the whole schema (names the node and the keys).
+        If a given parameter is unknown to the whole schema or its final value is invalid
+        (names the node, the key and the file or ``-p`` it came from).
     """
 
-    def __init__(self, node, defaults: Mapping[str, Any]) -> None:
+    def __init__(self, node, defaults: Mapping[str, Any],
+                 argv: Sequence[str] | None = None) -> None:
         self.node = node
         self.defaults = dict(defaults)
         self.given = {name: param.value for name, param in
                       node.get_parameters_by_prefix('').items() if not is_ros_parameter(name)}
+        if argv is not None:
+            # the final values as given (rcl keeps the first type it saw: `-p steps:=abc`
+            # after a file with `steps: 1200` would give 1200), each checked by its spec
+            name = node.get_fully_qualified_name()
+            final = check_given(given_parameters(argv, name), name)
+            self.given.update({key: value for key, value in final.items()
+                               if not is_ros_parameter(key)})
         unknown = unknown_parameters(self.given)
         if unknown:
             raise ValueError(f'{node.get_fully_qualified_name()}: unknown parameter(s) '

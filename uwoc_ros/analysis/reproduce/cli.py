@@ -9,7 +9,11 @@ interpretation held to is ``docs/interpretation.md``.
 
 Usage::
 
-    uwoc_reproduce [--seeds 100] [--steps 1200] [--jobs 2] [--docs docs] [--no-graph]
+    uwoc_reproduce [--seeds 100] [--steps 1200] [--jobs 2] [--out runs/reproduce | --docs]
+                   [--no-graph]
+
+The report and figures go to ``runs/reproduce/`` (untracked) unless ``--docs`` is given, which
+rewrites the tracked ``docs/reproduction.md`` and ``docs/figures/``.
 """
 
 from __future__ import annotations
@@ -39,6 +43,9 @@ from uwoc_ros.analysis.reproduce.report import (
 )
 from uwoc_ros.params import load_scenario
 
+#: Where a run writes its report and figures unless ``--docs`` asks for the tracked ones.
+DEFAULT_OUT = Path('runs') / 'reproduce'
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``uwoc_reproduce`` command line."""
@@ -57,7 +64,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help='process-noise std levels w')
     parser.add_argument('--params-file', action='append', default=[],
                         help='scenario over config/paper.yaml')
-    parser.add_argument('--docs', default='docs', help='where reproduction.md and figures/ go')
+    parser.add_argument('--out', default=str(DEFAULT_OUT),
+                        help='where reproduction.md and figures/ go (default: '
+                        f'{DEFAULT_OUT}, untracked)')
+    parser.add_argument('--docs', nargs='?', const='docs', default=None, metavar='DIR',
+                        help='write the tracked report instead: docs/reproduction.md and '
+                        'docs/figures/ (or DIR)')
     parser.add_argument('--no-graph', action='store_true', help='skip the ROS graph check')
     parser.add_argument('--graph-steps', type=int, default=1200)
     parser.add_argument('--domain-id', type=int, default=67,
@@ -87,7 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     simulated_s = time.perf_counter() - started
     rows = table_rows(cells)
     claims = evaluate_claims(cells, base.controller.u_max, base.sample_period_s)
-    docs_dir = Path(args.docs)
+    docs_dir = Path(args.docs if args.docs is not None else args.out)
     figures = write_figures(cells, rows, docs_dir / 'figures', base.sample_period_s,
                             base.controller.u_max)
     graph_started = time.perf_counter()
