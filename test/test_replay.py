@@ -203,3 +203,10 @@ def test_replay_namespace_selects_the_pair_exactly(bag, capsys):
     assert replay.main([str(bag), '--rate', '0', '--namespace', '/other']) == 2
     err = capsys.readouterr().err
     assert '--namespace /other' in err and '/pair1' in err
+
+
+def test_reestimate_override_errors_name_the_override(bag, capsys):
+    """An error in a ``-p`` value names the override, not config/paper.yaml."""
+    assert replay.main([str(bag), '--reestimate', '-p', 'steps=abc']) == 2
+    err = capsys.readouterr().err
+    assert "(in -p steps='abc')" in err and 'paper.yaml' not in err

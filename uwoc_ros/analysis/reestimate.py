@@ -103,7 +103,7 @@ def reestimate_bag(path: str | Path, params_files: Sequence[str] = (),
     (N + 1, 3), the aligned ``arrays``, the largest difference to the recorded estimate
     ``max_abs_difference``, and the ``scenario`` used.
     """
-    scenario = load_scenario(params_files, overrides)
+    scenario = load_scenario(params_files, overrides, overrides_source='-p')
     recorded = score_bag(path, u_max=u_max, window_s=window_s, namespace=namespace,
                          scenario=scenario)
     arrays = recorded.arrays
