@@ -140,3 +140,17 @@ def test_container_with_the_controller_in_another_process(tmp_path, ros_domain_i
     assert np.abs(truth - sim.truth[0]).max() <= 1e-9
     assert np.abs(estimate - sim.estimate[0]).max() <= 1e-9
     assert np.abs(command_u - sim.command[0]).max() <= 1e-9
+
+
+@pytest.mark.graph
+def test_container_nodes_check_the_final_values_of_their_arguments(tmp_path, ros_domain_id):
+    """``-p steps:=abc`` after the standard params files: rcl hands the contained nodes the
+    file's 1200 (before: a whole 1200-step run, exit 0); each node reads its own ``cli_args``
+    again and stops with exit 2 naming the override."""
+    env = dict(os.environ, UWOC_SKIP_SETUP='1', PYTHONUNBUFFERED='1')
+    done = subprocess.run([sys.executable, '-m', 'uwoc_ros.graph.container', '--ns', '/cbad',
+                           '--bag-root', str(tmp_path / 'bags'), '--timeout', '60', '--',
+                           '-p', 'steps:=abc'], env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 2, done.stdout[-2000:] + done.stderr[-2000:]
+    assert "parameter 'steps' (in -p steps:=abc)" in done.stderr

@@ -223,3 +223,23 @@ def test_given_parameters_are_the_final_values_in_order(tmp_path):
                                          '-p', 'steps:=20.0']))['steps'] == 20
     with pytest.raises(ValueError, match="'controler' \\(in -p controler:=pid\\).*controller"):
         check_given(given_parameters(['--ros-args', '-p', 'controler:=pid']))
+
+
+def test_given_parameters_take_the_sections_rcl_applies(tmp_path):
+    """Sections as rcl matches them: ``/**/channel`` under any namespace, a plain ``channel:``
+    only in the root namespace, ``*`` one token; in the file's order."""
+    from uwoc_ros.params import given_parameters, section_matches
+
+    path = tmp_path / 'sections.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    steps: 10\n'
+                    'channel:\n  ros__parameters:\n    seed: 4\n'
+                    '/**/channel:\n  ros__parameters:\n    steps: 20\n'
+                    '/pair1/*:\n  ros__parameters:\n    command_timeout_s: 3.0\n')
+    argv = ['--ros-args', '--params-file', str(path)]
+    namespaced = {name: value for name, (value, _) in
+                  given_parameters(argv, '/pair1/channel').items()}
+    assert namespaced == {'steps': 20, 'command_timeout_s': 3.0}
+    root = {name: value for name, (value, _) in given_parameters(argv, '/channel').items()}
+    assert root == {'steps': 20, 'seed': 4}
+    assert given_parameters(argv, '/pair2/estimator') == {'steps': (10, str(path))}
+    assert not section_matches('/*/channel', '/a/b/channel')

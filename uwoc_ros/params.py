@@ -67,10 +67,47 @@ def _check_section(path: Path, section: Any) -> None:
     """A section names ``/**`` or a node of the graph (``channel``, ``/**/channel``,
     ``/pair1/channel``, ``/pair1/*``); anything else applies to no node (a typo)."""
     last = str(section).rstrip('/').rsplit('/', 1)[-1]
-    if not isinstance(section, str) or last in ('*', '**', *NODES):
+    if isinstance(section, str) and last in ('*', '**', *NODES):
         return
     raise ValueError(f'{path}: section {section!r} names no node of the graph (nodes: '
                      f'{", ".join(NODES)}){_suggestion(last, NODES)}')
+
+
+def read_params_sections(path: str | Path) -> dict[str, dict[str, Any]]:
+    """The sections of a ROS 2 params file, each flat, checked as
+    :func:`read_params_file` says (in the file's order).
+
+    Raises
+    ------
+    ValueError
+        If the file cannot be read, is not in the params-file layout, or has an unknown
+        section or key.
+    """
+    path = Path(path)
+    try:
+        document = yaml.load(path.read_text(), Loader=_RosLoader)  # noqa: S506 - safe loader
+    except (OSError, yaml.YAMLError) as error:
+        raise ValueError(f'{path}: cannot read params file: {error}') from error
+    if not isinstance(document, Mapping) or not document:
+        raise ValueError(f'{path}: not a ROS 2 params file (a mapping of node names, e.g. '
+                         "'/**', to sections with ros__parameters)")
+    sections: dict[str, dict[str, Any]] = {}
+    for section, body in document.items():
+        if not isinstance(body, Mapping) or 'ros__parameters' not in body:
+            raise ValueError(f'{path}: not a ROS 2 params file: section {section!r} has no '
+                             "ros__parameters mapping (expected '/**:' or a node name, then "
+                             "'ros__parameters:')")
+        params = body['ros__parameters']
+        if not isinstance(params, Mapping):
+            raise ValueError(f'{path}: {section}.ros__parameters must be a mapping')
+        _check_section(path, section)
+        sections[section] = flatten_params(params)
+        for name in sorted(sections[section]):
+            if not is_known_parameter(name):
+                raise ValueError(f'unknown parameter {name!r} in {path}'
+                                 f'{_suggestion(name, known_parameter_names())} (not in the '
+                                 'scenario schema nor a node parameter: see docs/graph.md)')
+    return sections
 
 
 def read_params_file(path: str | Path, node_name: str | None = None) -> dict[str, Any]:
@@ -97,30 +134,7 @@ def read_params_file(path: str | Path, node_name: str | None = None) -> dict[str
     ValueError
         If the file cannot be read, is not in the params-file layout, or has an unknown key.
     """
-    path = Path(path)
-    try:
-        document = yaml.load(path.read_text(), Loader=_RosLoader)  # noqa: S506 - safe loader
-    except (OSError, yaml.YAMLError) as error:
-        raise ValueError(f'{path}: cannot read params file: {error}') from error
-    if not isinstance(document, Mapping) or not document:
-        raise ValueError(f'{path}: not a ROS 2 params file (a mapping of node names, e.g. '
-                         "'/**', to sections with ros__parameters)")
-    sections: dict[str, dict[str, Any]] = {}
-    for section, body in document.items():
-        if not isinstance(body, Mapping) or 'ros__parameters' not in body:
-            raise ValueError(f'{path}: not a ROS 2 params file: section {section!r} has no '
-                             "ros__parameters mapping (expected '/**:' or a node name, then "
-                             "'ros__parameters:')")
-        params = body['ros__parameters']
-        if not isinstance(params, Mapping):
-            raise ValueError(f'{path}: {section}.ros__parameters must be a mapping')
-        _check_section(path, section)
-        sections[section] = flatten_params(params)
-        for name in sorted(sections[section]):
-            if not is_known_parameter(name):
-                raise ValueError(f'unknown parameter {name!r} in {path}'
-                                 f'{_suggestion(name, known_parameter_names())} (not in the '
-                                 'scenario schema nor a node parameter: see docs/graph.md)')
+    sections = read_params_sections(path)
     selected = ['/**']
     if node_name:
         plain = node_name.rsplit('/', 1)[-1]
@@ -418,15 +432,29 @@ def ros_argument_tokens(argv: Sequence[str]) -> list[str]:
     return tokens
 
 
+def section_matches(section: str, node_name: str | None) -> bool:
+    """Whether a params-file section applies to the node ``node_name`` (fully qualified), as
+    rcl matches it: ``/**`` any number of namespace tokens, ``*`` one token; a name without
+    a leading ``/`` is absolute (``channel:`` is the root namespace's channel only)."""
+    if section == '/**':
+        return True
+    if not node_name:
+        return False
+    pattern = ''.join('(/[^/]+)*' if token == '**' else '/[^/]+' if token == '*'
+                      else '/' + re.escape(token) for token in section.strip('/').split('/'))
+    return re.fullmatch(pattern, '/' + node_name.strip('/')) is not None
+
+
 def given_parameters(argv: Sequence[str], node_name: str | None = None
                      ) -> dict[str, tuple[Any, str]]:
     """The final value of every parameter given to a node, and where it came from.
 
-    Params files (``--params-file``) and overrides (``-p name:=value``) in their order, the
-    later winning, as the user meant them. rcl merges the same arguments into one value per
-    name, but keeps the first type it saw: ``-p steps:=abc`` after a file with ``steps: 1200``
-    gives the node 1200, silently. Every file is read by :func:`read_params_file` (unknown
-    keys and sections are errors).
+    Params files (``--params-file``, the sections that match the node as rcl matches them:
+    :func:`section_matches`) and overrides (``-p name:=value``) in their order, the later
+    winning, as the user meant them. rcl merges the same arguments into one value per name,
+    but keeps the first type it saw: ``-p steps:=abc`` after a file with ``steps: 1200``
+    gives the node 1200, silently. Every file is read by :func:`read_params_sections`
+    (unknown keys and sections are errors).
 
     Returns
     -------
@@ -445,8 +473,9 @@ def given_parameters(argv: Sequence[str], node_name: str | None = None
             next(tokens, None)
         elif token == '--params-file':
             path = next(tokens, '')
-            given.update({name: (value, path) for name, value in
-                          read_params_file(path, node_name).items()})
+            for section, params in read_params_sections(path).items():
+                if section_matches(section, node_name):
+                    given.update({name: (value, path) for name, value in params.items()})
         elif token in ('-p', '--param'):
             text = next(tokens, '')
             name, sep, value = text.partition(':=')

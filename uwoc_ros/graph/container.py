@@ -151,11 +151,12 @@ def instantiate(spec: NodeSpec, context=None, barrier: StartBarrier | None = Non
         def __init__(self, node_name: str, **kwargs) -> None:
             kwargs.setdefault('cli_args', cli_args)
             kwargs.setdefault('use_global_arguments', False)
+            self.cli_ros_args = cli_args    # what the node checks its parameters against
             if context is not None:
                 kwargs.setdefault('context', context)
             super().__init__(node_name, **kwargs)
 
-    attributes = {'__doc__': base.__doc__, 'cli_ros_args': cli_args}
+    attributes = {'__doc__': base.__doc__}
     if barrier is not None and spec.node == 'channel':
         def try_start(self) -> None:
             if barrier.open_for(self):

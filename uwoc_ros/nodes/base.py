@@ -43,7 +43,7 @@ from uwoc_ros.core.schema import (
 )
 from uwoc_ros.nodes.affinity import apply_cpu_affinity
 from uwoc_ros.nodes.qos import qos_profile
-from uwoc_ros.nodes.ros_params import NodeParameters, plain_value
+from uwoc_ros.nodes.ros_params import NodeParameters, command_line, plain_value
 from uwoc_ros.params import node_specs, packaged_defaults, scenario_specs
 
 
@@ -65,10 +65,6 @@ class UwocNode(Node):
 
     #: The process's intra-process manager (set by the container), None: DDS only.
     intra_process = None
-    #: The process's arguments given to ``rclpy.init`` (None: ``sys.argv``), set by :func:`run`.
-    process_args: list[str] | None = None
-    #: The node's own ``cli_args`` (the container sets them; None: the process's arguments).
-    cli_ros_args: list[str] | None = None
 
     def __init__(self, node_name: str, scenario_read_only: bool = True,
                  writable: Callable[[str], bool] | None = None,
@@ -85,7 +81,7 @@ class UwocNode(Node):
         self._deferred: list[Callable[[], None]] = []
         self._deferred_timer = None
         self.parameters = NodeParameters(self, packaged_defaults(self.get_fully_qualified_name()),
-                                         self.command_line())
+                                         command_line(self))
         self.scenario_specs = {spec.name: spec for spec in scenario_specs(node_name)}
         self.own_specs = {spec.name: spec for spec in node_specs(node_name)}
         for spec in self.scenario_specs.values():
@@ -110,12 +106,6 @@ class UwocNode(Node):
             clock=self.steady_clock)
 
     # ---- parameters ------------------------------------------------------------------------
-
-    def command_line(self) -> list[str]:
-        """The arguments rcl read this node's parameters from (its own, else the process's)."""
-        if self.cli_ros_args is not None:
-            return list(self.cli_ros_args)
-        return list(sys.argv if self.process_args is None else self.process_args)
 
     def declare_extra_parameters(self) -> None:
         """Hook: declare parameters beyond the specs of :mod:`uwoc_ros.params` (called at
@@ -367,7 +357,6 @@ def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
         0 on a clean stop, 2 on a configuration error, 1 on any other error.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    UwocNode.process_args = None if args is None else list(args)
     stop = threading.Event()
 
     def request_stop(signum, frame) -> None:  # noqa: ARG001

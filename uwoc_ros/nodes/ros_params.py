@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
 import math
+import sys
 from typing import Any
 
 from rcl_interfaces.msg import (
@@ -93,6 +94,13 @@ def plain_value(value: Any) -> Any:
     if isinstance(value, (str, bytes, bool, int, float)) or value is None:
         return value
     return tuple(value)
+
+
+def command_line(node) -> list[str]:
+    """The arguments rcl read a node's parameters from: the node's own ``cli_ros_args`` (the
+    container sets them), else the process's ``sys.argv``."""
+    own = getattr(node, 'cli_ros_args', None)
+    return list(sys.argv if own is None else own)
 
 
 def is_ros_parameter(name: str) -> bool:
