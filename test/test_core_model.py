@@ -243,3 +243,6 @@ def test_given_parameters_take_the_sections_rcl_applies(tmp_path):
     assert root == {'steps': 20, 'seed': 4}
     assert given_parameters(argv, '/pair2/estimator') == {'steps': (10, str(path))}
     assert not section_matches('/*/channel', '/a/b/channel')
+    node_only = ['--ros-args', '-p', 'channel:steps:=3', '-p', '/**/estimator:steps:=4']
+    assert given_parameters(node_only, '/channel') == {'steps': (3, '-p channel:steps:=3')}
+    assert given_parameters(node_only, '/a/estimator')['steps'][0] == 4

@@ -479,9 +479,11 @@ def given_parameters(argv: Sequence[str], node_name: str | None = None
         elif token in ('-p', '--param'):
             text = next(tokens, '')
             name, sep, value = text.partition(':=')
+            node, _, name = name.rpartition(':')      # `-p node:name:=value`: that node only
             if not sep or not name:
                 raise ValueError(f'-p {text!r}: expected name:=value')
-            given[name] = (parse_ros_value(value), f'-p {text}')
+            if not node or section_matches(node, node_name):
+                given[name] = (parse_ros_value(value), f'-p {text}')
     return given
 
 
