@@ -58,7 +58,7 @@ def check_ros_args(node: str, namespace: str, ros_args: Sequence[str]) -> None:
     """
     name = f'{namespace.rstrip("/")}/{node}'
     given = given_parameters(['--ros-args', *ros_args], name)
-    values = check_given(given, name)
+    values = check_given(given)
     scenario = {key: value for key, value in packaged_defaults(name).items()
                 if key in SCHEMA_BY_NAME or key.startswith(DELEGATED_PREFIXES)}
     scenario.update({key: value for key, value in values.items()
