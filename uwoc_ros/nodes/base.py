@@ -43,7 +43,7 @@ from uwoc_ros.core.schema import (
 )
 from uwoc_ros.nodes.affinity import apply_cpu_affinity
 from uwoc_ros.nodes.qos import qos_profile
-from uwoc_ros.nodes.ros_params import NodeParameters, plain_value
+from uwoc_ros.nodes.ros_params import NodeParameters, command_line, plain_value
 from uwoc_ros.params import node_specs, packaged_defaults, scenario_specs
 
 
@@ -80,7 +80,8 @@ class UwocNode(Node):
         self._local_subscriptions: list = []
         self._deferred: list[Callable[[], None]] = []
         self._deferred_timer = None
-        self.parameters = NodeParameters(self, packaged_defaults(self.get_fully_qualified_name()))
+        self.parameters = NodeParameters(self, packaged_defaults(self.get_fully_qualified_name()),
+                                         command_line(self))
         self.scenario_specs = {spec.name: spec for spec in scenario_specs(node_name)}
         self.own_specs = {spec.name: spec for spec in node_specs(node_name)}
         for spec in self.scenario_specs.values():
