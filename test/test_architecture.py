@@ -39,9 +39,8 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
     'bag': ('rclpy',),
     'analysis': ROS,
 }
-#: Modules past the size limit, with the reason (the speed branch restructures the MPC).
-LONG_MODULES = {'uwoc_ros/core/control/mpc.py': 'the paper MPC with its exact shortcut (issue '
-                '17): the QP assembly and the plan check are the next split'}
+#: Modules past the size limit, with the reason (none today).
+LONG_MODULES: dict[str, str] = {}
 LONG_FUNCTIONS = {
     'uwoc_ros/core/control/field_controllers.py:compute': 'the one vectorised step shared by '
     'every explicit two-axis law (checks, law, limits, counts); to split with the agents',

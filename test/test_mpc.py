@@ -16,7 +16,9 @@ import math
 import numpy as np
 import pytest
 
+from uwoc_ros.core.control import mpc_qp, mpc_shortcut
 from uwoc_ros.core.control.controllers import lqr_gain, make_controller
+from uwoc_ros.core.control.mpc_settings import MPC_SPEC_BY_KEY, mpc_settings
 from uwoc_ros.core.schema import scenario_from_params
 from uwoc_ros.core.scoring import convergence_steps, step_response
 from uwoc_ros.core.sim import simulate
@@ -231,27 +233,27 @@ def test_nonfinite_estimate_gives_zero(scenario):
 
 def test_parameters_are_validated(scenario):
     with pytest.raises(ValueError, match='controller.mpc.horizon'):
-        mpc.mpc_settings(scenario, {'horizon': 0})
+        mpc_settings(scenario, {'horizon': 0})
     with pytest.raises(ValueError, match='controller.mpc.horizn'):
-        mpc.mpc_settings(scenario, {'horizn': 10})
+        mpc_settings(scenario, {'horizn': 10})
     with pytest.raises(ValueError, match='controller.mpc.lyapunov_controller'):
-        mpc.mpc_settings(scenario, {'lyapunov_controller': 'pid'})
-    settings = mpc.mpc_settings(scenario)
+        mpc_settings(scenario, {'lyapunov_controller': 'pid'})
+    settings = mpc_settings(scenario)
     assert settings.q_diag == scenario.controller.lqr.q_diag
     assert settings.r == scenario.controller.lqr.r
-    assert set(scenario.controller.mpc_params) <= set(mpc.MPC_SPEC_BY_KEY)
+    assert set(scenario.controller.mpc_params) <= set(MPC_SPEC_BY_KEY)
     # the numbers live in config/paper.yaml only: without one the MPC says which
     params = {k: v for k, v in scenario.params.items() if k != 'controller.mpc.horizon'}
     with pytest.raises(ValueError, match=r'missing parameter\(s\) controller.mpc.horizon'):
-        mpc.mpc_settings(scenario_from_params(params))
+        mpc_settings(scenario_from_params(params))
 
 
 def test_ber_box_branch():
     a = math.acos(1.0 / 5.0)
-    assert mpc.ber_box_rad(5.0, 1.0, 0.0) == pytest.approx((-a, a))
-    assert mpc.ber_box_rad(5.0, 1.0, 5.0) == pytest.approx((2 * math.pi - a, 2 * math.pi + a))
-    assert mpc.ber_box_rad(0.5, 1.0, 0.0) == (0.0, 0.0)
-    assert mpc.ber_box_rad(5.0, 0.0, 0.0) == (-math.inf, math.inf)
+    assert mpc_qp.ber_box_rad(5.0, 1.0, 0.0) == pytest.approx((-a, a))
+    assert mpc_qp.ber_box_rad(5.0, 1.0, 5.0) == pytest.approx((2 * math.pi - a, 2 * math.pi + a))
+    assert mpc_qp.ber_box_rad(0.5, 1.0, 0.0) == (0.0, 0.0)
+    assert mpc_qp.ber_box_rad(5.0, 0.0, 0.0) == (-math.inf, math.inf)
 
 
 def test_reset_clears_the_warm_start(scenario):
@@ -387,8 +389,8 @@ def full_plan_check(controller, x_dev, bounds):
     live = np.any(AG != 0.0, axis=1)        # the slack rows, 0 ≤ s = 0, hold whatever x̃0
     ax = (AG @ x_dev)[live]
     low, high = controller._l[0, rows][live], controller._u[0, rows][live]
-    low = np.where(low <= -mpc.OSQP_INFINITY, -np.inf, low)
-    high = np.where(high >= mpc.OSQP_INFINITY, np.inf, high)
+    low = np.where(low <= -mpc_qp.OSQP_INFINITY, -np.inf, low)
+    high = np.where(high >= mpc_qp.OSQP_INFINITY, np.inf, high)
     return float(max(np.max(low - ax), np.max(ax - high)))
 
 
@@ -408,13 +410,13 @@ def test_plan_check_equals_every_row(scenario, overrides):
         if rng.random() < 0.3:
             u_lo, u_hi = max(u_lo, rng.uniform(-2.0, 0.0)), min(u_hi, rng.uniform(0.0, 2.0))
         centre = rng.uniform(-1.0, 1.0)
-        half = rng.choice([rng.uniform(0.0, 2.0), mpc.RELEASED_BOUND])
+        half = rng.choice([rng.uniform(0.0, 2.0), mpc_qp.RELEASED_BOUND])
         bounds = (u_lo, u_hi, centre - half, centre + half)
         violation = full_plan_check(controller, x_dev, bounds)
         if abs(violation) < 1e-7:
             continue                             # on the boundary, within round-off
         ok, u_plan = check.feasible(float(x_dev[0]), float(x_dev[1]), *bounds)
-        assert ok == (violation <= mpc.FEASIBILITY_TOLERANCE), (x_dev, bounds, violation)
+        assert ok == (violation <= mpc_shortcut.FEASIBILITY_TOLERANCE), (x_dev, bounds, violation)
         assert u_plan == pytest.approx(float(controller._G[controller.layout.n_x] @ x_dev),
                                        abs=1e-12)
         agree += 1
@@ -426,17 +428,17 @@ def test_plan_check_equals_every_row(scenario, overrides):
 def test_hull_vertices():
     square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 0.5],
                        [0.5, 0.0], [0.2, 0.7], [1.0, 1.0]])
-    assert sorted(mpc.hull_vertices(square).tolist()) == [0, 1, 2, 3] or \
-        sorted(mpc.hull_vertices(square).tolist()) == [0, 1, 3, 7]
+    assert sorted(mpc_shortcut.hull_vertices(square).tolist()) == [0, 1, 2, 3] or \
+        sorted(mpc_shortcut.hull_vertices(square).tolist()) == [0, 1, 3, 7]
     line = np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]])
-    assert sorted(mpc.hull_vertices(line).tolist()) == [0, 2]
+    assert sorted(mpc_shortcut.hull_vertices(line).tolist()) == [0, 2]
     rng = np.random.default_rng(0)
     points = rng.normal(size=(200, 2))
-    vertices = points[mpc.hull_vertices(points)]
+    vertices = points[mpc_shortcut.hull_vertices(points)]
     for direction in rng.normal(size=(50, 2)):
         assert np.max(points @ direction) == pytest.approx(np.max(vertices @ direction))
     with pytest.raises(ValueError, match='shape'):
-        mpc.hull_vertices(np.zeros((3, 3)))
+        mpc_shortcut.hull_vertices(np.zeros((3, 3)))
 
 
 def test_shortcut_diagnostics_and_parameter(scenario):
