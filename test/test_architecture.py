@@ -39,14 +39,9 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
     'bag': ('rclpy',),
     'analysis': ROS,
 }
-#: Modules past the size limit, with the reason (none today).
+#: Modules and functions past the size limits, with the reason (none today).
 LONG_MODULES: dict[str, str] = {}
-LONG_FUNCTIONS = {
-    'uwoc_ros/core/control/field_controllers.py:compute': 'the one vectorised step shared by '
-    'every explicit two-axis law (checks, law, limits, counts); to split with the agents',
-    'uwoc_ros/core/control/field_mpc.py:__init__': 'builds the two-axis QP once (matrices, '
-    'bounds, the shortcut and active-set data); to split into a layout builder',
-}
+LONG_FUNCTIONS: dict[str, str] = {}
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 80
 

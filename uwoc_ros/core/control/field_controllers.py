@@ -175,6 +175,35 @@ class FieldController(ABC):
             For arrays of the wrong shape.
         """
         accel = self._zero_accel if los_accel_rad_per_s2 is None else los_accel_rad_per_s2
+        self._check_shapes(error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel, cone_rad)
+        out = self.output
+        status = out.status
+        for run in range(self.runs):
+            status[run] = 'ok'
+        add = _ADD_REDUCE       # the ufunc itself: ndarray.sum's Python wrapper costs more
+        total = (float(add(error_rad, None)) + float(add(error_rate_rad_per_s, None))
+                 + float(add(los_rate_rad_per_s, None)) + float(add(accel, None))
+                 + float(add(cone_rad, None)))
+        finite = None
+        if not math.isfinite(total):
+            finite, error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel, cone_rad = (
+                _finite_runs(error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel,
+                             cone_rad))
+        rate, lo, hi = self._rate, self._lo, self._hi
+        np.add(error_rate_rad_per_s, los_rate_rad_per_s, out=rate)          # ω₀ = ė + λ̇
+        command_interval(rate, self._rate_limit, self._accel_limit, self.sample_period_s,
+                         lo, hi)                                             # (M4)
+        raw = out.raw
+        self.raw_command(error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel, cone_rad,
+                         lo, hi, raw)
+        if finite is not None or not math.isfinite(float(add(raw, None))):
+            self._zero_nonfinite(raw, finite)
+        self._clip_to_limits(raw, lo, hi)
+        return out
+
+    def _check_shapes(self, error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel,
+                      cone_rad) -> None:
+        """Raise ValueError unless every input has the batch's shape."""
         shape = self._shape2
         try:
             wrong = (error_rad.shape != shape or error_rate_rad_per_s.shape != shape
@@ -189,42 +218,22 @@ class FieldController(ABC):
                              f'{np.shape(error_rad)}, {np.shape(error_rate_rad_per_s)}, '
                              f'{np.shape(los_rate_rad_per_s)}, {np.shape(accel)}, '
                              f'{np.shape(cone_rad)}')
+
+    def _zero_nonfinite(self, raw: np.ndarray, finite: np.ndarray | None) -> None:
+        """u = 0 on every run with a non-finite input (``finite``) or command, counted."""
+        status = self.output.status
+        bad = ~np.isfinite(raw).all(axis=1)
+        if finite is not None:
+            bad |= ~finite
+        for run in np.flatnonzero(bad):
+            status[run] = 'nonfinite_input' if finite is not None and not finite[run] \
+                else 'nonfinite_command'
+        self.nonfinite_count += bad
+        raw[bad] = 0.0
+
+    def _clip_to_limits(self, raw: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+        """The command: ``raw`` clipped to [lo, hi]; every clipped axis counted."""
         out = self.output
-        status = out.status
-        for run in range(self.runs):
-            status[run] = 'ok'
-        add = _ADD_REDUCE       # the ufunc itself: ndarray.sum's Python wrapper costs more
-        total = (float(add(error_rad, None)) + float(add(error_rate_rad_per_s, None))
-                 + float(add(los_rate_rad_per_s, None)) + float(add(accel, None))
-                 + float(add(cone_rad, None)))
-        finite = None
-        if not math.isfinite(total):
-            finite = (np.isfinite(error_rad).all(axis=1)
-                      & np.isfinite(error_rate_rad_per_s).all(axis=1)
-                      & np.isfinite(los_rate_rad_per_s).all(axis=1)
-                      & np.isfinite(accel).all(axis=1) & np.isfinite(cone_rad))
-            keep = finite[:, None]
-            error_rad = np.where(keep, error_rad, 0.0)
-            error_rate_rad_per_s = np.where(keep, error_rate_rad_per_s, 0.0)
-            los_rate_rad_per_s = np.where(keep, los_rate_rad_per_s, 0.0)
-            accel = np.where(keep, accel, 0.0)
-            cone_rad = np.where(finite, cone_rad, 1.0)
-        rate, lo, hi = self._rate, self._lo, self._hi
-        np.add(error_rate_rad_per_s, los_rate_rad_per_s, out=rate)          # ω₀ = ė + λ̇
-        command_interval(rate, self._rate_limit, self._accel_limit, self.sample_period_s,
-                         lo, hi)                                             # (M4)
-        raw = out.raw
-        self.raw_command(error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel, cone_rad,
-                         lo, hi, raw)
-        if finite is not None or not math.isfinite(float(add(raw, None))):
-            bad = ~np.isfinite(raw).all(axis=1)
-            if finite is not None:
-                bad |= ~finite
-            for run in np.flatnonzero(bad):
-                status[run] = 'nonfinite_input' if finite is not None and not finite[run] \
-                    else 'nonfinite_command'
-            self.nonfinite_count += bad
-            raw[bad] = 0.0
         command, gap = out.command, self._gap
         np.maximum(raw, lo, out=command)
         np.minimum(command, hi, out=command)
@@ -234,7 +243,18 @@ class FieldController(ABC):
         np.greater(gap, SATURATION_TOLERANCE, out=sat)
         self.saturation_count += sat
         self._after_command(sat)
-        return out
+
+
+def _finite_runs(error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel, cone_rad):
+    """(runs whose inputs are all finite, the inputs with the other runs' zeroed, cone 1)."""
+    finite = (np.isfinite(error_rad).all(axis=1)
+              & np.isfinite(error_rate_rad_per_s).all(axis=1)
+              & np.isfinite(los_rate_rad_per_s).all(axis=1)
+              & np.isfinite(accel).all(axis=1) & np.isfinite(cone_rad))
+    keep = finite[:, None]
+    return (finite, np.where(keep, error_rad, 0.0), np.where(keep, error_rate_rad_per_s, 0.0),
+            np.where(keep, los_rate_rad_per_s, 0.0), np.where(keep, accel, 0.0),
+            np.where(finite, cone_rad, 1.0))
 
 
 class StaticGainFieldController(FieldController):

@@ -60,6 +60,38 @@ ACTIVE_DUAL_TOLERANCE = 1e-7   # |y| above this: the row is in the active set
 N_PARAM = 9                     # p = [x̂ (4, scaled), a (2), λ̇₀ (2), e_max], SI for the last 5
 
 
+class _Rows:
+    """Constraint rows as (row, column, value) entries, each with its bounds and bound maps."""
+
+    def __init__(self) -> None:
+        self.entries: list[tuple[int, int, float]] = []
+        self.lo: list[float] = []
+        self.hi: list[float] = []
+        self.l_map: list[np.ndarray] = []
+        self.u_map: list[np.ndarray] = []
+        self._zero = np.zeros(N_PARAM)
+
+    @property
+    def count(self) -> int:
+        return len(self.lo)
+
+    def add(self, entries, low: float, high: float, low_map=None, high_map=None) -> None:
+        """Append the row ``low + low_map p ≤ Σ value z[column] ≤ high + high_map p``."""
+        r = len(self.lo)
+        self.entries.extend((r, c, v) for c, v in entries)
+        self.lo.append(low)
+        self.hi.append(high)
+        self.l_map.append(self._zero if low_map is None else low_map)
+        self.u_map.append(self._zero if high_map is None else high_map)
+
+    def arrays(self, n: int):
+        """A (csc, rows × n), l_const, u_const, l_map, u_map."""
+        r_idx, c_idx, vals = zip(*self.entries)
+        A = sp.csc_matrix((vals, (r_idx, c_idx)), shape=(self.count, n))
+        return (A, np.array(self.lo), np.array(self.hi), np.array(self.l_map),
+                np.array(self.u_map))
+
+
 class FieldQp:
     """The QP (F1)-(F5) in scaled units, built once, and its affine bound maps.
 
@@ -80,95 +112,101 @@ class FieldQp:
     """
 
     def __init__(self, settings: FieldControlSettings) -> None:
-        s = settings
-        N, M, T = s.mpc_horizon, s.mpc_cone_facets, s.sample_period_s
-        theta = ANGLE_UNIT_RAD
+        N = settings.mpc_horizon
         self.horizon = N
         self.n_x, self.n_v, self.n_s = N_STATE * (N + 1), 2 * N, N
-        n = self.n_x + self.n_v + self.n_s
-        self.n = n
+        self.n = self.n_x + self.n_v + self.n_s
+        self._cost(settings)
+        rows = _Rows()
+        self._dynamics_rows(rows)
+        self.n_eq = rows.count
+        self._limit_rows(rows, settings)
+        self._cone_rows(rows, settings)
+        self.A, self.l_const, self.u_const, self.l_map, self.u_map = rows.arrays(self.n)
+        self.rows_ineq = slice(self.n_eq, rows.count)
+        self.G = self._unconstrained_map()
+        self._plan_check()
+
+    # indices in z of x(i), v(i) and s(i)
+    def _ix(self, i: int) -> int:
+        return N_STATE * i
+
+    def _iv(self, i: int) -> int:
+        return self.n_x + 2 * i
+
+    def _is(self, i: int) -> int:
+        return self.n_x + self.n_v + i - 1
+
+    def _cost(self, s: FieldControlSettings) -> None:
+        """(F1) in scaled units, and the per-axis model and LQR gain (M3)."""
+        N, T = s.mpc_horizon, s.sample_period_s
         A1 = np.array([[1.0, 1.0], [0.0, 1.0]])                   # (M3) in scaled units
         B1 = np.array([[0.5], [1.0]])
         q_e, q_r = s.lqr_q_diag
         Q1 = np.diag([q_e * T ** 4 / s.lqr_r, q_r * T ** 2 / s.lqr_r])
         X1 = solve_discrete_are(A1, B1, Q1, np.eye(1))
         self.axis_gain = np.linalg.solve(B1.T @ X1 @ B1 + 1.0, B1.T @ X1 @ A1)   # scaled K
-        A4 = np.kron(np.eye(2), A1)
-        B4 = np.kron(np.eye(2), B1)
-        self.A4, self.B4 = A4, B4
+        self.A4, self.B4 = np.kron(np.eye(2), A1), np.kron(np.eye(2), B1)
         Q4, X4 = np.kron(np.eye(2), Q1), np.kron(np.eye(2), X1)
         # cost (F1); OSQP minimises ½ zᵀPz + qᵀz, hence the 2
         blocks = [sp.csc_matrix(Q4)] * N + [sp.csc_matrix(X4), sp.identity(self.n_v),
                                             s.mpc_slack_quadratic_weight * sp.identity(N)]
         self.P = 2.0 * sp.block_diag(blocks, format='csc')
-        self.q = np.zeros(n)
+        self.q = np.zeros(self.n)
         self.q[self.n_x + self.n_v:] = s.mpc_slack_weight
-        ix = lambda i: N_STATE * i                                  # noqa: E731
-        iv = lambda i: self.n_x + 2 * i                             # noqa: E731
-        i_s = lambda i: self.n_x + self.n_v + i - 1                 # noqa: E731
-        rows: list[tuple[int, int, float]] = []
-        lo: list[float] = []
-        hi: list[float] = []
-        l_map: list[np.ndarray] = []
-        u_map: list[np.ndarray] = []
-        zero = np.zeros(N_PARAM)
 
-        def add(entries, low, high, low_map=zero, high_map=zero):
-            r = len(lo)
-            rows.extend((r, c, v) for c, v in entries)
-            lo.append(low)
-            hi.append(high)
-            l_map.append(low_map)
-            u_map.append(high_map)
-
+    def _dynamics_rows(self, rows: _Rows) -> None:
+        """(F2): x(0) = x̂ and the dynamics, 4 (N + 1) equality rows."""
+        A4, B4, ix, iv = self.A4, self.B4, self._ix, self._iv
         for k in range(N_STATE):                                    # (F2): x(0) = x̂
-            unit = zero.copy()
+            unit = np.zeros(N_PARAM)
             unit[k] = 1.0
-            add([(ix(0) + k, 1.0)], 0.0, 0.0, unit, unit)
-        for i in range(N):                                          # (F2): dynamics
+            rows.add([(ix(0) + k, 1.0)], 0.0, 0.0, unit, unit)
+        for i in range(self.horizon):                               # (F2): dynamics
             for k in range(N_STATE):
                 entries = [(ix(i + 1) + k, -1.0)]
                 entries += [(ix(i) + j, A4[k, j]) for j in range(N_STATE) if A4[k, j]]
                 entries += [(iv(i) + j, B4[k, j]) for j in range(2) if B4[k, j]]
-                add(entries, 0.0, 0.0)
-        self.n_eq = len(lo)
+                rows.add(entries, 0.0, 0.0)
+
+    def _limit_rows(self, rows: _Rows, s: FieldControlSettings) -> None:
+        """(F3) on v(i) and (F4) on ė(i), hard, their bounds affine in (a, λ̇₀)."""
+        N, T = self.horizon, s.sample_period_s
         u_max, w_max = s.accel_limit, s.rate_limit
-        v_scale = T * T / theta                                     # rad/s² → scaled
-        r_scale = T / theta                                         # rad/s → scaled
-        self.row_v0 = len(lo)
+        v_scale = T * T / ANGLE_UNIT_RAD                            # rad/s² → scaled
+        r_scale = T / ANGLE_UNIT_RAD                                # rad/s → scaled
+        self.row_v0 = rows.count
         for i in range(N):                                          # (F3)
             for axis in range(2):
-                m = zero.copy()
+                m = np.zeros(N_PARAM)
                 m[4 + axis] = -v_scale                              # − a
-                add([(iv(i) + axis, 1.0)], -u_max[axis] * v_scale, u_max[axis] * v_scale, m, m)
-        self.row_rate1 = len(lo)
+                rows.add([(self._iv(i) + axis, 1.0)], -u_max[axis] * v_scale,
+                         u_max[axis] * v_scale, m, m)
+        self.row_rate1 = rows.count
         for i in range(1, N + 1):                                   # (F4)
             for axis in range(2):
-                m = zero.copy()
+                m = np.zeros(N_PARAM)
                 m[6 + axis] = -r_scale                              # − λ̇₀
                 m[4 + axis] = -r_scale * i * T                      # − i T a
-                add([(ix(i) + 2 * axis + 1, 1.0)], -w_max[axis] * r_scale,
-                    w_max[axis] * r_scale, m, m)
-        self.row_cone = len(lo)
+                rows.add([(self._ix(i) + 2 * axis + 1, 1.0)], -w_max[axis] * r_scale,
+                         w_max[axis] * r_scale, m, m)
+
+    def _cone_rows(self, rows: _Rows, s: FieldControlSettings) -> None:
+        """(F5), the soft cone on the inner M-gon, and s ≥ 0."""
+        N, M = self.horizon, s.mpc_cone_facets
+        zero = np.zeros(N_PARAM)
+        self.row_cone = rows.count
         shrink = math.cos(math.pi / M)
         for i in range(1, N + 1):                                   # (F5)
             for j in range(M):
                 angle = 2.0 * math.pi * j / M
                 m = zero.copy()
-                m[8] = shrink / theta                               # cos(π/M) e_max
-                add([(ix(i), math.cos(angle)), (ix(i) + 2, math.sin(angle)),
-                     (i_s(i), -shrink)], -OSQP_INFINITY, 0.0, zero, m)
-        self.row_slack = len(lo)
+                m[8] = shrink / ANGLE_UNIT_RAD                      # cos(π/M) e_max
+                rows.add([(self._ix(i), math.cos(angle)), (self._ix(i) + 2, math.sin(angle)),
+                          (self._is(i), -shrink)], -OSQP_INFINITY, 0.0, zero, m)
+        self.row_slack = rows.count
         for i in range(1, N + 1):
-            add([(i_s(i), 1.0)], 0.0, OSQP_INFINITY)
-        m_rows = len(lo)
-        r_idx, c_idx, vals = zip(*rows)
-        self.A = sp.csc_matrix((vals, (r_idx, c_idx)), shape=(m_rows, n))
-        self.l_const, self.u_const = np.array(lo), np.array(hi)
-        self.l_map, self.u_map = np.array(l_map), np.array(u_map)
-        self.rows_ineq = slice(self.n_eq, m_rows)
-        self.G = self._unconstrained_map()
-        self._plan_check()
+            rows.add([(self._is(i), 1.0)], 0.0, OSQP_INFINITY)
 
     def _unconstrained_map(self) -> np.ndarray:
         """z* = G x̂ of the QP with its equality rows only and the slacks at zero (n, 4)."""
