@@ -23,7 +23,6 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-import importlib
 import math
 from math import isfinite
 from typing import Any
@@ -31,6 +30,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from uwoc_ros.core.control.registry import Registry, memory_state, restore_memory
 from uwoc_ros.core.schema import CONTROLLER_NAMES, Scenario
 from uwoc_ros.core.world.paper_plant import A_CONTROLLED, B_CONTROLLED
 
@@ -102,29 +102,6 @@ def deviation(estimate, setpoint) -> np.ndarray:
     return estimate[:, 1:3] - setpoint
 
 
-def _encode(value: Any) -> Any:
-    """A controller state value as JSON-compatible data (arrays with their dtype)."""
-    if isinstance(value, np.ndarray):
-        return {'array': value.tolist(), 'dtype': str(value.dtype)}
-    if isinstance(value, tuple):
-        return {'tuple': [_encode(v) for v in value]}
-    if isinstance(value, list):
-        return [_encode(v) for v in value]
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    return value
-
-
-def _decode(value: Any) -> Any:
-    if isinstance(value, dict) and 'array' in value:
-        return np.asarray(value['array'], dtype=value.get('dtype', 'float64'))
-    if isinstance(value, dict) and 'tuple' in value:
-        return tuple(_decode(v) for v in value['tuple'])
-    if isinstance(value, list):
-        return [_decode(v) for v in value]
-    return value
-
-
 class Controller(ABC):
     """Base class: subclasses implement the control law :meth:`raw_command`.
 
@@ -176,9 +153,7 @@ class Controller(ABC):
 
     def state(self) -> dict[str, Any]:
         """The controller's memory (:attr:`state_attributes`) as JSON-compatible data."""
-        return {'controller': self.name, 'batch': self.batch,
-                'values': {name: _encode(getattr(self, name, None))
-                           for name in self.state_attributes}}
+        return memory_state(self, 'batch', self.batch)
 
     def restore(self, state: dict[str, Any]) -> None:
         """Continue from a :meth:`state` of a controller of the same name and batch.
@@ -189,22 +164,7 @@ class Controller(ABC):
             If the state is of another controller or batch, lacks an attribute, or an array
             has another shape than this controller's.
         """
-        if state.get('controller') != self.name or state.get('batch') != self.batch:
-            raise ValueError(f'state of controller {state.get("controller")!r} (batch '
-                             f'{state.get("batch")}) cannot restore {self.name!r} (batch '
-                             f'{self.batch})')
-        values = state.get('values', {})
-        missing = [name for name in self.state_attributes if name not in values]
-        if missing:
-            raise ValueError(f'{self.name} state lacks {", ".join(missing)}')
-        decoded = {name: _decode(values[name]) for name in self.state_attributes}
-        for name, value in decoded.items():
-            current = getattr(self, name, None)
-            if isinstance(current, np.ndarray) and np.shape(value) != current.shape:
-                raise ValueError(f'{self.name} state {name}: shape {np.shape(value)}, '
-                                 f'expected {current.shape}')
-        for name, value in decoded.items():
-            setattr(self, name, value)
+        restore_memory(self, state, 'controller', 'batch', self.batch)
 
     def diagnostics(self) -> dict[str, Any]:
         """Controller-specific figures of the last step (e.g. solve time, iterations), lists
@@ -503,18 +463,15 @@ class PidController(Controller):
 
 
 ControllerFactory = Callable[[Scenario, int], Controller]
-_REGISTRY: dict[str, ControllerFactory] = {
-    'p': PController,
-    'pid': PidController,
-    'lqr': LqrController,
-}
-# Controllers registered by modules imported on first use.
-_LAZY_MODULES = {'mpc': 'uwoc_ros.core.control.mpc'}
+# p, pid, lqr here; mpc registered by its module, imported on first use.
+_REGISTRY = Registry('controller', CONTROLLER_NAMES,
+                     {'p': PController, 'pid': PidController, 'lqr': LqrController},
+                     {'mpc': 'uwoc_ros.core.control.mpc'})
 
 
 def register_controller(name: str, factory: ControllerFactory) -> None:
     """Add a controller to the registry under ``name``."""
-    _REGISTRY[name] = factory
+    _REGISTRY.register(name, factory)
 
 
 def available_controllers() -> tuple[str, ...]:
@@ -530,14 +487,4 @@ def make_controller(name: str, scenario: Scenario, batch: int = 1) -> Controller
     ValueError
         For an unknown name, listing the known ones, or an invalid configuration.
     """
-    if name not in _REGISTRY and name in _LAZY_MODULES:
-        try:
-            importlib.import_module(_LAZY_MODULES[name])
-        except ModuleNotFoundError as error:
-            raise ValueError(f'controller {name!r} is not available: {error}') from error
-    try:
-        factory = _REGISTRY[name]
-    except KeyError as error:
-        raise ValueError(f'unknown controller {name!r}; known: '
-                         f'{", ".join(available_controllers())}') from error
-    return factory(scenario, batch)
+    return _REGISTRY.factory(name)(scenario, batch)

@@ -20,18 +20,17 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-import importlib
 import math
 from typing import Any
 
 import numpy as np
 
-from uwoc_ros.core.control.controllers import _decode, _encode
 from uwoc_ros.core.control.field_model import (
     FieldControlSettings,
     axis_lqr,
     command_interval,
 )
+from uwoc_ros.core.control.registry import Registry, memory_state, restore_memory
 from uwoc_ros.core.schema import CONTROLLER_NAMES
 
 _ADD_REDUCE = np.add.reduce
@@ -102,8 +101,7 @@ class FieldController(ABC):
 
     def state(self) -> dict[str, Any]:
         """The controller's memory as JSON-compatible data."""
-        return {'controller': self.name, 'runs': self.runs,
-                'values': {name: _encode(getattr(self, name)) for name in self.state_attributes}}
+        return memory_state(self, 'runs', self.runs)
 
     def restore(self, state: dict[str, Any]) -> None:
         """Continue from a :meth:`state` of a controller of the same name and batch.
@@ -113,21 +111,7 @@ class FieldController(ABC):
         ValueError
             If the state is another controller's or batch's, or lacks an attribute.
         """
-        if state.get('controller') != self.name or state.get('runs') != self.runs:
-            raise ValueError(f'state of field controller {state.get("controller")!r} (runs '
-                             f'{state.get("runs")}) cannot restore {self.name!r} (runs '
-                             f'{self.runs})')
-        values = state.get('values', {})
-        missing = [name for name in self.state_attributes if name not in values]
-        if missing:
-            raise ValueError(f'{self.name} state lacks {", ".join(missing)}')
-        for name in self.state_attributes:
-            value = _decode(values[name])
-            current = getattr(self, name)
-            if isinstance(current, np.ndarray) and np.shape(value) != current.shape:
-                raise ValueError(f'{self.name} state {name}: shape {np.shape(value)}, '
-                                 f'expected {current.shape}')
-            setattr(self, name, value)
+        restore_memory(self, state, 'field controller', 'runs', self.runs)
 
     def diagnostics(self) -> dict[str, Any]:
         """Figures of the last step beyond the command (empty for the explicit laws)."""
@@ -368,18 +352,17 @@ class PidFieldController(FieldController):
 
 
 FieldControllerFactory = Callable[[FieldControlSettings, int], FieldController]
-_REGISTRY: dict[str, FieldControllerFactory] = {
-    'p': PFieldController,
-    'pid': PidFieldController,
-    'lqr': LqrFieldController,
-}
-_LAZY_MODULES = {'mpc': 'uwoc_ros.core.control.field_mpc'}
 FIELD_CONTROLLER_NAMES = CONTROLLER_NAMES     # the same names and switch as the paper's
+# p, pid, lqr here; mpc registered by its module (it imports osqp), imported on first use.
+_REGISTRY = Registry('field controller', FIELD_CONTROLLER_NAMES,
+                     {'p': PFieldController, 'pid': PidFieldController,
+                      'lqr': LqrFieldController},
+                     {'mpc': 'uwoc_ros.core.control.field_mpc'})
 
 
 def register_field_controller(name: str, factory: FieldControllerFactory) -> None:
     """Add a field controller to the registry under ``name``."""
-    _REGISTRY[name] = factory
+    _REGISTRY.register(name, factory)
 
 
 def make_field_controller(name: str, settings: FieldControlSettings,
@@ -391,17 +374,7 @@ def make_field_controller(name: str, settings: FieldControlSettings,
     ValueError
         For an unknown name (listing the known ones) or a bad configuration.
     """
-    if name not in _REGISTRY and name in _LAZY_MODULES:
-        try:
-            importlib.import_module(_LAZY_MODULES[name])
-        except ModuleNotFoundError as error:
-            raise ValueError(f'field controller {name!r} is not available: {error}') from error
-    try:
-        factory = _REGISTRY[name]
-    except KeyError as error:
-        raise ValueError(f'unknown field controller {name!r}; known: '
-                         f'{", ".join(FIELD_CONTROLLER_NAMES)}') from error
-    return factory(settings, runs)
+    return _REGISTRY.factory(name)(settings, runs)
 
 
 def switch_field_controller(current: FieldController, name: str, error_rad,
