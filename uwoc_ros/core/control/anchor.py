@@ -33,10 +33,8 @@ import numpy as np
 
 from uwoc_ros.core.control.gimbal_frames import (
     centre_from_pointing,
-    gimbal_angles,
     offset_angles,
-    offset_direction,
-    wrap_angle,
+    rotate_centre,
 )
 from uwoc_ros.core.estimation.anchor_ekf import AnchorEkf, AnchorEkfConfig
 from uwoc_ros.core.world.robot_io import RobotAction, RobotObservation
@@ -299,10 +297,7 @@ class AnchorAgent:
         self.lambda_history_rad2[:, n % cfg.points_per_circle] = self.ekf.angle_lambda_max()
         self.applied_rad = u
         if schedule.active and schedule.scanning:        # else u = 0: the centre stays
-            centre = gimbal_angles(offset_direction(self.centre_rad, u))
-            centre[:, 0] = self.centre_rad[:, 0] + wrap_angle(centre[:, 0]
-                                                              - self.centre_rad[:, 0])
-            self.centre_rad = centre
+            self.centre_rad = rotate_centre(self.centre_rad, u)
         if schedule.advance() and n > cfg.radius_warmup_iterations:
             mean_deg2 = self.lambda_history_rad2.mean(axis=1) * (180.0 / math.pi) ** 2
             self.radius_adaptive_rad = np.radians(adaptive_scan_radius_deg(

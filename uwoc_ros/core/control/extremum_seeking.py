@@ -24,10 +24,8 @@ import numpy as np
 
 from uwoc_ros.core.control.gimbal_frames import (
     centre_from_pointing,
-    gimbal_angles,
     offset_angles,
-    offset_direction,
-    wrap_angle,
+    rotate_centre,
 )
 from uwoc_ros.core.world.robot_io import RobotAction, RobotObservation
 
@@ -146,9 +144,7 @@ class ExtremumSeekingAgent:
         if not finite.all():
             high_passed = np.where(finite, high_passed, 0.0)
         u = perturb_and_observe_step(high_passed, self.offset_rad, cfg.gain_per_v)
-        centre = gimbal_angles(offset_direction(self.centre_rad, u))
-        centre[:, 0] = self.centre_rad[:, 0] + wrap_angle(centre[:, 0] - self.centre_rad[:, 0])
-        self.centre_rad = centre
+        self.centre_rad = rotate_centre(self.centre_rad, u)
         self.phase_rad += cfg.dither_step_rad
         self.offset_rad = dither_offset(self.phase_rad, cfg.dither_amplitude_rad, self.runs)
         command = offset_angles(self.centre_rad, self.offset_rad)

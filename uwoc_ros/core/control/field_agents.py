@@ -1,4 +1,7 @@
-"""The field agent registry: every agent ``uwoc_sim`` can put on both robots of a field world.
+"""The field agents built from a scenario's hardware, robot A's and robot B's of each name.
+
+The registry of record of every pair's name (these and the others) is
+:mod:`uwoc_ros.core.control.agent_pairs`, which builds these through this module.
 
 ``make_field_agents(name, config)`` returns robot A's and robot B's agent for a validated
 :class:`FieldConfig`: the reference agents (``oracle``, ``frozen``:
@@ -43,7 +46,9 @@ from uwoc_ros.core.world.field_schema import FieldConfig, RobotConfig
 from uwoc_ros.core.world.gimbal import BRAKING_MARGIN
 from uwoc_ros.core.world.photodiode import on_current_for_ber, vd_noise_std_v
 
-#: Every agent of the registry, and the ones ``uwoc_sim`` runs when none is named.
+#: The agents configured here from the scenario's hardware (every pair's name, these and
+#: the others, is registered in ``agent_pairs.AGENT_PAIRS``, the registry of record), and the
+#: ones ``uwoc_sim`` runs when none is named.
 FIELD_AGENT_NAMES = ('oracle', 'frozen', 'anchor', 'scanning')
 DEFAULT_FIELD_AGENTS = ('oracle', 'frozen')
 #: Our agent's largest centre step per sample whatever the gimbal (ScanningAgentConfig's).

@@ -110,6 +110,13 @@ def wrap_angle(angle_rad: np.ndarray) -> np.ndarray:
     return (angle_rad + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def rotate_centre(centre_rad: np.ndarray, step_rad: np.ndarray) -> np.ndarray:
+    """The centre rotated by ``step`` in its own roll-free frame (F2), pan unwrapped."""
+    centre = gimbal_angles(offset_direction(centre_rad, step_rad))
+    centre[:, 0] = centre_rad[:, 0] + wrap_angle(centre[:, 0] - centre_rad[:, 0])
+    return centre
+
+
 def centre_frame_angles(centre_rad: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """Offset (azimuth, elevation) of ``direction`` in the centre frame F(c): F2 inverted.
 

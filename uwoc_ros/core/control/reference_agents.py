@@ -88,7 +88,7 @@ class OracleAgent(FrozenAgent):
         return RobotAction(command, self._message, self._zeros)
 
 
-FIELD_AGENT_NAMES = ('oracle', 'frozen')
+REFERENCE_AGENT_NAMES = ('oracle', 'frozen')
 
 
 def make_reference_agent(name: str, sample_period_s: float, rate_limit_rad_per_s,
@@ -99,4 +99,4 @@ def make_reference_agent(name: str, sample_period_s: float, rate_limit_rad_per_s
                            message_slots)
     if name == 'frozen':
         return FrozenAgent(message_slots)
-    raise ValueError(f'unknown field agent {name!r}; known: {", ".join(FIELD_AGENT_NAMES)}')
+    raise ValueError(f'unknown field agent {name!r}; known: {", ".join(REFERENCE_AGENT_NAMES)}')

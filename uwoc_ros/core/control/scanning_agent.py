@@ -39,10 +39,8 @@ import numpy as np
 from uwoc_ros.core.control.gimbal_frames import (
     boresight,
     centre_frame_angles,
-    gimbal_angles,
     offset_angles,
-    offset_direction,
-    wrap_angle,
+    rotate_centre,
 )
 from uwoc_ros.core.estimation.field_ekf import (
     ANGLES,
@@ -162,13 +160,6 @@ class ScanningAgentConfig:
                              f'got {self.measured_offset_weight!r}')
         spiral_search_offset(np.zeros(1, dtype=int), self.search_spacing_rad,
                              self.search_step_rad, self.search_max_rad)
-
-
-def rotate_centre(centre_rad: np.ndarray, step_rad: np.ndarray) -> np.ndarray:
-    """The centre rotated by ``step`` in its own roll-free frame (F2), pan unwrapped."""
-    centre = gimbal_angles(offset_direction(centre_rad, step_rad))
-    centre[:, 0] = centre_rad[:, 0] + wrap_angle(centre[:, 0] - centre_rad[:, 0])
-    return centre
 
 
 class ScanningAgent:
