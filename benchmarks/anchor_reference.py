@@ -616,6 +616,13 @@ def _plot(data: dict, paths: list[Path]) -> None:
     ax.legend(fontsize=8)
     fig.suptitle(f"The anchor re-implemented in their simulation ({data['draws']} draws, "
                  f"{data['runs']} / {data['speed_runs']} runs per point)")
+    save_figure(fig, paths)
+
+
+def save_figure(fig, paths) -> None:
+    """Lay ``fig`` out, write it to every path (folders made) and close it."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     for path in paths:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -34,6 +34,7 @@ from pathlib import Path
 import sys
 import time
 
+from bench_timing import progress, save_ecdf, summary  # benchmarks/bench_timing.py
 import numpy as np
 
 from uwoc_ros.core.control.controllers import Controller, make_controller
@@ -48,10 +49,6 @@ TARGET_EXPLICIT_MEDIAN_US = 5.0
 TARGET_MPC_MEDIAN_US = 15.0
 TARGET_MPC_P99_US = 300.0
 TARGET_RATIO = 100.0
-
-
-def progress(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
 
 
 class NodePath(Controller):
@@ -87,17 +84,6 @@ class NodePath(Controller):
         self.cpu_s.append(time.thread_time() - cpu_started)
         self.commands.append(command)
         return out
-
-
-def summary(wall_s, cpu_s=None) -> dict:
-    """Median, p99, max (µs) of per-step times."""
-    wall = np.asarray(wall_s) * 1e6
-    row = {'steps': int(wall.size), 'median_us': float(np.median(wall)),
-           'p99_us': float(np.percentile(wall, 99)), 'max_us': float(wall.max())}
-    if cpu_s is not None:
-        cpu = np.asarray(cpu_s) * 1e6
-        row.update(cpu_median_us=float(np.median(cpu)), cpu_p99_us=float(np.percentile(cpu, 99)))
-    return row
 
 
 def run_ours(scenario, name: str, steps: int):
@@ -262,37 +248,6 @@ def targets(rows: dict, load: float) -> list[dict]:
     return result
 
 
-def save_plot(times: dict, rows: dict, load: tuple[float, float], path: Path) -> None:
-    """Per-step time distributions (ECDF, log time axis) with the targets."""
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8.5, 4.8))
-    for name, wall in times.items():
-        values = np.sort(np.asarray(wall) * 1e6)
-        style = '--' if name.startswith('cvxpy') else '-'
-        ax.step(values, np.arange(1, values.size + 1) / values.size, where='post',
-                linestyle=style, label=f'{name} (median {rows[name]["median_us"]:.3g} µs)')
-    for value, label, color in ((TARGET_EXPLICIT_MEDIAN_US, 'p/pid/lqr median target',
-                                 'tab:gray'),
-                                (TARGET_MPC_MEDIAN_US, 'mpc median target', 'tab:green'),
-                                (TARGET_MPC_P99_US, 'mpc p99 target', 'tab:orange')):
-        ax.axvline(value, color=color, linestyle=':', linewidth=1)
-        ax.text(value, 0.02, f' {label}', rotation=90, fontsize=7, color=color, va='bottom')
-    ax.set_xscale('log')
-    ax.set_xlabel('time per step (µs)')
-    ax.set_ylabel('fraction of steps')
-    ax.set_title(f'Per-step controller time, paper closed loop (load {load[0]:.2f} → '
-                 f'{load[1]:.2f}, {os.cpu_count()} CPUs)', fontsize=10)
-    ax.legend(fontsize=7, loc='lower right')
-    ax.grid(True, which='both', alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--steps', type=int, default=1200, help='closed-loop steps per run')
@@ -347,7 +302,11 @@ def main(argv=None) -> int:
     report = {'rows': rows, 'targets': checks, 'breakdown_us': parts,
               'load_average': [load_before, load_after, load_end], 'cpus': os.cpu_count()}
     (args.out / 'bench_controllers.json').write_text(json.dumps(report, indent=2))
-    save_plot(times, rows, (load_before, load_after), args.out / 'bench_controllers.png')
+    save_ecdf(times, rows, ((TARGET_EXPLICIT_MEDIAN_US, 'p/pid/lqr median target', 'tab:gray'),
+                            (TARGET_MPC_MEDIAN_US, 'mpc median target', 'tab:green'),
+                            (TARGET_MPC_P99_US, 'mpc p99 target', 'tab:orange')),
+              'Per-step controller time, paper closed loop', (load_before, load_after),
+              args.out / 'bench_controllers.png')
     print(f'wrote {args.out / "bench_controllers.json"} and {args.out / "bench_controllers.png"}')
     return 0 if all(check['pass'] for check in checks) else 1
 

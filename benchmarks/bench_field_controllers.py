@@ -35,6 +35,7 @@ from pathlib import Path
 import sys
 import time
 
+from bench_timing import progress, save_ecdf, summary  # benchmarks/bench_timing.py
 import numpy as np
 
 from uwoc_ros.core.control.field_controllers import make_field_controller
@@ -52,10 +53,6 @@ INITIAL_ERROR = np.array([10.0, -5.0]) * DEG
 JUMP = np.array([25.0, 0.0]) * DEG       # target re-acquisition at the middle of the run
 NOISE = (0.05 * DEG, 0.2 * DEG, 0.2 * DEG)   # σ of e, ė, λ̇
 CONE_RAD = 1.5 * DEG
-
-
-def progress(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
 
 
 def los(t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -144,17 +141,6 @@ def closed_loop(name: str, settings, steps: int, noise: np.ndarray) -> dict:
             'kind': kind, 'iterations': iterations}
 
 
-def summary(wall_s: np.ndarray, cpu_s: np.ndarray | None = None) -> dict:
-    """Median, p99, max (µs) of per-step wall times (and thread CPU times)."""
-    wall = np.asarray(wall_s) * 1e6
-    row = {'steps': int(wall.size), 'median_us': float(np.median(wall)),
-           'p99_us': float(np.percentile(wall, 99)), 'max_us': float(wall.max())}
-    if cpu_s is not None:
-        cpu = np.asarray(cpu_s) * 1e6
-        row.update(cpu_median_us=float(np.median(cpu)), cpu_p99_us=float(np.percentile(cpu, 99)))
-    return row
-
-
 def run_cvxpy(settings, inputs: np.ndarray, ours: np.ndarray, solver: str) -> dict:
     """The cvxpy model fed the MPC's inputs: per-step times and max |u0 − ours|."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
@@ -220,34 +206,6 @@ def print_table(rows: dict) -> None:
             print(f'{name}: the true gimbal rate exceeds the limit on '
                   f'{row["true_rate_exceedances"]} axis-steps by up to '
                   f'{row["true_rate_max_excess_deg_per_s"]:.3f} °/s (the estimate\'s noise)')
-
-
-def save_plot(walls: dict, rows: dict, load: tuple[float, float], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8.5, 4.8))
-    for name, wall in walls.items():
-        values = np.sort(np.asarray(wall) * 1e6)
-        ax.step(values, np.arange(1, values.size + 1) / values.size, where='post',
-                linestyle='--' if name.startswith('cvxpy') else '-',
-                label=f'{name} (median {rows[name]["median_us"]:.3g} µs)')
-    for value, label, color in ((TARGET_MEDIAN_US, 'median target', 'tab:green'),
-                                (TARGET_P99_US, 'p99 target', 'tab:orange')):
-        ax.axvline(value, color=color, linestyle=':', linewidth=1)
-        ax.text(value, 0.02, f' {label}', rotation=90, fontsize=7, color=color, va='bottom')
-    ax.set_xscale('log')
-    ax.set_xlabel('time per step (µs)')
-    ax.set_ylabel('fraction of steps')
-    ax.set_title(f'Two-axis field controllers, closed loop at 5°/s (load {load[0]:.2f} → '
-                 f'{load[1]:.2f}, {os.cpu_count()} CPUs)', fontsize=10)
-    ax.legend(fontsize=7, loc='lower right')
-    ax.grid(True, which='both', alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def main(argv=None) -> int:
@@ -329,7 +287,10 @@ def main(argv=None) -> int:
     report = {'rows': rows, 'targets': checks,
               'load_average': [load_before, load_after, load_end], 'cpus': os.cpu_count()}
     (args.out / 'bench_field_controllers.json').write_text(json.dumps(report, indent=2))
-    save_plot(walls, rows, (load_before, load_after), args.out / 'bench_field_controllers.png')
+    save_ecdf(walls, rows, ((TARGET_MEDIAN_US, 'median target', 'tab:green'),
+                            (TARGET_P99_US, 'p99 target', 'tab:orange')),
+              'Two-axis field controllers, closed loop at 5°/s', (load_before, load_after),
+              args.out / 'bench_field_controllers.png')
     print(f'wrote {args.out / "bench_field_controllers.json"} and '
           f'{args.out / "bench_field_controllers.png"}')
     return 0 if all(check['pass'] for check in checks) else 1

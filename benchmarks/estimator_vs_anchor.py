@@ -31,6 +31,7 @@ from anchor_reference import (  # noqa: E402  (the driver lives beside this scri
     ROOT,
     anchor_pair,
     ours_pair,
+    save_figure,
     sweep,
 )
 
@@ -211,11 +212,7 @@ def plot(data: dict, paths: list[Path]) -> None:
     ax.legend(fontsize=8)
     fig.suptitle(f"Scanning estimator vs the anchor ({data['runs']} runs per distance, "
                  f"variant {data['variant']})")
-    fig.tight_layout()
-    for path in paths:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, paths)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -30,7 +30,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from anchor_reference import initial_pointing  # noqa: E402
+from anchor_reference import initial_pointing, save_figure  # noqa: E402
 
 from uwoc_ros.analysis.field_sim import ProgressBar  # noqa: E402
 from uwoc_ros.core.control.field_agents import make_field_agents  # noqa: E402
@@ -178,10 +178,7 @@ def plot(rows: list[dict], path: Path) -> None:
     axis.set_title("tan.yaml in the field world, the anchor's draws")
     axis.grid(alpha=0.3, which='both')
     axis.legend(fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, [path])
 
 
 def main(argv: list[str] | None = None) -> int:
