@@ -30,6 +30,16 @@ def _pyplot():
     return plt
 
 
+def _save(plt, fig, path: str | Path, dpi: int = 110) -> Path:
+    """Lay ``fig`` out, write it to ``path`` (its folder made), close it; the path."""
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def _style(name: str) -> dict[str, Any]:
     return dict(CONTROLLER_STYLE.get(name, {'label': name}))
 
@@ -78,12 +88,7 @@ def plot_profiles(time_s: np.ndarray, profiles: Mapping[str, np.ndarray], path: 
         ax.grid(True, alpha=0.3)
         ax.set_title(title if panel == 0 else f'first {right:g} s')
     axes[0][0].legend(loc='best', fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def plot_rmse_bars(table: Mapping[str, Mapping[float, Mapping[str, float]]],
@@ -118,12 +123,7 @@ def plot_rmse_bars(table: Mapping[str, Mapping[float, Mapping[str, float]]],
         ax.grid(True, axis='y', alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle('Tables II–IV: measured (bars, mean ± std over seeds) vs paper (×)')
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def plot_bag_runs(runs: Sequence[tuple[str, Any, float]], path: str | Path) -> Path:
@@ -152,9 +152,4 @@ def plot_bag_runs(runs: Sequence[tuple[str, Any, float]], path: str | Path) -> P
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
     axes[2].set_xlabel('time (s)')
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, dpi=100)
