@@ -31,8 +31,8 @@ import math
 
 import numpy as np
 
+from uwoc_ros.core.control.centred_agent import CentredAgent
 from uwoc_ros.core.control.gimbal_frames import (
-    centre_from_pointing,
     offset_angles,
     rotate_centre,
 )
@@ -207,7 +207,7 @@ class AnchorScanSchedule:
         return (self.counter - 1) * 2.0 * math.pi / self.k
 
 
-class AnchorAgent:
+class AnchorAgent(CentredAgent):
     """The anchor's estimator and controller for R runs of one robot (``robot_io.Agent``).
 
     Attributes (after :meth:`step`)
@@ -226,8 +226,6 @@ class AnchorAgent:
     iteration : int
         Iterations answered since :meth:`reset`.
     """
-
-    command_mode = 'position'
 
     def __init__(self, config: AnchorConfig | None = None) -> None:
         self.config = config or AnchorConfig()
@@ -257,15 +255,8 @@ class AnchorAgent:
     def step(self, observation: RobotObservation) -> RobotAction:
         """Answer iteration n: update the EKF, the PI law and the scan; command the gimbal."""
         cfg = self.config
-        y = np.asarray(observation.vd_v, dtype=float)
-        if y.shape != (self.runs,):
-            raise ValueError(f'AnchorAgent.step: vd_v of shape ({self.runs},) expected, got '
-                             f'{y.shape}')
-        self.iteration += 1
+        y = self._begin_step(observation)
         n = self.iteration
-        if n == 1:
-            self.centre_rad = centre_from_pointing(
-                np.asarray(observation.encoder_rad, dtype=float), self.offset_rad)
         valid = None
         finite = np.isfinite(y)
         if not finite.all():                 # a non-finite sample: counted, predict only
@@ -309,5 +300,4 @@ class AnchorAgent:
             command = offset_angles(self.centre_rad, self.offset_rad)
         else:                                             # no scan offset: point at the centre
             command = self.centre_rad.copy()
-        return RobotAction(gimbal_command=command, tx_message=self._tx,
-                           scan_offset_rad=command - self.centre_rad)
+        return self._action(command)

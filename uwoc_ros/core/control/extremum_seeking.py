@@ -22,8 +22,8 @@ import math
 
 import numpy as np
 
+from uwoc_ros.core.control.centred_agent import CentredAgent
 from uwoc_ros.core.control.gimbal_frames import (
-    centre_from_pointing,
     offset_angles,
     rotate_centre,
 )
@@ -85,7 +85,7 @@ def perturb_and_observe_step(high_passed_v: np.ndarray, offset_rad: np.ndarray,
     return gain_per_v * high_passed_v[:, None] * offset_rad
 
 
-class ExtremumSeekingAgent:
+class ExtremumSeekingAgent(CentredAgent):
     """Perturb-and-observe on Vd for R runs of one robot (``robot_io.Agent``).
 
     Attributes (after :meth:`step`)
@@ -97,8 +97,6 @@ class ExtremumSeekingAgent:
     rejected_samples : ndarray of int, shape (R,)
         Non-finite ``vd_v`` samples since :meth:`reset` (no step is taken on them).
     """
-
-    command_mode = 'position'
 
     def __init__(self, config: ExtremumSeekingConfig | None = None) -> None:
         self.config = config or ExtremumSeekingConfig()
@@ -122,15 +120,8 @@ class ExtremumSeekingAgent:
     def step(self, observation: RobotObservation) -> RobotAction:
         """Answer iteration n: high-pass Vd, move the centre along the dither, dither on."""
         cfg = self.config
-        y = np.asarray(observation.vd_v, dtype=float)
-        if y.shape != (self.runs,):
-            raise ValueError(f'ExtremumSeekingAgent.step: vd_v of shape ({self.runs},) '
-                             f'expected, got {y.shape}')
-        self.iteration += 1
+        y = self._begin_step(observation)
         n = self.iteration
-        if n == 1:
-            self.centre_rad = centre_from_pointing(
-                np.asarray(observation.encoder_rad, dtype=float), self.offset_rad)
         window = cfg.high_pass_window
         finite = np.isfinite(y)
         if not finite.all():                 # a non-finite sample: counted, no step
@@ -148,5 +139,4 @@ class ExtremumSeekingAgent:
         self.phase_rad += cfg.dither_step_rad
         self.offset_rad = dither_offset(self.phase_rad, cfg.dither_amplitude_rad, self.runs)
         command = offset_angles(self.centre_rad, self.offset_rad)
-        return RobotAction(gimbal_command=command, tx_message=self._tx,
-                           scan_offset_rad=command - self.centre_rad)
+        return self._action(command)
