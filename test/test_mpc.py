@@ -19,6 +19,7 @@ import pytest
 from uwoc_ros.core.control import mpc_qp, mpc_shortcut
 from uwoc_ros.core.control.controllers import lqr_gain, make_controller
 from uwoc_ros.core.control.mpc_settings import MPC_SPEC_BY_KEY, mpc_settings
+from uwoc_ros.core.control.osqp_conventions import OSQP_INFINITY, OSQP_SOLVED
 from uwoc_ros.core.schema import scenario_from_params
 from uwoc_ros.core.scoring import convergence_steps, step_response
 from uwoc_ros.core.sim import simulate
@@ -389,8 +390,8 @@ def full_plan_check(controller, x_dev, bounds):
     live = np.any(AG != 0.0, axis=1)        # the slack rows, 0 ≤ s = 0, hold whatever x̃0
     ax = (AG @ x_dev)[live]
     low, high = controller._l[0, rows][live], controller._u[0, rows][live]
-    low = np.where(low <= -mpc_qp.OSQP_INFINITY, -np.inf, low)
-    high = np.where(high >= mpc_qp.OSQP_INFINITY, np.inf, high)
+    low = np.where(low <= -OSQP_INFINITY, -np.inf, low)
+    high = np.where(high >= OSQP_INFINITY, np.inf, high)
     return float(max(np.max(low - ax), np.max(ax - high)))
 
 
@@ -423,6 +424,13 @@ def test_plan_check_equals_every_row(scenario, overrides):
         feasible += ok
     assert agree >= 2900 and 300 <= feasible <= agree - 300, (agree, feasible)
     assert check.rows_kept <= 80 < check.rows_total or check.rows_total <= 80
+
+
+def test_osqp_conventions_match_the_installed_osqp():
+    """The constants both MPCs take from OSQP (core/control/osqp_conventions.py) are osqp's."""
+    osqp = pytest.importorskip('osqp')
+    assert osqp.constant('OSQP_INFTY') == OSQP_INFINITY
+    assert osqp.constant('OSQP_SOLVED') == OSQP_SOLVED
 
 
 def test_hull_vertices():

@@ -50,10 +50,9 @@ from uwoc_ros.core.control.field_controllers import (
     register_field_controller,
 )
 from uwoc_ros.core.control.field_model import FieldControlSettings
+from uwoc_ros.core.control.osqp_conventions import OSQP_INFINITY, OSQP_SOLVED
 
 ANGLE_UNIT_RAD = 1.0e-3         # θ: the QP's angles are in mrad
-OSQP_INFINITY = 1.0e30
-OSQP_SOLVED = 1
 FEASIBILITY_TOLERANCE = 1e-9    # scaled units (mrad, mrad/sample): round-off of G x̂
 N_STATE = 4                     # [e_pan, ė_pan, e_tilt, ė_tilt]
 ACTIVE_DUAL_TOLERANCE = 1e-7   # |y| above this: the row is in the active set

@@ -29,7 +29,6 @@ import osqp
 
 from uwoc_ros.core.control.controllers import Controller, lqr_gain, register_controller
 from uwoc_ros.core.control.mpc_qp import (
-    OSQP_INFINITY,
     RELEASED_BOUND,
     ber_box_rad,
     build_qp,
@@ -42,6 +41,7 @@ from uwoc_ros.core.control.mpc_settings import (  # noqa: F401 (the node reads t
     mpc_settings,
 )
 from uwoc_ros.core.control.mpc_shortcut import plan_check, unconstrained_solution
+from uwoc_ros.core.control.osqp_conventions import OSQP_INFINITY, OSQP_SOLVED
 from uwoc_ros.core.schema import Scenario
 from uwoc_ros.core.world.link import minimum_voltage_v
 from uwoc_ros.core.world.paper_plant import A_CONTROLLED, B_CONTROLLED
@@ -50,7 +50,6 @@ from uwoc_ros.core.world.paper_plant import A_CONTROLLED, B_CONTROLLED
 CONSTRAINT_NAMES = ('input', 'ber', 'region', 'contraction')
 # A constraint counts as active when its multiplier exceeds this (cost units, see docs/mpc.md).
 ACTIVE_DUAL_TOLERANCE = 1e-6
-OSQP_SOLVED = 1                 # OSQP status_val of 'solved'
 
 
 class MpcController(Controller):

@@ -30,10 +30,10 @@ import scipy.sparse as sp
 
 from uwoc_ros.core.control.controllers import lqr_gain
 from uwoc_ros.core.control.mpc_settings import PREFIX, MpcSettings
+from uwoc_ros.core.control.osqp_conventions import OSQP_INFINITY
 from uwoc_ros.core.world.link import ber_angle_bound_rad
 from uwoc_ros.core.world.paper_plant import A_CONTROLLED, B_CONTROLLED
 
-OSQP_INFINITY = 1.0e30          # OSQP treats bounds beyond this as infinite
 # A released BER box gets these finite bounds (rad): an infinite bound would change the row's
 # type in OSQP (loose vs inequality) and force a refactorisation of the KKT matrix.
 RELEASED_BOUND = 1.0e6

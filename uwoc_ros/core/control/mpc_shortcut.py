@@ -15,7 +15,8 @@ import math
 
 import numpy as np
 
-from uwoc_ros.core.control.mpc_qp import OSQP_INFINITY, QpLayout
+from uwoc_ros.core.control.mpc_qp import QpLayout
+from uwoc_ros.core.control.osqp_conventions import OSQP_INFINITY
 
 # The unconstrained solution counts as feasible within this (round-off of G x̃0 vs −K x̃0).
 FEASIBILITY_TOLERANCE = 1e-9
