@@ -20,18 +20,17 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-import importlib
 import math
 from typing import Any
 
 import numpy as np
 
-from uwoc_ros.core.control.controllers import _decode, _encode
 from uwoc_ros.core.control.field_model import (
     FieldControlSettings,
     axis_lqr,
     command_interval,
 )
+from uwoc_ros.core.control.registry import Registry, memory_state, restore_memory
 from uwoc_ros.core.schema import CONTROLLER_NAMES
 
 _ADD_REDUCE = np.add.reduce
@@ -102,8 +101,7 @@ class FieldController(ABC):
 
     def state(self) -> dict[str, Any]:
         """The controller's memory as JSON-compatible data."""
-        return {'controller': self.name, 'runs': self.runs,
-                'values': {name: _encode(getattr(self, name)) for name in self.state_attributes}}
+        return memory_state(self, 'runs', self.runs)
 
     def restore(self, state: dict[str, Any]) -> None:
         """Continue from a :meth:`state` of a controller of the same name and batch.
@@ -113,21 +111,7 @@ class FieldController(ABC):
         ValueError
             If the state is another controller's or batch's, or lacks an attribute.
         """
-        if state.get('controller') != self.name or state.get('runs') != self.runs:
-            raise ValueError(f'state of field controller {state.get("controller")!r} (runs '
-                             f'{state.get("runs")}) cannot restore {self.name!r} (runs '
-                             f'{self.runs})')
-        values = state.get('values', {})
-        missing = [name for name in self.state_attributes if name not in values]
-        if missing:
-            raise ValueError(f'{self.name} state lacks {", ".join(missing)}')
-        for name in self.state_attributes:
-            value = _decode(values[name])
-            current = getattr(self, name)
-            if isinstance(current, np.ndarray) and np.shape(value) != current.shape:
-                raise ValueError(f'{self.name} state {name}: shape {np.shape(value)}, '
-                                 f'expected {current.shape}')
-            setattr(self, name, value)
+        restore_memory(self, state, 'field controller', 'runs', self.runs)
 
     def diagnostics(self) -> dict[str, Any]:
         """Figures of the last step beyond the command (empty for the explicit laws)."""
@@ -175,6 +159,35 @@ class FieldController(ABC):
             For arrays of the wrong shape.
         """
         accel = self._zero_accel if los_accel_rad_per_s2 is None else los_accel_rad_per_s2
+        self._check_shapes(error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel, cone_rad)
+        out = self.output
+        status = out.status
+        for run in range(self.runs):
+            status[run] = 'ok'
+        add = _ADD_REDUCE       # the ufunc itself: ndarray.sum's Python wrapper costs more
+        total = (float(add(error_rad, None)) + float(add(error_rate_rad_per_s, None))
+                 + float(add(los_rate_rad_per_s, None)) + float(add(accel, None))
+                 + float(add(cone_rad, None)))
+        finite = None
+        if not math.isfinite(total):
+            finite, error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel, cone_rad = (
+                _finite_runs(error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel,
+                             cone_rad))
+        rate, lo, hi = self._rate, self._lo, self._hi
+        np.add(error_rate_rad_per_s, los_rate_rad_per_s, out=rate)          # ω₀ = ė + λ̇
+        command_interval(rate, self._rate_limit, self._accel_limit, self.sample_period_s,
+                         lo, hi)                                             # (M4)
+        raw = out.raw
+        self.raw_command(error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel, cone_rad,
+                         lo, hi, raw)
+        if finite is not None or not math.isfinite(float(add(raw, None))):
+            self._zero_nonfinite(raw, finite)
+        self._clip_to_limits(raw, lo, hi)
+        return out
+
+    def _check_shapes(self, error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel,
+                      cone_rad) -> None:
+        """Raise ValueError unless every input has the batch's shape."""
         shape = self._shape2
         try:
             wrong = (error_rad.shape != shape or error_rate_rad_per_s.shape != shape
@@ -189,42 +202,22 @@ class FieldController(ABC):
                              f'{np.shape(error_rad)}, {np.shape(error_rate_rad_per_s)}, '
                              f'{np.shape(los_rate_rad_per_s)}, {np.shape(accel)}, '
                              f'{np.shape(cone_rad)}')
+
+    def _zero_nonfinite(self, raw: np.ndarray, finite: np.ndarray | None) -> None:
+        """u = 0 on every run with a non-finite input (``finite``) or command, counted."""
+        status = self.output.status
+        bad = ~np.isfinite(raw).all(axis=1)
+        if finite is not None:
+            bad |= ~finite
+        for run in np.flatnonzero(bad):
+            status[run] = 'nonfinite_input' if finite is not None and not finite[run] \
+                else 'nonfinite_command'
+        self.nonfinite_count += bad
+        raw[bad] = 0.0
+
+    def _clip_to_limits(self, raw: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+        """The command: ``raw`` clipped to [lo, hi]; every clipped axis counted."""
         out = self.output
-        status = out.status
-        for run in range(self.runs):
-            status[run] = 'ok'
-        add = _ADD_REDUCE       # the ufunc itself: ndarray.sum's Python wrapper costs more
-        total = (float(add(error_rad, None)) + float(add(error_rate_rad_per_s, None))
-                 + float(add(los_rate_rad_per_s, None)) + float(add(accel, None))
-                 + float(add(cone_rad, None)))
-        finite = None
-        if not math.isfinite(total):
-            finite = (np.isfinite(error_rad).all(axis=1)
-                      & np.isfinite(error_rate_rad_per_s).all(axis=1)
-                      & np.isfinite(los_rate_rad_per_s).all(axis=1)
-                      & np.isfinite(accel).all(axis=1) & np.isfinite(cone_rad))
-            keep = finite[:, None]
-            error_rad = np.where(keep, error_rad, 0.0)
-            error_rate_rad_per_s = np.where(keep, error_rate_rad_per_s, 0.0)
-            los_rate_rad_per_s = np.where(keep, los_rate_rad_per_s, 0.0)
-            accel = np.where(keep, accel, 0.0)
-            cone_rad = np.where(finite, cone_rad, 1.0)
-        rate, lo, hi = self._rate, self._lo, self._hi
-        np.add(error_rate_rad_per_s, los_rate_rad_per_s, out=rate)          # ω₀ = ė + λ̇
-        command_interval(rate, self._rate_limit, self._accel_limit, self.sample_period_s,
-                         lo, hi)                                             # (M4)
-        raw = out.raw
-        self.raw_command(error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel, cone_rad,
-                         lo, hi, raw)
-        if finite is not None or not math.isfinite(float(add(raw, None))):
-            bad = ~np.isfinite(raw).all(axis=1)
-            if finite is not None:
-                bad |= ~finite
-            for run in np.flatnonzero(bad):
-                status[run] = 'nonfinite_input' if finite is not None and not finite[run] \
-                    else 'nonfinite_command'
-            self.nonfinite_count += bad
-            raw[bad] = 0.0
         command, gap = out.command, self._gap
         np.maximum(raw, lo, out=command)
         np.minimum(command, hi, out=command)
@@ -234,7 +227,18 @@ class FieldController(ABC):
         np.greater(gap, SATURATION_TOLERANCE, out=sat)
         self.saturation_count += sat
         self._after_command(sat)
-        return out
+
+
+def _finite_runs(error_rad, error_rate_rad_per_s, los_rate_rad_per_s, accel, cone_rad):
+    """(runs whose inputs are all finite, the inputs with the other runs' zeroed, cone 1)."""
+    finite = (np.isfinite(error_rad).all(axis=1)
+              & np.isfinite(error_rate_rad_per_s).all(axis=1)
+              & np.isfinite(los_rate_rad_per_s).all(axis=1)
+              & np.isfinite(accel).all(axis=1) & np.isfinite(cone_rad))
+    keep = finite[:, None]
+    return (finite, np.where(keep, error_rad, 0.0), np.where(keep, error_rate_rad_per_s, 0.0),
+            np.where(keep, los_rate_rad_per_s, 0.0), np.where(keep, accel, 0.0),
+            np.where(finite, cone_rad, 1.0))
 
 
 class StaticGainFieldController(FieldController):
@@ -348,18 +352,17 @@ class PidFieldController(FieldController):
 
 
 FieldControllerFactory = Callable[[FieldControlSettings, int], FieldController]
-_REGISTRY: dict[str, FieldControllerFactory] = {
-    'p': PFieldController,
-    'pid': PidFieldController,
-    'lqr': LqrFieldController,
-}
-_LAZY_MODULES = {'mpc': 'uwoc_ros.core.control.field_mpc'}
 FIELD_CONTROLLER_NAMES = CONTROLLER_NAMES     # the same names and switch as the paper's
+# p, pid, lqr here; mpc registered by its module (it imports osqp), imported on first use.
+_REGISTRY = Registry('field controller', FIELD_CONTROLLER_NAMES,
+                     {'p': PFieldController, 'pid': PidFieldController,
+                      'lqr': LqrFieldController},
+                     {'mpc': 'uwoc_ros.core.control.field_mpc'})
 
 
 def register_field_controller(name: str, factory: FieldControllerFactory) -> None:
     """Add a field controller to the registry under ``name``."""
-    _REGISTRY[name] = factory
+    _REGISTRY.register(name, factory)
 
 
 def make_field_controller(name: str, settings: FieldControlSettings,
@@ -371,17 +374,7 @@ def make_field_controller(name: str, settings: FieldControlSettings,
     ValueError
         For an unknown name (listing the known ones) or a bad configuration.
     """
-    if name not in _REGISTRY and name in _LAZY_MODULES:
-        try:
-            importlib.import_module(_LAZY_MODULES[name])
-        except ModuleNotFoundError as error:
-            raise ValueError(f'field controller {name!r} is not available: {error}') from error
-    try:
-        factory = _REGISTRY[name]
-    except KeyError as error:
-        raise ValueError(f'unknown field controller {name!r}; known: '
-                         f'{", ".join(FIELD_CONTROLLER_NAMES)}') from error
-    return factory(settings, runs)
+    return _REGISTRY.factory(name)(settings, runs)
 
 
 def switch_field_controller(current: FieldController, name: str, error_rad,
