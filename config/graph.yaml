@@ -17,6 +17,9 @@
     start_timeout_s: 30.0         # wait for the expected matches before going on
     deferred_publish_s: 0.005     # truth and per-step controller diagnostics go out this late
     cpu_affinity: ''              # CPUs of the node's process ('1', '0,2-3'); '' = unchanged
+    robot: ''                     # frame_id prefix + hardware_id ('' = <ns>/receiver, or
+                                  # <ns>/transmitter for the transmitter)
+    diagnostics_period_s: 1.0     # /diagnostics updates (steady clock, also in lockstep)
     # transmitter
     motion:
       kind: none                  # none | step | ramp | sine (core/world/motion.py)
@@ -50,6 +53,7 @@
     controller_checkpoint_max_gap_steps: 100
     stale_estimate_timeout_s: 1.5 # [s] steady clock; < command_timeout_s (lockstep)
     # recorder
+    robots: ''                    # /diagnostics kept by hardware_id ('' = the pair's two)
     bag_dir: ''                   # '' -> $ROS_HOME/bags/<namespace>_<date>
     discovery_period_s: 0.1
     chunk_size: 4096              # bytes; small chunks survive SIGKILL

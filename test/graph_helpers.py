@@ -13,9 +13,12 @@ import time
 import numpy as np
 
 from uwoc_ros.bag.reader import read_bag
+from uwoc_ros.contract import messages as msgs
+from uwoc_ros.contract.topics import DIAGNOSTICS, TRUTH
 
 START_NS = 1_000_000_000       # start_time_s in config/graph.yaml
 DT_NS = 100_000_000            # sample_period_s in config/paper.yaml
+DT = 0.1                       # the same in s (the contract's unit conversions)
 DATA_TOPICS = ('truth', 'estimate', 'command', 'photodiode')
 
 
@@ -35,7 +38,7 @@ def read_recording(bag: Path, ns: str):
     series: dict[str, dict[int, object]] = {topic: {} for topic in DATA_TOPICS}
     diagnostics, messages = [], []
     for topic, _, _, msg in read_bag(bag):
-        name = topic[len(ns) + 1:]
+        name = 'diagnostics' if topic == DIAGNOSTICS.name else topic[len(ns) + 1:]
         messages.append((name, msg))
         if name in series:
             series[name][step_of(msg)] = msg
@@ -47,11 +50,20 @@ def read_recording(bag: Path, ns: str):
 
 
 def arrays(series, steps: int):
-    """truth (N+1, 3), estimate (N+1, 3), command (N,) from the recorded messages."""
-    truth = np.array([series['truth'][k].position for k in range(steps + 1)])
-    estimate = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
-                          m.pose.pose.position.z]
-                         for m in (series['estimate'][k] for k in range(steps + 1))])
+    """truth (N+1, 3), estimate (N+1, 3), command (N,) from the recorded messages, in the
+    paper's per-step units (the contract's unpack functions)."""
+    truth = np.array([[v for v in msgs.unpack_step(series['truth'][k], TRUTH, DT).values()]
+                      for k in range(steps + 1)])
+    estimate = np.array([msgs.unpack_estimate(series['estimate'][k], DT)[1]
+                         for k in range(steps + 1)])
+    command = np.array([msgs.unpack_command(series['command'][k], DT)[1] for k in range(steps)])
+    return truth, estimate, command
+
+
+def wire_arrays(series, steps: int):
+    """truth (N+1, 3), estimate mean (N+1, 3), command (N,) as recorded: SI units."""
+    truth = np.array([list(series['truth'][k].position) for k in range(steps + 1)])
+    estimate = np.array([list(series['estimate'][k].position[:3]) for k in range(steps + 1)])
     command = np.array([series['command'][k].accel.angular.z for k in range(steps)])
     return truth, estimate, command
 

@@ -36,7 +36,10 @@ from graph_helpers import (  # test/graph_helpers.py
 import numpy as np
 import pytest
 
+from uwoc_ros.contract import messages as msgs
+from uwoc_ros.contract.topics import CONTROLLER_STATUSES, CONTROLLER_STEP, TRUTH
 from uwoc_ros.core.sim import simulate
+from uwoc_ros.core.units import PER_S2, to_si
 from uwoc_ros.graph.runner import Graph
 from uwoc_ros.params import load_scenario
 
@@ -61,9 +64,19 @@ def private_env(**extra) -> dict[str, str]:
     return env
 
 
+DT = DT_NS / 1e9
+STALE = CONTROLLER_STATUSES.index('stale_estimate')
+
+
 def covariance_trace(msg) -> float:
-    c = msg.pose.covariance
-    return c[0] + c[7] + c[14]
+    """Trace of P_k (per-step units) of an estimate message."""
+    return float(np.trace(msgs.unpack_covariance(msg, DT)))
+
+
+def controller_steps(messages) -> list[tuple[int, dict[str, float]]]:
+    """(step, figures in per-step units) of every ``controller/step`` message."""
+    return [(step_of(msg), msgs.unpack_step(msg, CONTROLLER_STEP, DT)) for name, msg in messages
+            if name == CONTROLLER_STEP.name]
 
 
 # --------------------------------------------------------------------------------------------
@@ -75,12 +88,11 @@ def test_estimator_rejects_bad_samples(tmp_path):
     rejected and counted by reason, the filter does predict-only steps (covariance grows), the
     log is throttled, and every published estimate is finite."""
     from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import PoseWithCovarianceStamped
     import rclpy
     from sensor_msgs.msg import JointState
 
     from uwoc_ros.contract.messages import joint_state
-    from uwoc_ros.contract.topics import STREAM
+    from uwoc_ros.contract.topics import DIAGNOSTICS, STREAM
     from uwoc_ros.nodes.qos import qos_profile
 
     QOS_STREAM = qos_profile(STREAM)
@@ -91,7 +103,7 @@ def test_estimator_rejects_bad_samples(tmp_path):
     names = ('vd', 'psi', 'applied_command')
 
     def sample(k: int, vd_k=None, psi_k=None, stamp_k=None):
-        applied = math.nan if k == 0 else float(command[k - 1])
+        applied = math.nan if k == 0 else to_si(float(command[k - 1]), PER_S2, DT)
         return joint_state(START_NS + (k if stamp_k is None else stamp_k) * DT_NS, names,
                            [vd[k] if vd_k is None else vd_k, psi[k] if psi_k is None else psi_k,
                             applied])
@@ -103,7 +115,7 @@ def test_estimator_rejects_bad_samples(tmp_path):
     for k in range(steps):
         if k == 46:   # ψ absent from the message altogether
             msg = joint_state(START_NS + k * DT_NS, ('vd', 'applied_command'),
-                              [vd[k], command[k - 1]])
+                              [vd[k], to_si(float(command[k - 1]), PER_S2, DT)])
             sequence.append(('new', msg))
             continue
         sequence.append(('new', sample(k, **bad.get(k, {}))))
@@ -115,9 +127,17 @@ def test_estimator_rejects_bad_samples(tmp_path):
     graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', env=env, nodes=('estimator',),
                   mode='lockstep', extra=['-p', 'expected_nodes:=[estimator]'])
     context = ros_context(env['ROS_DOMAIN_ID'])
-    estimates: dict[int, PoseWithCovarianceStamped] = {}
+    estimates: dict[int, JointState] = {}
     received: list[int] = []
     diagnostics: list[dict[str, str]] = []
+    levels: list[tuple[str, str]] = []
+    own = f'{ns.lstrip("/")}/estimator: samples'
+
+    def on_diagnostics(msg) -> None:
+        for status in msgs.unpack_statuses(msg):
+            if status.name == own:
+                diagnostics.append(dict(status.values))
+                levels.append((status.level, status.message))
     try:
         node, executor = probe_node(context, 'injector')
         pub = node.create_publisher(JointState, f'{ns}/photodiode', QOS_STREAM)
@@ -126,11 +146,9 @@ def test_estimator_rejects_bad_samples(tmp_path):
             estimates[step_of(msg)] = msg
             received.append(step_of(msg))
 
-        sub = node.create_subscription(PoseWithCovarianceStamped, f'{ns}/estimate', on_estimate,
-                                       QOS_STREAM)
-        node.create_subscription(DiagnosticArray, f'{ns}/diagnostics', lambda m: diagnostics
-                                 .append({kv.key: kv.value for kv in m.status[0].values}),
-                                 QOS_STREAM)
+        sub = node.create_subscription(JointState, f'{ns}/estimate', on_estimate, QOS_STREAM)
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS.name, on_diagnostics,
+                                 qos_profile(DIAGNOSTICS.qos))
         deadline = time.monotonic() + 30.0
         while time.monotonic() < deadline and (pub.get_subscription_count() < 1
                                                or sub.get_publisher_count() < 1):
@@ -160,15 +178,17 @@ def test_estimator_rejects_bad_samples(tmp_path):
     assert int(last['rejections']) == 10
     assert int(last['predict_only_steps']) == 8    # samples 40–47
     for k in range(steps):
-        m = estimates[k]
-        values = [m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z,
-                  *m.pose.covariance]
-        assert all(math.isfinite(v) for v in values), k
+        assert all(math.isfinite(v) for v in estimates[k].position), k
     traces = [covariance_trace(estimates[k]) for k in range(39, 49)]
     assert all(b > a for a, b in zip(traces[:9], traces[1:9])), traces   # grows 39 → 47
     assert covariance_trace(estimates[60]) < traces[8]                    # shrinks again
     # the filter recovers: after the faults the estimate tracks the simulator's again
-    assert abs(estimates[79].pose.pose.position.y - sim.estimate[0, 79, 1]) < 0.05
+    assert abs(estimates[79].position[1] - sim.estimate[0, 79, 1]) < 0.05
+    # /diagnostics: WARN only while samples are rejected, and then it says so (never "ok")
+    assert levels and all(level in ('ok', 'warn') for level, _ in levels), levels
+    assert all('rejected' in message for level, message in levels if level == 'warn'), levels
+    assert all(message != 'ok' for _, message in levels), levels
+    assert any(level == 'warn' for level, _ in levels), levels
     log = graph.log('estimator')
     assert 0 < len(re.findall('rejected sample', log)) <= 3, log   # throttled (1 s)
     print(f'\nrejections {expected}, predict-only 8, trace P 39→47: {traces[0]:.4g} → '
@@ -186,9 +206,10 @@ JUMP_STEP, JUMP_RAD = 600, 0.5         # transmitter bearing step
 FAIL_EVERY = 50                        # every 50th MPC solve fails
 
 
-def last_values(diagnostics, node: str) -> dict[str, str]:
-    """The last diagnostics key–values of ``node``."""
-    return [values for name, _, values, _ in diagnostics if name.endswith(node)][-1]
+def last_values(diagnostics, node: str, check: str) -> dict[str, str]:
+    """The last key–values of the status ``<node>: <check>`` on /diagnostics."""
+    return [values for name, _, values, _ in diagnostics
+            if name.endswith(f'/{node}: {check}')][-1]
 
 
 def numbers(msg):
@@ -278,9 +299,9 @@ def test_injected_nan_samples_are_rejected_and_counted(fault_run):
     """The channel's NaN samples: visible in its diagnostics, rejected by the estimator
     (counted by reason), predict-only steps, covariance growth, then recovery."""
     _, _, series, diagnostics, _ = fault_run
-    channel = last_values(diagnostics, 'channel')
+    channel = last_values(diagnostics, 'channel', 'loop')
     assert int(channel['faults.nan']) == NAN_STEPS and int(channel['faults.fade']) == FADE_STEPS
-    estimator = last_values(diagnostics, 'estimator')
+    estimator = last_values(diagnostics, 'estimator', 'samples')
     assert int(estimator['rejected.vd_nonfinite']) == NAN_STEPS
     assert int(estimator['rejections']) == NAN_STEPS
     assert int(estimator['predict_only_steps']) == NAN_STEPS
@@ -294,20 +315,24 @@ def test_injected_nan_samples_are_rejected_and_counted(fault_run):
 
 
 def test_mpc_failures_fall_back_and_are_scored(fault_run):
-    """Injected MPC failures fall back to h(x) clipped: WARN statuses in the controller's
-    diagnostics, the counter, and the scorer's fallback count from the bag agree."""
+    """Injected MPC failures fall back to h(x) clipped: the fallback status of
+    ``controller/step``, its counter, WARN statuses on /diagnostics and the scorer's fallback
+    count from the bag agree."""
     from uwoc_ros.analysis.score.bag_score import score_bag
 
-    _, bag, series, diagnostics, _ = fault_run
-    controller = [(step, values, message) for name, step, values, message in diagnostics
-                  if name.endswith('controller')]
-    fallbacks = [step for step, values, _ in controller if values['status'].startswith(
-        'fallback')]
+    _, bag, series, diagnostics, messages = fault_run
+    controller = controller_steps(messages)
+    fallbacks = [step for step, values in controller
+                 if values['status'] == CONTROLLER_STATUSES.index('fallback')]
     expected = len(series['command']) // FAIL_EVERY
     assert len(fallbacks) == expected
-    assert int(controller[-1][1]['fallback_count']) == expected
+    assert int(controller[-1][1]['fallbacks']) == expected
     u_max = load_scenario().controller.u_max
-    assert all(abs(series['command'][k].accel.angular.z) <= u_max + 1e-9 for k in fallbacks)
+    assert all(abs(msgs.unpack_command(series['command'][k], DT)[1]) <= u_max + 1e-9
+               for k in fallbacks)
+    warned = [message for name, _, _, message in diagnostics
+              if name.endswith('/controller: control') and 'fallbacks' in message]
+    assert warned, 'no WARN status named the fallbacks'
     score = score_bag(bag)
     assert score.figures['mpc_fallbacks'] == expected
     print(f'\nMPC: {expected} injected failures, scored fallbacks '
@@ -352,9 +377,10 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
     import signal
     import subprocess
 
-    from geometry_msgs.msg import AccelStamped, PoseWithCovarianceStamped
+    from geometry_msgs.msg import AccelStamped
     import rclpy
     from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
 
     from uwoc_ros.analysis.score.bag_score import score_bag
     from uwoc_ros.bag.reader import bag_info
@@ -377,8 +403,7 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
         # matches the nodes wait for before they start (when_outputs_matched)
         assert wait_for_graph_ready(graph), graph.log('channel')
         probe, executor = probe_node(context, 'probe')
-        for topic, msg_type in (('estimate', PoseWithCovarianceStamped),
-                                ('command', AccelStamped)):
+        for topic, msg_type in (('estimate', JointState), ('command', AccelStamped)):
             probe.create_subscription(msg_type, f'{ns}/{topic}',
                                       lambda m, t=topic: latest.update({t: step_of(m)}),
                                       qos_profile_sensor_data)
@@ -436,10 +461,10 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
     # the bag: unclosed (SIGKILL) but readable and scoreable, with both gaps reported
     info = bag_info(bag)
     assert info.truncated
-    series, diagnostics, _ = read_recording(bag, ns)
+    series, _, messages = read_recording(bag, ns)
     assert sorted(series['truth']) == list(range(steps + 1))     # recorded throughout
-    safe = [(step, values) for name, step, values, message in diagnostics
-            if name.endswith('controller') and values['status'] == 'stale_estimate']
+    safe = [(step, values) for step, values in controller_steps(messages)
+            if values['status'] == STALE]
     assert safe and all(abs(float(v['command'])) <= load_scenario().controller.u_max
                         for _, v in safe)
     score = score_bag(bag)
@@ -466,12 +491,12 @@ def test_stale_estimate_safe_command_and_recovery(tmp_path):
     controller knows a channel waits): when estimates stop it sends u = −clip(x̂3, ±u_max) on the
     propagated last estimate, stamped for the next samples, with WARN diagnostics and a counter;
     the next estimate ends it. Run-time parameter changes are validated with a reason."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-    from geometry_msgs.msg import AccelStamped, PoseWithCovarianceStamped
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import AccelStamped
     import rclpy
+    from sensor_msgs.msg import JointState
 
-    from uwoc_ros.contract.messages import header
-    from uwoc_ros.contract.topics import STREAM
+    from uwoc_ros.contract.topics import DIAGNOSTICS, STREAM
     from uwoc_ros.graph.set_param import set_parameters
     from uwoc_ros.nodes.qos import qos_profile
 
@@ -485,15 +510,22 @@ def test_stale_estimate_safe_command_and_recovery(tmp_path):
                       '-p', f'stale_estimate_timeout_s:={timeout_s}'])
     context = ros_context(env['ROS_DOMAIN_ID'])
     commands: list[tuple[int, float, float]] = []
-    statuses: list[tuple[int, int, dict[str, str]]] = []
+    statuses: list[tuple[int, int, dict[str, float]]] = []       # controller/step
+    health: list[msgs.Status] = []                               # its /diagnostics statuses
+    own = f'{ns.lstrip("/")}/controller: control'
     try:
         node, executor = probe_node(context, 'channel', namespace=ns)
-        pub = node.create_publisher(PoseWithCovarianceStamped, 'estimate', QOS_STREAM)
+        pub = node.create_publisher(JointState, 'estimate', QOS_STREAM)
         node.create_subscription(AccelStamped, 'command', lambda m: commands.append(
-            (step_of(m), m.accel.angular.z, time.monotonic())), QOS_STREAM)
-        node.create_subscription(DiagnosticArray, 'diagnostics', lambda m: statuses.append(
-            (step_of(m), int.from_bytes(m.status[0].level, 'little'),
-             {kv.key: kv.value for kv in m.status[0].values})), QOS_STREAM)
+            (step_of(m), msgs.unpack_command(m, DT)[1], time.monotonic())), QOS_STREAM)
+
+        def on_step(msg) -> None:
+            values = msgs.unpack_step(msg, CONTROLLER_STEP, DT)
+            statuses.append((step_of(msg), int(values['status']), values))
+
+        node.create_subscription(JointState, 'controller/step', on_step, QOS_STREAM)
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS.name, lambda m: health.extend(
+            s for s in msgs.unpack_statuses(m) if s.name == own), qos_profile(DIAGNOSTICS.qos))
 
         def spin(seconds: float) -> None:
             deadline = time.monotonic() + seconds
@@ -501,9 +533,7 @@ def test_stale_estimate_safe_command_and_recovery(tmp_path):
                 executor.spin_once(timeout_sec=0.01)
 
         def send(k: int, x3: float) -> None:
-            msg = PoseWithCovarianceStamped(header=header(START_NS + k * DT_NS))
-            msg.pose.pose.position.x, msg.pose.pose.position.y = 5.0, 0.05
-            msg.pose.pose.position.z = x3
+            msg = msgs.pack_estimate(START_NS + k * DT_NS, (5.0, 0.05, x3), np.eye(3), DT)
             count = len(commands)
             pub.publish(msg)
             deadline = time.monotonic() + 10.0
@@ -525,19 +555,17 @@ def test_stale_estimate_safe_command_and_recovery(tmp_path):
         assert safe[0][1] == pytest.approx(-0.2)      # damps x̂3 = 0.2 in one step
         assert all(c[1] == pytest.approx(0.0, abs=1e-12) for c in safe[1:])
         assert timeout_s * 0.9 <= safe[0][2] - stopped <= timeout_s * 4.0   # under load
-        warn = [s for s in statuses if s[2].get('status') == 'stale_estimate']
-        assert len(safe) - 1 <= len(warn) <= len(safe)    # the last status may be on its way
+        warn = [s for s in statuses if s[1] == STALE]
+        assert len(safe) - 1 <= len(warn) <= len(safe)    # the last figures may be on their way
         assert [s[0] for s in warn] == [c[0] for c in safe[:len(warn)]]
-        assert all(s[1] == int.from_bytes(DiagnosticStatus.WARN, 'little') for s in warn)
         assert int(warn[-1][2]['safe_commands']) == len(warn)
-        assert int(warn[-1][2]['stale_events']) == 1
         # estimates return: normal commands again, with the counters kept
         resume = 10 + len(safe)
         send(resume, 0.0)
         spin(0.2)
         assert commands[-1][0] >= resume and abs(commands[-1][1]) <= u_max
         # (one more safe command may have crossed the estimate; the answer to it is normal)
-        answer = [s for s in statuses if s[0] == resume and s[2]['status'] == 'ok']
+        answer = [s for s in statuses if s[0] == resume and s[1] == 0]
         assert answer and int(answer[-1][2]['safe_commands']) in (len(safe), len(safe) + 1)
         # run-time parameter changes: validated, rejected with a reason
         for name, value, reason in (('controller.mpc.horizon', 0, 'horizon'),
@@ -548,6 +576,10 @@ def test_stale_estimate_safe_command_and_recovery(tmp_path):
             [(_, ok, why)] = set_parameters(node, f'{ns}/controller', {name: value},
                                             executor=executor)
             assert not ok and reason in why, (name, value, why)
+        # /diagnostics (~1 Hz): a WARN that names the safe commands of the first stale event
+        spin(1.5)
+        stale = [s for s in health if s.level == 'warn' and 'safe commands' in s.message]
+        assert stale and int(stale[0].values['stale_events']) == 1, health
     finally:
         rclpy.try_shutdown(context=context)
         graph.stop()
@@ -569,9 +601,9 @@ def test_realtime_estimator_sigkill_safe_command_every_sample(tmp_path):
     import signal
     import subprocess
 
-    from geometry_msgs.msg import PoseWithCovarianceStamped
     import rclpy
     from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
 
     from uwoc_ros.analysis.score.bag_score import score_bag
     from uwoc_ros.graph.args import graph_ros_args
@@ -588,7 +620,7 @@ def test_realtime_estimator_sigkill_safe_command_every_sample(tmp_path):
     try:
         assert wait_for_graph_ready(graph), graph.log('channel')
         probe, executor = probe_node(context, 'probe')
-        probe.create_subscription(PoseWithCovarianceStamped, f'{ns}/estimate',
+        probe.create_subscription(JointState, f'{ns}/estimate',
                                   lambda m: count.update(estimate=count['estimate'] + 1),
                                   qos_profile_sensor_data)
 
@@ -615,20 +647,17 @@ def test_realtime_estimator_sigkill_safe_command_every_sample(tmp_path):
         rclpy.try_shutdown(context=context)
     assert result.ok, (result.exit_codes, graph.log('estimator')[-1500:])
     assert result.stats['channel']['steps'] == steps and result.stats['channel']['done']
-    from uwoc_ros.bag.reader import read_bag
 
-    series, _, _ = read_recording(bag, ns)
+    series, _, messages = read_recording(bag, ns)
     start_ns = min(stamp_of(m) for m in series['truth'].values())
 
     def rel(msg) -> int:   # step of a real-time stamp (t_0 = the channel's wall-clock start)
         return round((stamp_of(msg) - start_ns) / DT_NS)
 
     assert sorted(rel(m) for m in series['truth'].values()) == list(range(steps + 1))
-    safe = sorted((rel(m), float({kv.key: kv.value for kv in m.status[0].values}['command']))
-                  for _, _, _, m in read_bag(bag, topics=[f'{ns}/diagnostics'])
-                  if m.status[0].name.endswith('controller') and any(
-                      kv.key == 'status' and kv.value == 'stale_estimate'
-                      for kv in m.status[0].values))
+    safe = sorted((rel(m), values['command']) for m, values in (
+        (m, msgs.unpack_step(m, CONTROLLER_STEP, DT)) for name, m in messages
+        if name == CONTROLLER_STEP.name) if values['status'] == STALE)
     # (a channel still draining after its last step, here up to ack_timeout_s because of the
     # killed estimator's unacknowledged reader, still subscribes to command: safe commands
     # after the run reach nobody)
@@ -643,8 +672,8 @@ def test_realtime_estimator_sigkill_safe_command_every_sample(tmp_path):
     assert stamps == sorted(set(stamps))
     # the channel applied them: photodiode k+1 carries the safe command stamped k
     by_step = {rel(m): m for m in series['photodiode'].values()}
-    applied = sum(1 for step, u in safe
-                  if step + 1 in by_step and by_step[step + 1].position[2] == u)
+    applied = sum(1 for step, u in safe if step + 1 in by_step and math.isclose(
+        msgs.unpack_photodiode(by_step[step + 1], DT).applied_command, u, rel_tol=1e-12))
     assert applied >= 0.7 * len(safe), (applied, len(safe))
     assert 'restarted from the checkpoint' in graph.log('estimator')
     assert math.isfinite(score.figures['reacquire_time_s']), score.notes
@@ -679,16 +708,17 @@ def test_actuator_times_out_without_a_controller(tmp_path, policy):
     truth, applied = {}, {}
     for topic, _, _, msg in read_bag(bag):
         if topic == f'{ns}/truth':
-            truth[step_of(msg)] = np.array(msg.position)
-        elif topic == f'{ns}/photodiode' and step_of(msg) > 0:
-            applied[step_of(msg) - 1] = msg.position[2]     # u_k travels with sample k+1
+            truth[step_of(msg)] = np.array(list(msgs.unpack_step(msg, TRUTH, DT).values()))
+        elif topic == f'{ns}/photodiode' and step_of(msg) > 0:       # u_k travels with k+1
+            applied[step_of(msg) - 1] = msgs.unpack_photodiode(msg, DT).applied_command
     assert sorted(applied) == list(range(steps)) and sorted(truth) == list(range(steps + 1))
     for k in range(steps):
         if k < hold or policy in ('zero', 'hold'):
             expected = 0.0       # the last command before any arrived is 0
         else:
             expected = -float(np.clip(truth[k][2], -u_max, u_max))
-        assert applied[k] == pytest.approx(expected, abs=1e-15), (k, applied[k], expected)
+        assert applied[k] == pytest.approx(expected, rel=1e-12, abs=1e-15), \
+            (k, applied[k], expected)
     if policy == 'brake':
         assert any(abs(applied[k]) > 0 for k in range(hold, steps))   # it did act
         assert abs(truth[steps][2]) < abs(truth[hold][2]) + 1e-3       # the rate is held down

@@ -25,14 +25,18 @@ from graph_helpers import (  # test/graph_helpers.py
     spin_until,
     step_of,
     wait_for_graph_ready,
+    wire_arrays,
 )
 import numpy as np
 import pytest
 
 from uwoc_ros.bag.mcap_records import MCAP_MAGIC
 from uwoc_ros.bag.reader import bag_info, read_bag
+from uwoc_ros.contract import messages as msgs
+from uwoc_ros.contract.topics import CONTROLLER_STEP
 from uwoc_ros.core.control.controllers import make_controller
 from uwoc_ros.core.sim import simulate
+from uwoc_ros.core.units import PER_S, PER_S2, to_si
 from uwoc_ros.graph.runner import Graph
 from uwoc_ros.params import load_scenario
 
@@ -93,20 +97,30 @@ def test_lockstep_matches_simulator(lockstep_run):
     scenario = load_scenario([params])
     steps = scenario.steps
     sim = simulate(scenario, steps=steps)
-    truth, estimate, command = arrays(read_series(bag, LOCK), steps)
+    recorded = read_series(bag, LOCK)
+    truth, estimate, command = arrays(recorded, steps)
     assert np.abs(truth - sim.truth[0]).max() <= 1e-9
     assert np.abs(estimate - sim.estimate[0]).max() <= 1e-9
     assert np.abs(command - sim.command[0]).max() <= 1e-9
+    # bit for bit: on the wire (SI) the graph carries exactly the simulator's values in SI
+    dt = scenario.sample_period_s
+    wire_truth, wire_estimate, wire_command = wire_arrays(recorded, steps)
+    assert np.array_equal(wire_command, to_si(sim.command[0], PER_S2, dt))
+    assert np.array_equal(wire_truth[:, 2], to_si(sim.truth[0, :, 2], PER_S, dt))
+    assert np.array_equal(wire_truth[:, :2], sim.truth[0, :, :2])
+    assert np.array_equal(wire_estimate[:, 2], to_si(sim.estimate[0, :, 2], PER_S, dt))
     assert result.stats['channel']['deadline_misses'] == 0
-    # the set-point step took effect exactly at step 150 (the controller's diagnostics)
-    setpoints = {step: float(values['setpoint']) for name, step, values, _ in
-                 read_series(bag, LOCK)['diagnostics'] if name.endswith('controller')}
+    # the set-point step took effect exactly at step 150 (the controller's step figures)
+    _, _, messages = read_recording(bag, LOCK)
+    setpoints = {step_of(msg): msgs.unpack_step(msg)['setpoint'] for name, msg in messages
+                 if name == CONTROLLER_STEP.name}
     assert setpoints[149] == 0.0 and setpoints[150] == 5.0
-    # the channel's last diagnostics status says the run is complete
-    channel = [(step, message, values) for name, step, values, message in
-               read_series(bag, LOCK)['diagnostics'] if name.endswith('channel')]
-    step, message, values = channel[-1]
-    assert message == 'run complete' and step == steps and values['deadline_misses'] == '0'
+    # the channel's last status on /diagnostics says the run is complete
+    channel = [(message, values) for name, _, values, message in recorded['diagnostics']
+               if name.endswith('channel: loop')]
+    message, values = channel[-1]
+    assert message.startswith('run complete') and values['deadline_misses'] == '0'
+    assert values['step'] == str(steps)
 
 
 def test_bag_holds_every_message(lockstep_run):
@@ -115,7 +129,8 @@ def test_bag_holds_every_message(lockstep_run):
     stats = result.stats
     info = bag_info(bag)
     assert not info.truncated
-    counts = {name[len(LOCK) + 1:]: topic.message_count for name, topic in info.topics.items()}
+    counts = {'diagnostics' if name == '/diagnostics' else name[len(LOCK) + 1:]:
+              topic.message_count for name, topic in info.topics.items()}
     pub = {node: stats[node]['published'] for node in stats}
     expected = {
         'clock': pub['channel']['clock'], 'truth': pub['channel']['truth'],
@@ -148,14 +163,70 @@ def test_per_step_figures_are_typed(lockstep_run):
     assert sorted(controller) == sorted(series['command'])
     assert all(tuple(v) == CONTROLLER_STEP.fields for v in controller.values())
     for k, values in controller.items():
-        assert values['command'] == series['command'][k].accel.angular.z
-        assert values['setpoint'] == (5.0 if k >= 150 else 0.0) and values['u_max'] == 1.5
+        assert values['command'] == series['command'][k].accel.angular.z   # both SI
+        assert values['setpoint'] == (5.0 if k >= 150 else 0.0)
+        assert values['u_max'] == to_si(1.5, PER_S2, 0.1)                   # rad/s²
+        assert values['switches'] == 0 and values['switches_in_step'] == 0
         assert values['status'] == 0 and math.isnan(values['solve_time_s'])   # lqr: no solver
     assert sorted(by_topic[ESTIMATOR_STEP.name]) == sorted(series['estimate'])
     assert by_topic[ESTIMATOR_STEP.name][steps]['rejections'] == 0
     channel = by_topic[CHANNEL_STEP.name]
     assert sorted(channel) == list(range(steps + 1))
     assert channel[steps]['steps_planned'] == steps and channel[steps]['deadline_misses'] == 0
+    assert all(values['step'] == k for k, values in channel.items())
+
+
+def test_diagnostics_follow_the_ros_rules(lockstep_run):
+    """One absolute ``/diagnostics`` stream the aggregator accepts: per node ~1 Hz of the
+    steady clock (on average over the recording), statuses named ``<node>: <check>`` with frequency and timestamp checks,
+    hardware_id = the node's robot, a level OK/WARN/ERROR whose message says why (never
+    "ok"); and every data topic's frame_id is ``<robot>/<frame>`` (REP-105 style)."""
+    from uwoc_ros.contract.topics import DIAGNOSTICS, NODES, ROLE_OF_NODE, TOPICS_BY_NAME
+
+    _, bag, _ = lockstep_run
+    period_ns = 1e9                       # diagnostics_period_s in config/graph.yaml
+    pair = LOCK.lstrip('/')
+    robots = {node: f'{pair}/{ROLE_OF_NODE[node]}' for node in NODES}
+    assert f'{LOCK}/diagnostics' not in bag_info(bag).topics
+    arrays_by_node: dict[str, list[int]] = {}
+    checks: dict[str, set[str]] = {}
+    for topic, _, log_ns, msg in read_bag(bag):
+        if topic != DIAGNOSTICS.name:
+            relative = topic[len(LOCK) + 1:]
+            spec = TOPICS_BY_NAME.get(relative)
+            if spec is not None and spec.frame:
+                publisher = spec.publishers[0]
+                assert msg.header.frame_id == f'{robots[publisher]}/{spec.frame}', topic
+            continue
+        statuses = msgs.unpack_statuses(msg)
+        nodes = {status.name.split(': ', 1)[0] for status in statuses}
+        assert len(nodes) == 1, nodes               # one array per node and update
+        node = nodes.pop()
+        assert node.startswith(f'{pair}/') and node[len(pair) + 1:] in NODES, node
+        short = node[len(pair) + 1:]
+        arrays_by_node.setdefault(short, []).append(log_ns)
+        for status in statuses:
+            check = status.name.split(': ', 1)[1]
+            checks.setdefault(short, set()).add(check)
+            assert status.hardware_id == robots[short], status
+            assert status.level in ('ok', 'warn', 'error'), status
+            assert status.message and status.message.lower() != 'ok', status
+            if status.level != 'ok':
+                assert not status.message.lower().startswith('ok'), status
+    assert set(arrays_by_node) == set(NODES), arrays_by_node.keys()
+    for node, times in arrays_by_node.items():
+        # ~1 Hz on average over the recording (single gaps vary with the load: a late timer
+        # callback and the next one may reach the recorder together); at most one extra
+        # array, the channel's final status
+        span = (times[-1] - times[0]) / period_ns
+        assert len(times) >= 3 and len(times) - 1 <= span + 1 + (node == 'channel'), \
+            (node, np.diff(times))
+        assert len(times) - 1 >= 0.5 * span, (node, np.diff(times))
+        assert any(c.endswith(' frequency') for c in checks[node]), checks[node]
+    for node in ('channel', 'estimator', 'controller'):
+        assert any(c.endswith(' timestamps') for c in checks[node]), checks[node]
+    assert {'loop'} <= checks['channel'] and {'samples'} <= checks['estimator']
+    assert {'control'} <= checks['controller'] and {'bag'} <= checks['recorder']
 
 
 def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env):
@@ -225,15 +296,20 @@ def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env)
     assert result.ok, result.exit_codes
     assert result.stats['controller']['switches'] == 1
     series = read_series(bag, ns)
-    names = [(step, values['controller']) for name, step, values, _ in series['diagnostics']
-             if name.endswith('controller')]
-    names.sort()
-    first_pid = next(step for step, name in names if name == 'pid')
-    assert all(name == 'lqr' for step, name in names if step < first_pid)
-    assert all(name == 'pid' for step, name in names if step >= first_pid)
+    figures = {step_of(msg): msgs.unpack_step(msg) for name, msg in read_recording(bag, ns)[2]
+               if name == CONTROLLER_STEP.name}
+    switches = sorted((step, values['switches']) for step, values in figures.items())
+    first_pid = next(step for step, count in switches if count == 1)
+    assert all(count == 0 for step, count in switches if step < first_pid)
+    assert all(count == 1 for step, count in switches if step >= first_pid)
+    assert figures[first_pid]['switches_in_step'] == 1
+    assert sum(values['switches_in_step'] for values in figures.values()) == 1
     assert 800 < first_pid < 5900
-    setpoints = {step: float(values['setpoint']) for name, step, values, _ in
-                 series['diagnostics'] if name.endswith('controller')}
+    # the switch is named on /diagnostics (the controller's status of that second)
+    notes = [values['switch.1'] for name, _, values, _ in series['diagnostics']
+             if name.endswith('controller: control') and 'switch.1' in values]
+    assert len(notes) == 1 and notes[0].startswith('lqr->pid')
+    setpoints = {step: values['setpoint'] for step, values in figures.items()}
     assert setpoints[4999] == 0.0 and setpoints[5000] == 1.0 and setpoints[5950] == 1.0
     # the command trajectory follows each controller's law exactly
     scenario = load_scenario([params], overrides={'setpoint.steps': [0, 5000],
@@ -298,14 +374,14 @@ def test_realtime_run(tmp_path, graph_env):
     assert info.topics[f'{RT}/truth'].message_count == 41
     assert f'{RT}/clock' not in info.topics
     stamps, answers = [], []
-    for topic, _, _, msg in read_bag(bag, topics=[f'{RT}/truth', f'{RT}/diagnostics']):
+    for topic, _, _, msg in read_bag(bag, topics=[f'{RT}/truth', f'{RT}/controller/step']):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if topic == f'{RT}/truth':
             stamps.append(stamp)
-        elif msg.status[0].name == f'{RT}/controller':
-            values = {kv.key: kv.value for kv in msg.status[0].values}
-            if values.get('status') == 'ok':      # commands computed from estimates
-                answers.append((stamp, float(values['setpoint'])))
+        else:
+            values = msgs.unpack_step(msg)
+            if values['status'] == 0:              # commands computed from estimates
+                answers.append((stamp, values['setpoint']))
     assert started_ns < stamps[0] < time.time_ns()
     assert np.all(np.diff(stamps) == DT_NS)
     # the transmitter anchored its schedule at the channel's t_0: the change lands at 30

@@ -78,8 +78,7 @@ def test_one_decoder_path_matches_mcap_ros2(lqr_bag):
     data = read.read_bag_data(lqr_bag)
     decoded = _mcap_ros2_decoded(lqr_bag)
     estimate = data.series['estimate']
-    reference = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
-                           m.pose.pose.position.z] for m in decoded[estimate.topic]])
+    reference = np.array([m.position for m in decoded[estimate.topic]])      # SI, as recorded
     np.testing.assert_array_equal(estimate.values, reference)
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
               for m in decoded[estimate.topic]]

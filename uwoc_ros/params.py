@@ -181,6 +181,12 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               choices=NODES),
     ParamSpec('start_timeout_s', 'double', 'wait at most this long for the expected matches '
               '(then go on, with a warning)', 's', min_value=0.0),
+    ParamSpec('robot', 'string', "the node's robot: the prefix of its frame_ids "
+              '(<robot>/gimbal, REP-105 style) and the hardware_id of its /diagnostics '
+              'statuses (empty: <namespace>/receiver, or <namespace>/transmitter for the '
+              'transmitter)'),
+    ParamSpec('diagnostics_period_s', 'double', 'period of the /diagnostics updates on the '
+              'steady clock (also in lockstep)', 's', min_value=0.0, exclusive_min=True),
     ParamSpec('cpu_affinity', 'string', "CPUs the node's process may run on, as taskset "
               "lists them ('1', '0,2-3'; empty: unchanged); applied to every thread at start "
               '(separate processes only: a container process keeps its own)'),
@@ -251,6 +257,9 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'last estimate, once per timeout, until estimates return', 's',
               min_value=0.0, exclusive_min=True),
     # recorder
+    ParamSpec('robots', 'string', 'the robots whose /diagnostics statuses the recorder '
+              'keeps (by hardware_id), comma-separated (empty: the receiver and transmitter '
+              "of the recorder's namespace, as their nodes name them by default)"),
     ParamSpec('bag_dir', 'string', 'bag directory to create (empty: '
               '$ROS_HOME/bags/<namespace>_<date>)'),
     ParamSpec('discovery_period_s', 'double', 'period of topic discovery', 's',
@@ -264,7 +273,8 @@ NODE_PARAMETER_SPECS: dict[str, ParamSpec] = {spec.name: spec for spec in NODE_P
 
 #: Node parameters every node declares (the base class uses them).
 COMMON_NODE_PARAMETERS = ('mode', 'heartbeat_period_s', 'ack_timeout_s', 'executor',
-                          'expected_nodes', 'start_timeout_s', 'cpu_affinity')
+                          'expected_nodes', 'start_timeout_s', 'cpu_affinity', 'robot',
+                          'diagnostics_period_s')
 #: Which node declares which node parameters (beyond :data:`COMMON_NODE_PARAMETERS`) and which
 #: scenario parameters it uses (names, or prefixes ending in '.'). A node declares only these;
 #: the rest of its scenario comes from the packaged defaults and is not used by it.
@@ -277,7 +287,7 @@ NODE_PARAMETER_NAMES: dict[str, tuple[str, ...]] = {
     'controller': ('start_time_s', 'deferred_publish_s', 'controller',
                    'controller_checkpoint_path', 'controller_checkpoint_max_gap_steps',
                    'stale_estimate_timeout_s'),
-    'recorder': ('bag_dir', 'discovery_period_s', 'chunk_size', 'flush_interval_s'),
+    'recorder': ('robots', 'bag_dir', 'discovery_period_s', 'chunk_size', 'flush_interval_s'),
 }
 SCENARIO_KEYS_OF: dict[str, tuple[str, ...]] = {
     'transmitter': ('sample_period_s', 'setpoint.', 'link.'),

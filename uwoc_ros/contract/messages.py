@@ -6,6 +6,11 @@ takes any object with the message's attributes: an rclpy message, a message dese
 rosbags (:mod:`uwoc_ros.bag.decode`) or by mcap_ros2. The nodes, the recorder, the simulation
 bag writer and the scorer all go through these functions, so a field moves in one place.
 
+Units: the functions take and return the paper's per-step units (the core's: x3 in rad/step,
+u in rad/step²) and put SI units on the wire (rad/s, rad/s²), converting with Δ (``dt``, the
+sample period in s) through :mod:`uwoc_ros.core.units`, the same functions the in-process
+simulator round-trips through, so the graph equals it bit for bit.
+
 ``sensor_msgs/JointState`` layouts carry named scalars (``name[i]`` labels ``position[i]``,
 which PlotJuggler and Foxglove plot per name). ``velocity`` and ``effort`` are always filled
 with zeros of the same length as ``position``: the rosbags reader rejects a JointState whose
@@ -22,8 +27,13 @@ import importlib
 import math
 from typing import Any
 
+import numpy as np
+
 from uwoc_ros.contract.topics import (
+    COMMAND,
     CONTROLLER_STATUSES,
+    ESTIMATE,
+    ESTIMATE_COVARIANCE_INDEX,
     NS_PER_S,
     PHOTODIODE,
     SETPOINT,
@@ -32,6 +42,7 @@ from uwoc_ros.contract.topics import (
     Topic,
 )
 from uwoc_ros.core.safety import REJECT_REASONS
+from uwoc_ros.core.units import PER_S, PER_S2, covariance_kind, from_si, to_si
 
 #: Diagnostic levels by name (``diagnostic_msgs/DiagnosticStatus``).
 LEVELS = ('ok', 'warn', 'error', 'stale')
@@ -134,31 +145,35 @@ class PhotodiodeSample:
     applied_command: float
 
 
-def pack_photodiode(ns: int, vd_v: float, psi_rad: float, applied_command: float):
-    """Photodiode sample k: [Vd_k, ψ_k, u_{k−1} applied]."""
-    return joint_state(ns, PHOTODIODE.fields, (vd_v, psi_rad, applied_command),
-                       PHOTODIODE.frame_id)
+def pack_photodiode(ns: int, vd_v: float, psi_rad: float, applied_command: float, dt: float,
+                    frame_id: str = ''):
+    """Photodiode sample k: [Vd_k (V), ψ_k (rad), u_{k−1} applied (rad/step² → rad/s²)]."""
+    return joint_state(ns, PHOTODIODE.fields,
+                       (vd_v, psi_rad, to_si(float(applied_command), PER_S2, dt)), frame_id)
 
 
-def unpack_photodiode(msg: Any) -> PhotodiodeSample:
-    """The sample of a photodiode message; missing fields are NaN (ψ: None), never an error."""
+def unpack_photodiode(msg: Any, dt: float) -> PhotodiodeSample:
+    """The sample of a photodiode message (u in rad/step²); missing fields are NaN (ψ: None),
+    never an error."""
     position = msg.position
     count = len(position)
     vd = float(position[_PHOTODIODE_VD]) if count > _PHOTODIODE_VD else math.nan
     psi = float(position[_PHOTODIODE_PSI]) if count > _PHOTODIODE_PSI and (
         not len(msg.name) or 'psi' in msg.name) else None
-    applied = float(position[_PHOTODIODE_APPLIED]) if count > _PHOTODIODE_APPLIED else math.nan
+    applied = from_si(float(position[_PHOTODIODE_APPLIED]), PER_S2, dt) \
+        if count > _PHOTODIODE_APPLIED else math.nan
     return PhotodiodeSample(header_stamp_ns(msg), vd, psi, applied)
 
 
-def pack_truth(ns: int, state: Sequence[float]):
-    """The true state x_k = [x1, x2, x3] of sample k (scoring only)."""
-    return joint_state(ns, TRUTH.fields, state, TRUTH.frame_id)
+def pack_truth(ns: int, state: Sequence[float], dt: float, frame_id: str = ''):
+    """The true state x_k = [x1 (V), x2 (rad), x3 (rad/step → rad/s)] (scoring only)."""
+    return pack_step(TRUTH, ns, dict(zip(TRUTH.fields, (float(v) for v in state))), dt,
+                     frame_id)
 
 
-def pack_motion(ns: int, bearing_rad: float):
+def pack_motion(ns: int, bearing_rad: float, frame_id: str = ''):
     """The transmitter's bearing b_k (a report)."""
-    return joint_state(ns, TRANSMITTER_MOTION.fields, (bearing_rad,), TRANSMITTER_MOTION.frame_id)
+    return joint_state(ns, TRANSMITTER_MOTION.fields, (bearing_rad,), frame_id)
 
 
 @dataclass(frozen=True)
@@ -173,88 +188,146 @@ class SetpointEntry:
     count: int
 
 
-def pack_setpoint(entry: SetpointEntry):
-    """One latched schedule entry: [r2, r3, revision, index, count]."""
-    return joint_state(entry.stamp_ns, SETPOINT.fields,
-                       (entry.r2_rad, entry.r3_rad_per_step, entry.revision, entry.index,
-                        entry.count), SETPOINT.frame_id)
+def pack_setpoint(entry: SetpointEntry, dt: float, frame_id: str = ''):
+    """One latched schedule entry: [r2 (rad), r3 (rad/step → rad/s), revision, index, count]."""
+    return pack_step(SETPOINT, entry.stamp_ns, dict(zip(SETPOINT.fields, (
+        entry.r2_rad, entry.r3_rad_per_step, entry.revision, entry.index, entry.count))), dt,
+        frame_id)
 
 
-def unpack_setpoint(msg: Any) -> SetpointEntry:
-    """The schedule entry of a set-point message."""
+def unpack_setpoint(msg: Any, dt: float) -> SetpointEntry:
+    """The schedule entry of a set-point message (r3 in rad/step)."""
     r2, r3, revision, index, count = (float(v) for v in msg.position[:5])
-    return SetpointEntry(header_stamp_ns(msg), r2, r3, int(revision), int(index), int(count))
+    return SetpointEntry(header_stamp_ns(msg), r2, from_si(r3, PER_S, dt), int(revision),
+                         int(index), int(count))
 
 
 # ---- estimate and command --------------------------------------------------------------------
 
-def pack_estimate(ns: int, estimate: Sequence[float], covariance, frame_id: str = ''):
-    """x̂_k as pose.position, P_k as the top-left 3×3 block of the 6×6 pose covariance."""
-    msg = message_class('geometry_msgs/msg/PoseWithCovarianceStamped')()
-    msg.header = header(ns, frame_id)
-    position = msg.pose.pose.position
-    position.x, position.y, position.z = (float(v) for v in estimate)
-    flat = [0.0] * 36
-    for row in range(3):
-        for col in range(3):
-            flat[6 * row + col] = float(covariance[row][col])
-    msg.pose.covariance = flat
+def pack_estimate(ns: int, estimate: Sequence[float], covariance, dt: float,
+                  frame_id: str = ''):
+    """x̂_k and P_k (per-step units) as the named SI scalars of ``estimate``."""
+    values = [float(v) for v in estimate]
+    values += [to_si(float(covariance[row][col]), covariance_kind(row, col), dt)
+               for row, col in ESTIMATE_COVARIANCE_INDEX]
+    values[2] = to_si(values[2], PER_S, dt)
+    return joint_state(ns, ESTIMATE.fields, values, frame_id)
+
+
+def unpack_estimate(msg: Any, dt: float) -> tuple[int, tuple[float, float, float]]:
+    """(stamp ns, x̂ = (x̂1, x̂2, x̂3 in rad/step)) of an estimate."""
+    position = msg.position
+    return header_stamp_ns(msg), (float(position[0]), float(position[1]),
+                                  from_si(float(position[2]), PER_S, dt))
+
+
+def unpack_covariance(msg: Any, dt: float) -> list[list[float]]:
+    """P_k (3×3, per-step units) of an estimate."""
+    matrix = [[0.0] * 3 for _ in range(3)]
+    for offset, (row, col) in enumerate(ESTIMATE_COVARIANCE_INDEX):
+        value = from_si(float(msg.position[3 + offset]), covariance_kind(row, col), dt)
+        matrix[row][col] = matrix[col][row] = value
+    return matrix
+
+
+def pack_command(ns: int, command: float, dt: float, frame_id: str = ''):
+    """u_k (rad/step² → rad/s² about the gimbal axis), stamped with the estimate it answers."""
+    msg = message_class(COMMAND.type_name)(header=header(ns, frame_id))
+    msg.accel.angular.z = to_si(float(command), PER_S2, dt)
     return msg
 
 
-def unpack_estimate(msg: Any) -> tuple[int, tuple[float, float, float]]:
-    """(stamp ns, x̂ = (x̂1, x̂2, x̂3)) of an estimate."""
-    position = msg.pose.pose.position
-    return header_stamp_ns(msg), (float(position.x), float(position.y), float(position.z))
+def unpack_command(msg: Any, dt: float) -> tuple[int, float]:
+    """(stamp ns, u_k in rad/step²) of a command."""
+    return header_stamp_ns(msg), from_si(float(msg.accel.angular.z), PER_S2, dt)
 
 
-def unpack_covariance(msg: Any) -> list[list[float]]:
-    """P_k (3×3) of an estimate."""
-    flat = msg.pose.covariance
-    return [[float(flat[6 * row + col]) for col in range(3)] for row in range(3)]
+def step_units(topic: Topic, labels: Sequence[str], values: np.ndarray, dt: float
+               ) -> np.ndarray:
+    """Columns of a topic read from a bag (SI, as on the wire) in the paper's per-step units.
+
+    ``labels`` name the columns (a JointState's names); without names the columns are the
+    topic's fields in order (``command``). Columns of unknown names are returned unchanged.
+    """
+    out = np.array(values, dtype=float, copy=True)
+    kinds = dict(zip((f.name for f in topic.field_specs), topic.kinds))
+    names = list(labels) if len(labels) else [f.name for f in topic.field_specs]
+    for column, name in enumerate(names[:out.shape[1] if out.ndim > 1 else 0]):
+        out[:, column] = from_si(out[:, column], kinds.get(name, ''), dt)
+    return out
 
 
-def pack_command(ns: int, command: float, frame_id: str = ''):
-    """u_k, stamped with the estimate it answers."""
-    msg = message_class('geometry_msgs/msg/AccelStamped')(header=header(ns, frame_id))
-    msg.accel.angular.z = float(command)
-    return msg
-
-
-def unpack_command(msg: Any) -> tuple[int, float]:
-    """(stamp ns, u_k) of a command."""
-    return header_stamp_ns(msg), float(msg.accel.angular.z)
-
-
-# ---- key-value statuses (diagnostics, transmitter/link) --------------------------------------
+# ---- key-value statuses (/diagnostics, transmitter/link) ------------------------------------
 
 def _status_value(value: Any) -> str:
     """Floats as ``repr`` (exact), the rest as ``str``."""
     return repr(value) if isinstance(value, float) else str(value)
 
 
-def pack_diagnostics(ns: int, name: str, values: Mapping[str, Any], message: str = 'ok',
-                     level: str = 'ok', hardware_id: str = ''):
-    """A one-status ``diagnostic_msgs/DiagnosticArray`` (level: one of :data:`LEVELS`)."""
+@dataclass(frozen=True)
+class Status:
+    """One ``diagnostic_msgs/DiagnosticStatus``.
+
+    Attributes
+    ----------
+    name : str
+        ``<node>: <check>`` on ``/diagnostics``.
+    level : str
+        One of :data:`LEVELS`.
+    message : str
+        Says why (for a level above OK, never ``ok``).
+    hardware_id : str
+        The robot.
+    values : dict of str to str
+    """
+
+    name: str
+    level: str
+    message: str
+    hardware_id: str = ''
+    values: Mapping[str, Any] = None
+
+
+def pack_statuses(ns: int, statuses: Sequence[Status], frame_id: str = ''):
+    """A ``diagnostic_msgs/DiagnosticArray`` of ``statuses`` stamped ``ns``."""
     status_class = message_class('diagnostic_msgs/msg/DiagnosticStatus')
     key_value = message_class('diagnostic_msgs/msg/KeyValue')
-    status = status_class(level=getattr(status_class, level.upper()), name=name,
-                          message=message, hardware_id=hardware_id)
-    status.values = [key_value(key=str(key), value=_status_value(value))
-                     for key, value in values.items()]
-    return message_class('diagnostic_msgs/msg/DiagnosticArray')(header=header(ns),
-                                                                 status=[status])
+    packed = []
+    for status in statuses:
+        if status.level not in LEVELS:
+            raise ValueError(f'status {status.name}: level {status.level!r} not in {LEVELS}')
+        item = status_class(level=bytes([LEVELS.index(status.level)]), name=status.name,
+                            message=status.message, hardware_id=status.hardware_id)
+        item.values = [key_value(key=str(key), value=_status_value(value))
+                       for key, value in (status.values or {}).items()]
+        packed.append(item)
+    return message_class('diagnostic_msgs/msg/DiagnosticArray')(header=header(ns, frame_id),
+                                                                 status=packed)
+
+
+def level_name(level: Any) -> str:
+    """The name in :data:`LEVELS` of a status level (``bytes`` of rclpy, or an int)."""
+    number = level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+    return LEVELS[number] if 0 <= number < len(LEVELS) else f'level {number}'
+
+
+def unpack_statuses(msg: Any) -> list[Status]:
+    """The statuses of a DiagnosticArray."""
+    return [Status(str(status.name), level_name(status.level), str(status.message),
+                   str(status.hardware_id), {str(kv.key): str(kv.value) for kv in status.values})
+            for status in msg.status]
 
 
 def unpack_diagnostics(msg: Any) -> list[tuple[str, dict[str, str]]]:
     """[(status name, {key: value}), ...] of a DiagnosticArray."""
-    return [(str(status.name), {str(kv.key): str(kv.value) for kv in status.values})
-            for status in msg.status]
+    return [(status.name, dict(status.values)) for status in unpack_statuses(msg)]
 
 
-def pack_link(ns: int, name: str, values: Mapping[str, Any]):
+def pack_link(ns: int, name: str, values: Mapping[str, Any], hardware_id: str = '',
+              frame_id: str = ''):
     """``transmitter/link``: the link-budget parameters and motion profile as key–values."""
-    return pack_diagnostics(ns, name, values, message='link parameters')
+    return pack_statuses(ns, [Status(name, 'ok', 'link parameters', hardware_id, values)],
+                         frame_id)
 
 
 def unpack_link(msg: Any) -> dict[str, str]:
@@ -280,8 +353,10 @@ def reject_reason_code(reason: str | None) -> int:
     return 0 if reason is None else 1 + REJECT_REASONS.index(reason)
 
 
-def pack_step(topic: Topic, ns: int, values: Mapping[str, float]):
-    """A per-step figures message of ``topic`` (its fields in order, NaN where not given).
+def pack_step(topic: Topic, ns: int, values: Mapping[str, float], dt: float,
+              frame_id: str = ''):
+    """A named-scalar message of ``topic`` (its fields in order, NaN where not given) from
+    values in the paper's units (converted to SI by each field's kind).
 
     Raises
     ------
@@ -292,10 +367,17 @@ def pack_step(topic: Topic, ns: int, values: Mapping[str, float]):
     if unknown:
         raise ValueError(f'topic {topic.name}: no field(s) {", ".join(unknown)} (fields: '
                          f'{", ".join(topic.fields)})')
-    return joint_state(ns, topic.fields, [values.get(name, math.nan) for name in topic.fields],
-                       topic.frame_id)
+    return joint_state(ns, topic.fields, [
+        to_si(float(values.get(name, math.nan)), kind, dt)
+        for name, kind in zip(topic.fields, topic.kinds)], frame_id)
 
 
-def unpack_step(msg: Any) -> dict[str, float]:
-    """``{field: value}`` of a per-step figures message."""
-    return named_values(msg)
+def unpack_step(msg: Any, topic: Topic | None = None, dt: float | None = None
+                ) -> dict[str, float]:
+    """``{field: value}`` of a named-scalar message: SI as on the wire, or with ``topic``
+    and ``dt`` in the paper's per-step units."""
+    values = named_values(msg)
+    if topic is None or dt is None:
+        return values
+    kinds = dict(zip(topic.fields, topic.kinds))
+    return {name: from_si(value, kinds.get(name, ''), dt) for name, value in values.items()}

@@ -12,6 +12,11 @@ Loop order (step k = 0 … N−1), as in the paper's Fig. 2:
 2. the channel applies u_k: x_{k+1} = A x_k + B u_k + w_k (eq. 18);
 3. the photodiode measures Vd_{k+1} = x1 cos(x2 + ψ_{k+1}) + v_{k+1} (eq. 19, 26);
 4. the EKF predicts with u_k and updates with [Vd_{k+1}, Vd_k] (eq. 23–32) to give x̂_{k+1}.
+
+Every value that travels between two nodes of the graph (x̂_k to the controller, u_k to the
+channel, the applied u_k back to the estimator) is in SI units on its topic; here it makes the
+same float round trip (:func:`uwoc_ros.core.units.round_trip`, used by the contract's pack and
+unpack functions), so the graph in lockstep equals this loop bit for bit.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import numpy as np
 from uwoc_ros.core.control.controllers import Controller, make_controller
 from uwoc_ros.core.estimation.scanning_ekf import ScanningEkf
 from uwoc_ros.core.schema import PlantConfig, Scenario
+from uwoc_ros.core.units import PER_S2, round_trip, round_trip_state
 from uwoc_ros.core.world.paper_plant import (
     measure,
     noise_table,
@@ -156,10 +162,11 @@ def simulate(scenario: Scenario, controller: str | Controller | None = None,
     r.estimate[:, 0], r.covariance[:, 0] = ekf.x, ekf.P
     reference = np.zeros((batch, 2))
     report_every = max(1, n_steps // 10)
+    dt = scenario.sample_period_s
     for k in range(n_steps):
         reference[:, 0] = setpoint[k]                                     # step 1: u_k
         started = time.perf_counter()
-        out = ctrl.compute(ekf.x, reference)
+        out = ctrl.compute(round_trip_state(ekf.x, dt), reference)   # estimate topic
         r.compute_time_s[:, k] = (time.perf_counter() - started) / batch
         r.command[:, k], r.raw_command[:, k] = out.command, out.raw
         r.violated[:, k], r.clipped[:, k] = out.violated, out.clipped
@@ -167,13 +174,15 @@ def simulate(scenario: Scenario, controller: str | Controller | None = None,
             r.status_counts[status] = r.status_counts.get(status, 0) + 1
         if keep_diagnostics:
             r.diagnostics.append(out.diagnostics)
-        r.truth[:, k + 1] = propagate(r.truth[:, k], r.command[:, k],     # step 2: eq. 18
+        applied = round_trip(r.command[:, k], PER_S2, dt)                 # command topic
+        r.truth[:, k + 1] = propagate(r.truth[:, k], applied,             # step 2: eq. 18
                                       process_noise[:, k])
         r.vd[:, k + 1] = measure(r.truth[:, k + 1], psi[k + 1],           # step 3: eq. 19
                                  measurement_noise[:, k])
         if vd_fault is not None:
             r.vd[:, k + 1] = vd_fault(k + 1, r.vd[:, k + 1].copy())
-        ekf.step(r.command[:, k], r.vd[:, k + 1], psi[k + 1])              # step 4: eq. 23–32
+        ekf.step(round_trip(applied, PER_S2, dt), r.vd[:, k + 1],         # step 4: eq. 23–32
+                 psi[k + 1])                                              # (photodiode topic)
         r.estimate[:, k + 1], r.covariance[:, k + 1] = ekf.x, ekf.P
         if progress is not None and ((k + 1) % report_every == 0 or k + 1 == n_steps):
             progress(k + 1, n_steps)

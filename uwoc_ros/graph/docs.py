@@ -65,17 +65,31 @@ DOCS_END = '<!-- END GENERATED TABLES -->'
 
 
 def topic_table_markdown() -> str:
-    """Markdown table of the topic contract (uwoc_ros/contract/topics.py)."""
-    lines = ['| topic | type | publishers | subscribers | QoS | content |',
-             '|---|---|---|---|---|---|']
+    """Markdown tables of the topic contract (uwoc_ros/contract/topics.py): the topics, then
+    every field with its SI unit and meaning."""
+    lines = ['| topic | type | frame_id | publishers | subscribers | QoS | content |',
+             '|---|---|---|---|---|---|---|']
     for topic in TOPICS:
         subscribers = ', '.join(topic.subscribers) + ''.join(
             f', {node} (some modes)' for node in topic.optional_subscribers)
-        content = topic.units
-        if topic.fields:
-            content += f'; name = {", ".join(topic.fields)}'
-        lines.append(f'| `{topic.name}` | `{topic.type_name}` | {", ".join(topic.publishers)} | '
-                     f'{subscribers} | {topic.qos.describe()} | {content} |')
+        frame = f'`<robot>/{topic.frame}`' if topic.frame else ''
+        lines.append(f'| `{topic.name}` | `{topic.type_name}` | {frame} | '
+                     f'{", ".join(topic.publishers)} | {subscribers} | {topic.qos.describe()} | '
+                     f'{topic.units} |')
+    lines += ['', '### Fields and units', '',
+              'JointState layouts: `name[i]` labels `position[i]` (velocity and effort are '
+              'zeros of the same length); PlotJuggler plots `<topic>/<name>/position`, '
+              "Foxglove `<topic>.position[<index>]`. Every value is in SI units; the paper's "
+              'per-step units are converted with Δ in one place (`uwoc_ros/core/units.py`, '
+              "through the contract). `<robot>` is the publishing node's `robot` parameter "
+              '(empty: `<namespace>/receiver`, `<namespace>/transmitter` for the transmitter).',
+              '',
+              '| topic | index | field | unit | meaning |', '|---|---|---|---|---|']
+    for topic in TOPICS:
+        for index, spec in enumerate(topic.field_specs):
+            unit = spec.unit or '-'
+            lines.append(f'| `{topic.name}` | {index if topic.fields else ""} | '
+                         f'`{spec.name}` | {unit} | {spec.meaning} |')
     return '\n'.join(lines) + '\n'
 
 

@@ -26,12 +26,17 @@ import numpy as np
 
 from uwoc_ros.core.schema import CONTROLLER_NAMES
 from uwoc_ros.core.sim import simulate
+from uwoc_ros.core.units import round_trip_state
 from uwoc_ros.params import load_scenario
 
 
 def graph_matches_simulator(arrays, scenario, controller: str) -> float:
-    """Largest |x̂_graph − x̂_sim| over the recorded steps (NaN when nothing to compare)."""
-    reference = simulate(scenario, controller, seeds=[scenario.seed]).estimate[0]
+    """Largest |x̂_graph − x̂_sim| over the recorded steps (NaN when nothing to compare).
+
+    The bag holds x̂ in SI units; the simulator's x̂ is compared as the same topic carries it
+    (:func:`~uwoc_ros.core.units.round_trip_state`), so equal runs differ by exactly 0."""
+    reference = round_trip_state(simulate(scenario, controller, seeds=[scenario.seed]).estimate[0],
+                                 scenario.sample_period_s)
     recorded = np.asarray(arrays.estimate, dtype=float)
     samples = min(len(recorded), len(reference))
     if samples == 0:

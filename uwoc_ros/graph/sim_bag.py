@@ -20,6 +20,7 @@ from uwoc_ros.contract import messages as msgs
 from uwoc_ros.contract import topics
 from uwoc_ros.contract.topics import NS_PER_S
 from uwoc_ros.core.schema import Scenario
+from uwoc_ros.core.units import PER_S2, covariance_trace_si, round_trip
 from uwoc_ros.core.world.link import minimum_voltage_v
 
 #: Counters the per-step diagnostics can be told to advance (``events``).
@@ -46,7 +47,11 @@ class _Recording:
         self.delta_ns = topics.period_ns(scenario.sample_period_s)
         self.steps = result.command.shape[1]
         self.writer = BagWriter(bag_dir, **writer_kwargs)
-        self.names = {t.name: f'{self.prefix}/{t.name.lstrip("/")}' for t in topics.TOPICS}
+        self.names = {t.name: t.name if t is topics.DIAGNOSTICS
+                      else f'{self.prefix}/{t.name.lstrip("/")}' for t in topics.TOPICS}
+        self.dt = scenario.sample_period_s
+        self.receiver = topics.default_robot(namespace, 'receiver')
+        self.transmitter = topics.default_robot(namespace, 'transmitter')
         for topic in topics.TOPICS:
             self.writer.add_topic(self.names[topic.name], topic.type_name)
 
@@ -69,7 +74,14 @@ class _Recording:
         values['start_time_ns'] = self.start_ns
         values['sample_period_ns'] = self.delta_ns
         self.put(topics.TRANSMITTER_LINK.name,
-                 msgs.pack_link(self.start_ns, f'{self.node}transmitter', values), 0, 0)
+                 msgs.pack_link(self.start_ns, f'{self.node.lstrip("/")}transmitter', values,
+                                self.transmitter,
+                                topics.frame_id(self.transmitter, topics.TRANSMITTER_LINK)), 0, 0)
+
+    def frame(self, topic: topics.Topic) -> str:
+        """The frame_id the pair's node would give ``topic``."""
+        robot = self.transmitter if 'transmitter' in topic.publishers else self.receiver
+        return topics.frame_id(robot, topic)
 
     def schedule(self) -> None:
         """The latched set-point schedule, every entry logged at t_0."""
@@ -80,22 +92,29 @@ class _Recording:
             entry = msgs.SetpointEntry(self.stamp(step), float(value), 0.0, 0, index,
                                        len(schedule.steps))
             self.writer.write(self.names[topics.SETPOINT.name],
-                              self.serialize(msgs.pack_setpoint(entry)), self.start_ns)
+                              self.serialize(msgs.pack_setpoint(
+                                  entry, self.dt, self.frame(topics.SETPOINT))), self.start_ns)
 
     def sample(self, k: int, vd: np.ndarray) -> None:
         """Clock, truth, motion, photodiode and estimate of sample k, and command k."""
         result, row, stamp = self.result, self.row, self.stamp(k)
         self.put(topics.CLOCK.name, msgs.pack_clock(stamp), k)
-        self.put(topics.TRUTH.name, msgs.pack_truth(stamp, result.truth[row, k]), k)
-        self.put(topics.TRANSMITTER_MOTION.name, msgs.pack_motion(stamp, 0.0), k)
-        applied = float(result.command[row, k - 1]) if k else 0.0
+        dt, frame = self.dt, self.frame
+        self.put(topics.TRUTH.name, msgs.pack_truth(stamp, result.truth[row, k], dt,
+                                                    frame(topics.TRUTH)), k)
+        self.put(topics.TRANSMITTER_MOTION.name,
+                 msgs.pack_motion(stamp, 0.0, frame(topics.TRANSMITTER_MOTION)), k)
+        # the channel applies (and reports) the command as it read it from the command topic
+        applied = round_trip(float(result.command[row, k - 1]), PER_S2, dt) if k else 0.0
         self.put(topics.PHOTODIODE.name,
-                 msgs.pack_photodiode(stamp, float(vd[k]), float(result.psi_rad[k]), applied), k)
-        self.put(topics.ESTIMATE.name, msgs.pack_estimate(stamp, result.estimate[row, k],
-                                                          result.covariance[row, k]), k)
+                 msgs.pack_photodiode(stamp, float(vd[k]), float(result.psi_rad[k]), applied,
+                                      dt, frame(topics.PHOTODIODE)), k)
+        self.put(topics.ESTIMATE.name, msgs.pack_estimate(
+            stamp, result.estimate[row, k], result.covariance[row, k], dt,
+            frame(topics.ESTIMATE)), k)
         if k < self.steps:
-            self.put(topics.COMMAND.name,
-                     msgs.pack_command(stamp, float(result.command[row, k])), k)
+            self.put(topics.COMMAND.name, msgs.pack_command(
+                stamp, float(result.command[row, k]), dt, frame(topics.COMMAND)), k)
 
     def step_figures(self, k: int, counts: Mapping[str, int], missed: bool) -> None:
         """The per-step figures of controller, estimator and channel at sample k."""
@@ -111,16 +130,19 @@ class _Recording:
                 'violated': float(result.violated[row, k]),
                 'clipped': float(result.clipped[row, k]), 'compute_time_s': solve,
                 'solve_time_s': solve, 'fallbacks': counts['fallback'], 'safe_commands': 0,
-                'switches': 0}), k, 5)
+                'switches': 0, 'switches_in_step': 0}, self.dt,
+                self.frame(topics.CONTROLLER_STEP)), k, 5)
         self.put(topics.ESTIMATOR_STEP.name, msgs.pack_step(topics.ESTIMATOR_STEP, stamp, {
             'rejected': 0.0, 'reject_reason': 0, 'predict_only': 0.0,
             'rejections': counts['rejection'], 'predict_only_steps': 0, 'updates': k,
             'scan_phase_relearned': 0,
-            'covariance_trace': float(np.trace(result.covariance[row, k]))}), k, 6)
+            'covariance_trace': covariance_trace_si(result.covariance[row, k], self.dt)}, self.dt,
+            self.frame(topics.ESTIMATOR_STEP)), k, 6)
         self.put(topics.CHANNEL_STEP.name, msgs.pack_step(topics.CHANNEL_STEP, stamp, {
             'missed_command': float(missed), 'fault_nan': 0.0, 'fault_fade': 0.0,
             'deadline_misses': counts['deadline_miss'], 'late_commands': counts['late_command'],
-            'timeout_commands': 0, 'steps_planned': self.steps}), k, 6)
+            'timeout_commands': 0, 'steps_planned': self.steps, 'step': k}, self.dt,
+            self.frame(topics.CHANNEL_STEP)), k, 6)
 
     def solve_time(self, k: int) -> float:
         """The controller's compute time of step k (0 when the result has none)."""
@@ -128,28 +150,29 @@ class _Recording:
         return float(times[self.row, k]) if times is not None else 0.0
 
     def diagnostics(self, k: int, counts: Mapping[str, int]) -> None:
-        """The per-step diagnostics of controller, channel and estimator at sample k."""
-        result, row, stamp = self.result, self.row, self.stamp(k)
+        """The health statuses of controller, channel and estimator on ``/diagnostics``, once
+        per second of the run (the graph's nodes publish them once per second of the steady
+        clock)."""
+        if k % max(1, round(1.0 / self.dt)):
+            return
         name = topics.DIAGNOSTICS.name
-        if k < self.steps:
-            solve = self.solve_time(k)
-            self.put(name, msgs.pack_diagnostics(stamp, f'{self.node}controller', {
-                'controller': result.controller, 'command': float(result.command[row, k]),
-                'raw': float(result.raw_command[row, k]),
-                'violated': bool(result.violated[row, k]),
-                'clipped': bool(result.clipped[row, k]), 'status': 'ok',
-                'setpoint': float(result.setpoint_rad[k]), 'compute_time_s': solve,
-                'u_max': float(self.scenario.controller.u_max), 'switches': 0,
-                'solve_time_s': solve, 'iterations': 25, 'solver_status': 'solved',
-                'warm_start': 'shifted', 'active': "('input',)", 'slack': 0.0,
-                'fallback_count': counts['fallback'], 'h': float(result.raw_command[row, k]),
-                'ber_released': False, 'published.command': k + 1,
-                'published.diagnostics': k + 1}, hardware_id='sim'), k, 5)
-        self.put(name, msgs.pack_diagnostics(stamp, f'{self.node}channel', {
-            'step': k, 'steps': self.steps, 'deadline_misses': counts['deadline_miss'],
-            'late_commands': counts['late_command']}, hardware_id='sim'), k, 6)
-        self.put(name, msgs.pack_diagnostics(stamp, f'{self.node}estimator', {
-            'rejections': counts['rejection'], 'predict_only_steps': 0}, hardware_id='sim'), k, 6)
+        node = self.node.lstrip('/')
+        misses, rejections = counts['deadline_miss'], counts['rejection']
+        statuses = [
+            msgs.Status(f'{node}controller: control', 'ok',
+                        f'{self.result.controller}: {min(k, self.steps)} commands',
+                        self.receiver, {'controller': self.result.controller,
+                                        'fallbacks': counts['fallback'], 'switches': 0}),
+            msgs.Status(f'{node}channel: loop', 'warn' if misses else 'ok',
+                        f'step {k} of {self.steps}; {misses} deadline misses so far',
+                        self.receiver, {'step': k, 'steps': self.steps,
+                                        'deadline_misses': misses,
+                                        'late_commands': counts['late_command']}),
+            msgs.Status(f'{node}estimator: samples', 'warn' if rejections else 'ok',
+                        f'{rejections} samples rejected so far' if rejections
+                        else f'{k + 1} samples, none rejected', self.receiver,
+                        {'rejections': rejections, 'predict_only_steps': 0})]
+        self.put(name, msgs.pack_statuses(self.stamp(k), statuses), k, 6)
 
 
 def write_simulation_bag(bag_dir: str | Path, result: Any, scenario: Scenario, row: int = 0, *,

@@ -33,7 +33,16 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from uwoc_ros.contract import messages as msgs
-from uwoc_ros.contract.topics import STATS_PREFIX, TOPICS_BY_NAME, Topic
+from uwoc_ros.contract.topics import (
+    DIAGNOSTICS,
+    RECORDER,
+    ROLE_OF_NODE,
+    STATS_PREFIX,
+    TOPICS_BY_NAME,
+    Topic,
+    default_robot,
+    frame_id,
+)
 from uwoc_ros.core.schema import (
     DELEGATED_PREFIXES,
     SCHEMA_BY_NAME,
@@ -42,6 +51,7 @@ from uwoc_ros.core.schema import (
     scenario_from_params,
 )
 from uwoc_ros.nodes.affinity import apply_cpu_affinity
+from uwoc_ros.nodes.health import FrequencyCheck, TimestampCheck
 from uwoc_ros.nodes.qos import qos_profile
 from uwoc_ros.nodes.ros_params import NodeParameters, plain_value
 from uwoc_ros.params import node_specs, packaged_defaults, scenario_specs
@@ -102,6 +112,13 @@ class UwocNode(Node):
         self.steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.heartbeat_timer = self.create_timer(
             self.get_parameter('heartbeat_period_s').value, self.heartbeat,
+            clock=self.steady_clock)
+        self.robot = self.get_parameter('robot').value or default_robot(
+            self.get_namespace(), ROLE_OF_NODE[node_name])
+        self.checks: list[FrequencyCheck | TimestampCheck] = []
+        self.make_publisher('diagnostics', DIAGNOSTICS)
+        self.diagnostics_timer = self.create_timer(
+            self.get_parameter('diagnostics_period_s').value, self.publish_health,
             clock=self.steady_clock)
 
     # ---- parameters ------------------------------------------------------------------------
@@ -282,8 +299,65 @@ class UwocNode(Node):
         self.received[key] = self.received.get(key, 0) + 1
 
     def diagnostics_name(self) -> str:
-        """Status name of this node's diagnostics: its fully qualified name."""
-        return self.get_fully_qualified_name()
+        """The ``<node>`` of this node's status names: its fully qualified name without the
+        leading slash (``pair1/channel``), unique on the shared ``/diagnostics``."""
+        return self.get_fully_qualified_name().lstrip('/')
+
+    def frame(self, topic: Topic) -> str:
+        """``header.frame_id`` of ``topic`` published by this node (``<robot>/<frame>``)."""
+        return frame_id(self.robot, topic)
+
+    # ---- health (/diagnostics, nodes/health.py) ----------------------------------------------
+
+    def frequency_check(self, what: str, expected_hz: float | None = None) -> FrequencyCheck:
+        """A frequency check ``<node>: <what> frequency`` of this node's status."""
+        check = FrequencyCheck(f'{self.diagnostics_name()}: {what} frequency', what,
+                               expected_hz)
+        self.checks.append(check)
+        return check
+
+    def timestamp_check(self, what: str) -> TimestampCheck:
+        """A timestamp check ``<node>: <what> timestamps`` (tick it with each input)."""
+        check = TimestampCheck(f'{self.diagnostics_name()}: {what} timestamps', what)
+        self.checks.append(check)
+        return check
+
+    def health_state(self) -> tuple[bool, str]:
+        """(events expected now, why not): override (waiting for step 0, run complete)."""
+        return True, ''
+
+    def node_status(self) -> list[msgs.Status]:
+        """The node's own statuses (override): counters with a level that says why."""
+        return []
+
+    def status(self, check: str, level: str, message: str, values: Mapping[str, Any]
+               ) -> msgs.Status:
+        """A status ``<node>: <check>`` of this node's robot."""
+        return msgs.Status(f'{self.diagnostics_name()}: {check}', level, message, self.robot,
+                           dict(values))
+
+    def health_ready(self) -> bool:
+        """Whether ``/diagnostics`` may be published: the pair's recorder (when expected)
+        subscribes, so the bag holds every status this node publishes."""
+        if RECORDER not in set(self.get_parameter('expected_nodes').value) \
+                or self.node_key == RECORDER:
+            return True
+        ns = self.get_namespace()
+        return any(info.node_name == RECORDER and info.node_namespace == ns
+                   for info in self.get_subscriptions_info_by_topic(DIAGNOSTICS.name))
+
+    def publish_health(self) -> None:
+        """One ``/diagnostics`` array: the checks, then the node's own statuses."""
+        if not self.health_ready():
+            return
+        running, why = self.health_state()
+        now = time.monotonic()
+        statuses = [check.status(now, self.robot, running, why)
+                    if isinstance(check, FrequencyCheck)
+                    else check.status(self.robot, running, why) for check in self.checks]
+        statuses += self.node_status()
+        self.publish('diagnostics', msgs.pack_statuses(self.get_clock().now().nanoseconds,
+                                                       statuses))
 
     # ---- life cycle ------------------------------------------------------------------------
 

@@ -23,7 +23,7 @@ a row; after that the actuator times out and applies ``missing_command.policy`` 
 
 Before step 0 the channel waits until every expected node is matched on its topics (and the
 transmitter's latched link message, which carries the motion profile, has arrived). After
-``steps`` steps it publishes a final diagnostics status ``run complete`` and, with
+``steps`` steps it publishes a final ``/diagnostics`` status ``run complete`` and, with
 ``exit_when_done``, exits after its subscribers acknowledged everything.
 
 Fault injection (``fault.*``, :class:`uwoc_ros.core.safety.FaultPlan`): NaN samples and a
@@ -121,7 +121,11 @@ class Channel(UwocNode):
         self.make_publisher('truth', topics.TRUTH)
         self.make_publisher('photodiode', topics.PHOTODIODE)
         self.make_publisher('step', topics.CHANNEL_STEP)
-        self.make_publisher('diagnostics', topics.DIAGNOSTICS)
+        self.dt = self.scn.sample_period_s
+        self.sample_rate = self.frequency_check(
+            'photodiode samples', 1.0 / self.dt if self.mode == 'realtime' else None)
+        self.command_stamps = self.timestamp_check('command')
+        self.reported = (0, 0, 0)          # misses, late, timeouts at the last health update
         self.command_sub = self.subscribe_loop(topics.COMMAND, self.on_command)
         self.subscribe(topics.TRANSMITTER_LINK, self.on_link)
         self.start_timer = self.create_timer(0.05, self.try_start, clock=self.steady_clock)
@@ -218,7 +222,6 @@ class Channel(UwocNode):
         vd = measure(self.truth, scan_offset_rad(self.offsets, 0), np.array([v0]))
         self.k = 0
         self.publish_sample(vd, float('nan'))
-        self.publish_diagnostics('run started')   # carries start_time_ns (real time: t_0)
         if self.mode == 'lockstep':
             self.step_timer = self.create_timer(self.timeout_s, self.on_deadline,
                                                 clock=self.steady_clock)
@@ -239,14 +242,18 @@ class Channel(UwocNode):
         measured, fault = inject_vd(float(vd[0]), self.k, self.faults)
         if fault is not None:
             self.faults_injected[fault] += 1
-        self.publish('photodiode', msgs.pack_photodiode(stamp, measured, psi, applied))
+        self.publish('photodiode', msgs.pack_photodiode(stamp, measured, psi, applied, self.dt,
+                                                        self.frame(topics.PHOTODIODE)))
+        self.sample_rate.tick()
         self.sample_sent_ns.append(time.monotonic_ns())   # index k (loop latency)
         if self.mode == 'lockstep':
             self.publish('clock', msgs.pack_clock(stamp))
         truth = self.truth[0].copy()
-        self.publish_deferred('truth', lambda: msgs.pack_truth(stamp, truth))
+        self.publish_deferred('truth', lambda: msgs.pack_truth(stamp, truth, self.dt,
+                                                               self.frame(topics.TRUTH)))
         step = self.step_figures()
-        self.publish_deferred('step', lambda: msgs.pack_step(topics.CHANNEL_STEP, stamp, step))
+        self.publish_deferred('step', lambda: msgs.pack_step(
+            topics.CHANNEL_STEP, stamp, step, self.dt, self.frame(topics.CHANNEL_STEP)))
 
     def step_figures(self) -> dict[str, float]:
         """The ``channel/step`` figures of sample ``self.k``."""
@@ -255,7 +262,8 @@ class Channel(UwocNode):
                 'fault_nan': float(self.k in plan.vd_nan_steps),
                 'fault_fade': float(plan.in_fade(self.k) and plan.fade_gain != 1.0),
                 'deadline_misses': self.deadline_misses, 'late_commands': self.late_commands,
-                'timeout_commands': self.timeout_commands, 'steps_planned': self.steps}
+                'timeout_commands': self.timeout_commands, 'steps_planned': self.steps,
+                'step': self.k}
 
     def command_for_miss(self) -> float:
         """A step without its command (deadline miss): the last command for
@@ -299,7 +307,8 @@ class Channel(UwocNode):
         if not self.started or self.done:
             return
         self.commands_received += 1
-        stamp, command = msgs.unpack_command(msg)
+        stamp, command = msgs.unpack_command(msg, self.dt)
+        self.command_stamps.tick(stamp, self.get_clock().now().nanoseconds)
         step = topics.step_of_stamp(stamp, self.t0_ns, self.scn.sample_period_s)
         if 0 <= step < len(self.sample_sent_ns):
             self.latencies_ns.append(time.monotonic_ns() - self.sample_sent_ns[step])
@@ -361,22 +370,38 @@ class Channel(UwocNode):
             values['faults.fade_end_step'] = fade.fade_start_step + fade.fade_steps
         values.update(latency_summary(self.latencies_ns))
         values.update({f'published.{k}': v for k, v in self.published.items()})
+        values['published.diagnostics'] += 1       # this update included
         return values
 
-    def publish_diagnostics(self, message: str, level: str = 'ok') -> None:
-        """One diagnostics status (counts itself in ``published.diagnostics``)."""
-        self.published['diagnostics'] += 1
-        values = self.diag_values()
-        self.published['diagnostics'] -= 1
-        stamp = self.stamp(max(self.k, 0))
-        self.publish('diagnostics', msgs.pack_diagnostics(
-            stamp, self.diagnostics_name(), values, message=message, level=level))
+    def health_state(self) -> tuple[bool, str]:
+        """Samples are expected between step 0 and the last step."""
+        if not self.started:
+            return False, 'waiting for the graph before step 0'
+        if self.done:
+            return False, f'run complete: {self.steps} steps'
+        return True, ''
 
-    def heartbeat(self) -> None:
-        """Periodic diagnostics while running."""
-        if self.started and not self.done:
-            level = 'warn' if self.deadline_misses else 'ok'
-            self.publish_diagnostics('running', level)
+    def node_status(self) -> list[msgs.Status]:
+        """``<node>: loop``: ERROR while the actuator timeout policy acts, WARN for deadline
+        misses or late commands since the last update, else OK."""
+        now = (self.deadline_misses, self.late_commands, self.timeout_commands)
+        new_misses, new_late, new_timeouts = (a - b for a, b in zip(now, self.reported))
+        self.reported = now
+        summary = (f'{self.deadline_misses} deadline misses, {self.late_commands} late '
+                   f'commands, {self.timeout_commands} actuator timeouts so far')
+        if not self.started:
+            level, message = 'ok', 'waiting for the graph before step 0'
+        elif new_timeouts:
+            level, message = 'error', (f'actuator timeout: {self.timeout_policy} for '
+                                       f'{new_timeouts} steps without a command; {summary}')
+        elif new_misses or new_late:
+            level, message = 'warn', (f'{new_misses} deadline misses and {new_late} late '
+                                      f'commands since the last update; {summary}')
+        elif self.done:
+            level, message = 'ok', f'run complete: {self.steps} steps; {summary}'
+        else:
+            level, message = 'ok', f'step {self.k} of {self.steps}; {summary}'
+        return [self.status('loop', level, message, self.diag_values())]
 
     def finish(self) -> None:
         """Last step done: final diagnostics, then (optionally) exit."""
@@ -388,7 +413,7 @@ class Channel(UwocNode):
             f'run complete: {self.steps} steps in {self.run_wall_s:.3f} s '
             f'({self.steps / max(self.run_wall_s, 1e-9):.0f} steps/s), '
             f'{self.deadline_misses} deadline misses, {self.late_commands} late commands')
-        self.publish_diagnostics('run complete')
+        self.publish_health()              # the final status: run complete
         if self.exit_when_done:
             self.finished = True
 

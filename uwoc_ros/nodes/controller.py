@@ -5,8 +5,10 @@ set-point entry with the latest stamp ≤ t_k of the newest *complete* schedule 
 is known without a race; estimates that arrive before the schedule is complete wait for it).
 Publishes ``command`` (u_k, stamped t_k) and, per command, ``controller/step`` (the step's
 figures as named scalars: raw and applied command, u_max, status code, compute and solve time,
-active constraints, fallbacks…; :data:`uwoc_ros.contract.topics.CONTROLLER_STEP`) and
-``diagnostics`` (the same and the controller's own diagnostics as key–value strings).
+active constraints, fallbacks, the switches since the previous command…;
+:data:`uwoc_ros.contract.topics.CONTROLLER_STEP`), and its health on ``/diagnostics`` at
+~1 Hz (every switch since the last update listed; WARN for fallbacks, violated bounds, safe
+commands).
 
 The parameter ``controller`` (initialised from the scenario's read-only ``controller.name``)
 switches the controller; ``controller.*`` gains and bounds may change too. A change is
@@ -19,7 +21,7 @@ node sends the safe command of :func:`uwoc_ros.core.safety.safe_command` (damp t
 velocity, u = −clip(x̂3, ±u_max), on the last estimate propagated with the safe commands sent),
 once per timeout in lockstep (each drives one step), once per sample period in real time,
 stamped for the sample the channel waits for (lockstep: t_{k+n}; real time: the current
-sample), with a WARN diagnostics status; the next estimate ends it.
+sample), with a WARN health status; the next estimate ends it.
 
 Restart: with ``controller_checkpoint_path`` the controller's memory
 (:meth:`uwoc_ros.core.control.controllers.Controller.state`: PID integral and last error, MPC warm
@@ -60,7 +62,10 @@ class ControllerNode(UwocNode):
         self.name = initial
         self.switches = 0
         self.fallbacks = 0                # commands whose status was a fallback, so far
-        self.switch_note = ''
+        self.switch_notes: list[str] = []        # switches since the last health update
+        self.switches_at_command = 0             # switches when the last command was sent
+        self.violations = 0
+        self.reported = (0, 0, 0)                # fallbacks, violations, safe commands
         self.schedules: dict[int, dict[int, tuple[int, float, float]]] = {}
         self.schedule_counts: dict[int, int] = {}
         self.active: list[tuple[int, float, float]] | None = None
@@ -105,7 +110,10 @@ class ControllerNode(UwocNode):
                            zip(self.scn.setpoint.steps, self.scn.setpoint.values_rad)])
         self.make_publisher('command', topics.COMMAND)
         self.make_publisher('step', topics.CONTROLLER_STEP)
-        self.make_publisher('diagnostics', topics.DIAGNOSTICS)
+        self.dt = self.scn.sample_period_s
+        self.command_rate = self.frequency_check(
+            'commands', 1.0 / self.dt if self.mode == 'realtime' else None)
+        self.estimate_stamps = self.timestamp_check('estimate')
         self.subscribe(topics.SETPOINT, self.on_setpoint)
         self.when_outputs_matched(lambda: self.subscribe_loop(topics.ESTIMATE, self.on_estimate))
         self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -148,7 +156,7 @@ class ControllerNode(UwocNode):
     def on_setpoint(self, msg) -> None:
         """Collect schedule entries; a revision becomes active once complete."""
         self.count_received('setpoint')
-        entry = msgs.unpack_setpoint(msg)
+        entry = msgs.unpack_setpoint(msg, self.scn.sample_period_s)
         entries = self.schedules.setdefault(entry.revision, {})
         entries[entry.index] = (entry.stamp_ns, entry.r2_rad, entry.r3_rad_per_step)
         self.schedule_counts[entry.revision] = entry.count
@@ -191,8 +199,9 @@ class ControllerNode(UwocNode):
         self.process(msg)
 
     def process(self, msg) -> None:
-        """One core call: ``compute(x̂_k, r_k)``; publish the command and its diagnostics."""
-        stamp, x_hat = msgs.unpack_estimate(msg)
+        """One core call: ``compute(x̂_k, r_k)``; publish the command and its figures."""
+        stamp, x_hat = msgs.unpack_estimate(msg, self.dt)
+        self.estimate_stamps.tick(stamp, self.get_clock().now().nanoseconds)
         estimate = self.estimate_buffer
         estimate[0, 0], estimate[0, 1], estimate[0, 2] = x_hat
         setpoint = self.setpoint_at(stamp)
@@ -205,27 +214,18 @@ class ControllerNode(UwocNode):
         command = float(out.command[0])
         self.last_estimate, self.last_setpoint, self.last_command = estimate, setpoint, command
         self.last_step_stamp = stamp
-        self.publish('command', msgs.pack_command(stamp, command, topics.COMMAND.frame_id))
-        # The command has gone. Everything the diagnostics need is taken now: the controller's
-        # buffers belong to the next step by the time the diagnostics are published.
+        self.publish('command', msgs.pack_command(stamp, command, self.dt,
+                                                  self.frame(topics.COMMAND)))
+        self.command_rate.tick()
+        # The command has gone. Everything the figures need is taken now: the controller's
+        # buffers belong to the next step by the time they are published.
         figures = self.ctrl.diagnostics()
-        values = {'controller': self.name, 'command': command, 'raw': float(out.raw[0]),
-                  'violated': bool(out.violated[0]), 'clipped': bool(out.clipped[0]),
-                  'status': out.status[0], 'setpoint': float(setpoint[0, 0]),
-                  'u_max': float(self.ctrl.u_max),
-                  'compute_time_s': elapsed, 'switches': self.switches,
-                  'safe_commands': self.safe_commands, 'stale_events': self.stale_events,
-                  'published.command': self.published['command']}
-        if self.switch_note:
-            values['switched'] = self.switch_note
-            self.switch_note = ''
         if out.status[0].startswith('fallback'):
             self.fallbacks += 1
+        self.violations += bool(out.violated[0])
         step = self.step_figures(out, figures, command, float(setpoint[0, 0]), elapsed)
         # built and published after the command has gone (off the loop's critical path)
-        self.publish_deferred('step', lambda: msgs.pack_step(topics.CONTROLLER_STEP, stamp,
-                                                             step))
-        self.publish_deferred('diagnostics', lambda: self.step_diagnostics(stamp, figures, values))
+        self.publish_step(stamp, step)
         if self.checkpoint is not None:
             state = self.ctrl.state()       # now: the memory this command left
             self.defer(lambda: self.write_checkpoint_file(self.checkpoint, stamp,
@@ -275,19 +275,47 @@ class ControllerNode(UwocNode):
             step['active_constraints'] = float(len(diag['active']))
         return step
 
-    def step_diagnostics(self, stamp: int, figures: dict, values: dict):
-        """The per-step diagnostics of one command: ``values`` plus the controller's own
-        ``figures``."""
-        for key, value in figures.items():
-            is_row = isinstance(value, (list, tuple, np.ndarray)) and len(value)
-            item = value[0] if is_row else value
-            values[key] = float(item) if isinstance(item, (np.floating, np.integer)) else item
-            if isinstance(values[key], float) and not np.isfinite(values[key]):
-                values[key] = 'n/a'   # e.g. the slack of a failed solve: nothing non-finite
-        ok = values['status'] == 'ok' and not values['violated']
-        values['published.diagnostics'] = self.published['diagnostics'] + 1
-        return msgs.pack_diagnostics(stamp, self.diagnostics_name(), values,
-                                     message=values['status'], level='ok' if ok else 'warn')
+    def publish_step(self, stamp: int, step: dict[str, float]) -> None:
+        """``controller/step`` of one command (deferred), with the switches since the last."""
+        step['switches_in_step'] = self.switches - self.switches_at_command
+        self.switches_at_command = self.switches
+        self.publish_deferred('step', lambda: msgs.pack_step(
+            topics.CONTROLLER_STEP, stamp, step, self.dt, self.frame(topics.CONTROLLER_STEP)))
+
+    def health_state(self) -> tuple[bool, str]:
+        """Commands are expected once estimates arrive, until the run's last sample."""
+        if self.last_step_stamp is None:
+            return False, 'waiting for the first estimate'
+        if self.last_run_stamp is not None and self.last_step_stamp >= self.last_run_stamp:
+            return False, 'run complete: the last estimate answered'
+        return True, ''
+
+    def node_status(self) -> list[msgs.Status]:
+        """``<node>: control``: WARN for fallbacks, violated bounds or safe commands (stale
+        estimates) since the last update, else OK; every switch since then is listed."""
+        now = (self.fallbacks, self.violations, self.safe_commands)
+        new_fallbacks, new_violations, new_safe = (a - b for a, b in zip(now, self.reported))
+        self.reported = now
+        notes, self.switch_notes = self.switch_notes, []
+        values = {'controller': self.name, 'commands': self.published['command'],
+                  'fallbacks': self.fallbacks, 'violations': self.violations,
+                  'safe_commands': self.safe_commands, 'stale_events': self.stale_events,
+                  'switches': self.switches, 'switches_since_last_update': len(notes),
+                  'started_from': self.restored,
+                  'published.diagnostics': self.published['diagnostics'] + 1}
+        values.update({f'switch.{i + 1}': note for i, note in enumerate(notes)})
+        problems = [f'{n} {what}' for n, what in ((new_fallbacks, 'fallbacks'),
+                                                 (new_violations, 'violated bounds'),
+                                                 (new_safe, 'safe commands (stale estimate)'))
+                    if n]
+        switched = f'; switched {", ".join(notes)}' if notes else ''
+        if problems:
+            level = 'warn'
+            message = f'{self.name}: {", ".join(problems)} since the last update{switched}'
+        else:
+            level = 'ok'
+            message = f'{self.name}: {self.published["command"]} commands{switched}'
+        return [self.status('control', level, message, values)]
 
     def check_stale(self) -> None:
         """Steady-clock watchdog: a safe command per timeout (lockstep) or per sample (real
@@ -323,26 +351,14 @@ class ControllerNode(UwocNode):
         self.get_logger().warn(f'stale estimate (none for {self.stale_timeout_s} s since '
                                f'stamp {self.last_step_stamp}): safe command u = {u:.4f}',
                                throttle_duration_sec=1.0)
-        self.publish('command', msgs.pack_command(stamp, u, topics.COMMAND.frame_id))
+        self.publish('command', msgs.pack_command(stamp, u, self.dt, self.frame(topics.COMMAND)))
+        self.command_rate.tick()
         setpoint = float(self.setpoint_at(stamp)[0, 0])
         step = {'command': u, 'raw_command': u, 'u_max': float(self.ctrl.u_max),
                 'setpoint': setpoint, 'status': msgs.controller_status_code('stale_estimate'),
                 'violated': 0.0, 'clipped': 0.0, 'fallbacks': self.fallbacks,
                 'safe_commands': self.safe_commands, 'switches': self.switches}
-        self.publish_deferred('step', lambda: msgs.pack_step(topics.CONTROLLER_STEP, stamp,
-                                                             step))
-        values = {'controller': self.name, 'command': u, 'raw': u, 'status': 'stale_estimate',
-                  'setpoint': setpoint,
-                  'safe_commands': self.safe_commands, 'stale_events': self.stale_events,
-                  'stale_since_stamp': self.last_step_stamp,
-                  'published.command': self.published['command']}
-
-        def build():   # deferred like every per-step diagnostics (order)
-            values['published.diagnostics'] = self.published['diagnostics'] + 1
-            return msgs.pack_diagnostics(stamp, self.diagnostics_name(), values,
-                                         message='stale estimate: safe command', level='warn')
-
-        self.publish_deferred('diagnostics', build)
+        self.publish_step(stamp, step)
 
     # ---- parameters ------------------------------------------------------------------------
 
@@ -375,7 +391,7 @@ class ControllerNode(UwocNode):
         old = self.name
         self.ctrl, self.scn, self.name = new, scenario, name
         self.switches += 1
-        self.switch_note = f'{old}->{name} after stamp {self.last_step_stamp}'
+        self.switch_notes.append(f'{old}->{name} after stamp {self.last_step_stamp}')
         self.get_logger().info(f'controller {old!r} -> {name!r} (bumpless, from u = '
                                f'{self.last_command})')
         return SetParametersResult(successful=True)

@@ -5,8 +5,8 @@ one message, so the filter predicts with exactly what was applied (a repeated co
 deadline miss included). The first sample primes the filter (``first_sample``), every later one
 is one ``step``. Publishes ``estimate`` (x̂_k and P_k, stamped t_k), with each estimate
 ``estimator/step`` (rejected and why, predict-only, the counters, trace P_k as named scalars,
-:data:`uwoc_ros.contract.topics.ESTIMATOR_STEP`), and ``diagnostics`` (rejections,
-predict-only steps, stamp gaps) on the heartbeat.
+:data:`uwoc_ros.contract.topics.ESTIMATOR_STEP`), and its health on ``/diagnostics``
+(rejections, predict-only steps; WARN while samples are being rejected).
 
 Every sample is checked first (:func:`uwoc_ros.core.safety.check_sample`): an implausible
 Vd or ψ is rejected (counted per reason, logged with throttling) and the filter does a
@@ -33,6 +33,7 @@ from uwoc_ros.core.safety import (
     rejected_step,
     restart_prior,
 )
+from uwoc_ros.core.units import covariance_trace_si
 from uwoc_ros.core.world.paper_plant import scan_offsets_rad
 from uwoc_ros.nodes.base import UwocNode, run
 
@@ -65,14 +66,19 @@ class Estimator(UwocNode):
         self.restored = 'prior'
         self.make_publisher('estimate', topics.ESTIMATE)
         self.make_publisher('step', topics.ESTIMATOR_STEP)
-        self.make_publisher('diagnostics', topics.DIAGNOSTICS)
+        self.dt = self.scn.sample_period_s
+        self.estimate_rate = self.frequency_check(
+            'estimates', 1.0 / self.dt if self.mode == 'realtime' else None)
+        self.sample_stamps = self.timestamp_check('photodiode')
+        self.reported_rejections = 0
         self.when_outputs_matched(lambda: self.subscribe_loop(topics.PHOTODIODE,
                                                               self.on_photodiode))
 
     def on_photodiode(self, msg) -> None:
         """One sample → one EKF call → one estimate."""
         self.count_received('photodiode')
-        sample = msgs.unpack_photodiode(msg)
+        sample = msgs.unpack_photodiode(msg, self.dt)
+        self.sample_stamps.tick(sample.stamp_ns, self.get_clock().now().nanoseconds)
         stamp, vd, psi, applied = (sample.stamp_ns, sample.vd_v, sample.psi_rad,
                                    sample.applied_command)
         reason = check_sample(vd, psi, stamp, self.last_stamp, self.limits, self.phase)
@@ -101,9 +107,12 @@ class Estimator(UwocNode):
         self.samples += 1
         self.last_stamp = stamp
         x, P = self.ekf.x[0], self.ekf.P[0]
-        self.publish('estimate', msgs.pack_estimate(stamp, x, P, topics.ESTIMATE.frame_id))
+        self.publish('estimate', msgs.pack_estimate(stamp, x, P, self.dt,
+                                                    self.frame(topics.ESTIMATE)))
+        self.estimate_rate.tick()
         step = self.step_figures(reason, predict_only)
-        self.publish_deferred('step', lambda: msgs.pack_step(topics.ESTIMATOR_STEP, stamp, step))
+        self.publish_deferred('step', lambda: msgs.pack_step(
+            topics.ESTIMATOR_STEP, stamp, step, self.dt, self.frame(topics.ESTIMATOR_STEP)))
         if self.checkpoint is not None:
             self.write_checkpoint(stamp, x, P)
 
@@ -116,7 +125,7 @@ class Estimator(UwocNode):
                 'predict_only_steps': int(self.ekf.predict_only_steps[0]),
                 'updates': int(self.ekf.updates[0]),
                 'scan_phase_relearned': self.phase.relearned,
-                'covariance_trace': float(self.ekf.P[0].trace())}
+                'covariance_trace': covariance_trace_si(self.ekf.P[0], self.dt)}
 
     def restore(self, stamp: int) -> None:
         """Restart: start from the checkpoint if it is recent (predicted over the gap)."""
@@ -139,23 +148,39 @@ class Estimator(UwocNode):
         self.write_checkpoint_file(self.checkpoint, stamp, {
             'x': [float(v) for v in x], 'P': [[float(v) for v in row] for row in P]})
 
-    def heartbeat(self) -> None:
-        """Rejections and predict-only steps."""
+    def health_state(self) -> tuple[bool, str]:
+        """Estimates are expected once the first sample arrived."""
         if self.last_stamp is None:
-            return
+            return False, 'waiting for the first photodiode sample'
+        return True, ''
+
+    def node_status(self) -> list[msgs.Status]:
+        """``<node>: samples``: WARN when samples were rejected since the last update (the
+        message names how many and why), else OK (the totals so far in the message)."""
         rejections = sum(self.rejected.values())
-        level = 'warn' if rejections else 'ok'
+        new = rejections - self.reported_rejections
+        self.reported_rejections = rejections
+        reasons = ', '.join(f'{reason} {n}' for reason, n in self.rejected.items() if n)
         values = {
             'samples': self.samples, 'rejections': rejections,
             **{f'rejected.{reason}': n for reason, n in self.rejected.items()},
             'predict_only_steps': int(self.ekf.predict_only_steps[0]),
             'updates': int(self.ekf.updates[0]), 'started_from': self.restored,
             'scan_phase_relearned': self.phase.relearned,
-            'covariance_trace': float(self.ekf.P[0].trace()),
+            'covariance_trace': covariance_trace_si(self.ekf.P[0], self.dt),
             'published.estimate': self.published['estimate'],
             'published.diagnostics': self.published['diagnostics'] + 1}
-        self.publish('diagnostics', msgs.pack_diagnostics(self.last_stamp, self.diagnostics_name(),
-                                                          values, level=level))
+        if self.last_stamp is None:
+            level, message = 'ok', 'waiting for the first photodiode sample'
+        elif new:
+            level, message = 'warn', (f'{new} samples rejected since the last update '
+                                      f'({rejections} of {self.samples} so far: {reasons})')
+        elif rejections:
+            level, message = 'ok', (f'{self.samples} samples, none rejected since the last '
+                                    f'update ({rejections} so far: {reasons})')
+        else:
+            level, message = 'ok', f'{self.samples} samples, none rejected'
+        return [self.status('samples', level, message, values)]
 
 
 def main(args=None) -> None:

@@ -1,8 +1,10 @@
 """Recorder node: every topic of the pair into a rosbag2 (MCAP) bag via ``BagWriter``.
 
-Discovers topics periodically (every ``discovery_period_s``): each topic inside the node's
-namespace (the pair's ``clock`` included, remapped there) that has a publisher is added to the
-bag with the publishers' offered QoS (``get_publishers_info_by_topic``) and subscribed raw
+Records ``/diagnostics`` (absolute, shared by every pair) keeping only the statuses of its
+own robots (``robots``; by ``hardware_id``). Discovers the other topics periodically (every
+``discovery_period_s``): each topic inside the node's namespace (the pair's ``clock``
+included, remapped there) that has a publisher is added to the bag with the publishers'
+offered QoS (``get_publishers_info_by_topic``) and subscribed raw
 (``raw=True``: the CDR bytes are stored as sent) with reliable, KEEP_ALL QoS, transient-local
 when every publisher is (latched topics). Log time is the wall-clock receive time, publish
 time the publisher's source timestamp. The channel waits for this node's subscriptions before
@@ -45,10 +47,16 @@ class Recorder(UwocNode):
         self.writer = BagWriter(self.bag_dir, chunk_size=self.get_parameter('chunk_size').value,
                                 flush_interval_s=self.get_parameter('flush_interval_s').value)
         self.subscriptions_by_topic: dict[str, object] = {}
-        self.make_publisher('diagnostics', topics.DIAGNOSTICS)
         ns = self.get_namespace()
         self.prefix = '/' if ns == '/' else ns + '/'
-        self.get_logger().info(f'recording {self.prefix}* into {self.bag_dir}')
+        robots = self.get_parameter('robots').value
+        self.robots = {r.strip() for r in robots.split(',') if r.strip()} if robots else {
+            topics.default_robot(ns, role) for role in topics.ROLES}
+        self.foreign_statuses = 0
+        self.write_rate = self.frequency_check('messages written')
+        self.get_logger().info(f'recording {self.prefix}* and the /diagnostics statuses of '
+                               f'{", ".join(sorted(self.robots))} into {self.bag_dir}')
+        self.subscribe_diagnostics()
         self.discover()
         self.create_timer(self.get_parameter('discovery_period_s').value, self.discover,
                           clock=self.steady_clock)
@@ -56,7 +64,8 @@ class Recorder(UwocNode):
     def discover(self) -> None:
         """Subscribe to every new topic of the namespace that has a publisher."""
         for topic, types in self.get_topic_names_and_types():
-            if topic in self.subscriptions_by_topic or not topic.startswith(self.prefix):
+            if topic in self.subscriptions_by_topic or not topic.startswith(self.prefix) \
+                    or topic == topics.DIAGNOSTICS.name:
                 continue
             if self.prefix == '/' and topic in ('/rosout', '/parameter_events'):
                 continue
@@ -86,20 +95,63 @@ class Recorder(UwocNode):
     def _writer_callback(self, topic: str):
         def write(data: bytes, info: dict) -> None:
             self.received[topic] += 1
+            self.write_rate.tick()
             self.writer.write(topic, data, time.time_ns(), info.get('source_timestamp'))
         return write
 
-    def heartbeat(self) -> None:
-        """Messages written so far, per topic."""
-        values = {f'written.{topic}': count for topic, count in self.writer.topic_counts().items()}
+    def subscribe_diagnostics(self) -> None:
+        """``/diagnostics`` (shared by every pair): only the statuses of this recorder's
+        robots (by ``hardware_id``) go into the bag; an array of other robots only is skipped,
+        a mixed one is written with the foreign statuses left out (counted)."""
+        name = topics.DIAGNOSTICS.name
+        msg_type = msgs.message_class(topics.DIAGNOSTICS.type_name)
+        self.writer.add_topic(name, topics.DIAGNOSTICS.type_name)
+        self.received[name] = 0
+        from rclpy.serialization import deserialize_message, serialize_message
+
+        def write(data: bytes, info: dict) -> None:
+            msg = deserialize_message(data, msg_type)
+            keep = [status for status in msg.status if status.hardware_id in self.robots]
+            self.foreign_statuses += len(msg.status) - len(keep)
+            if not keep:
+                return
+            if len(keep) < len(msg.status):
+                msg.status = keep
+                data = serialize_message(msg)
+            self.received[name] += 1
+            self.write_rate.tick()
+            self.writer.write(name, data, time.time_ns(), info.get('source_timestamp'))
+
+        self.subscriptions_by_topic[name] = self.create_subscription(
+            msg_type, name, write, QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                              reliability=ReliabilityPolicy.RELIABLE,
+                                              durability=DurabilityPolicy.VOLATILE), raw=True)
+
+    def health_state(self) -> tuple[bool, str]:
+        """Messages are expected once the first arrived (the pair's statuses come at least
+        once a second), until the bag is closed."""
+        if self.writer.closed:
+            return False, f'bag closed: {self.bag_dir}'
+        if self.write_rate.count == 0:
+            return False, 'waiting for the first message'
+        return True, ''
+
+    def node_status(self) -> list[msgs.Status]:
+        """``<node>: bag``: messages written so far, per topic (OK while the bag is open)."""
+        counts = self.writer.topic_counts()
+        values = {f'written.{topic}': count for topic, count in counts.items()}
         values['bag_dir'] = str(self.bag_dir)
+        values['foreign_statuses_skipped'] = self.foreign_statuses
         values['published.diagnostics'] = self.published['diagnostics'] + 1
-        self.publish('diagnostics', msgs.pack_diagnostics(
-            time.time_ns(), self.diagnostics_name(), values, message='recording'))
+        if self.writer.closed:
+            return [self.status('bag', 'ok', f'bag closed: {self.bag_dir}', values)]
+        return [self.status('bag', 'ok', f'recording: {sum(counts.values())} messages of '
+                            f'{len(counts)} topics in {self.bag_dir}', values)]
 
     def drain(self, timeout_s: float | None = None) -> None:
         """Take every message still queued (quiet for 0.2 s, at most 5 s), then close."""
         self.heartbeat_timer.cancel()
+        self.diagnostics_timer.cancel()
         executor = self.executor
         if executor is None:
             return
@@ -124,6 +176,7 @@ class Recorder(UwocNode):
         """Messages written per topic and the bag path."""
         stats = super().stats()
         stats.update({'bag_dir': str(self.bag_dir), 'written': self.writer.topic_counts(),
+                      'foreign_statuses_skipped': self.foreign_statuses,
                       'closed': self.writer.closed})
         return stats
 

@@ -11,9 +11,10 @@ Publishes (relative names, see :mod:`uwoc_ros.contract.topics`):
 * ``transmitter/motion``: the bearing b_k at every step (lockstep: on every /clock tick,
   step = round((t − t_0) / Δ); real time: on a Δ wall-clock timer).
 
-In real time the schedule is published once the channel's ``run started`` diagnostics status
-gives its t_0 (the controller holds its first estimates until then), so set-point changes fall
-on the scheduled samples.
+In real time the schedule is published once the channel's first ``channel/step`` message
+gives its t_0 (stamp − k Δ; the controller holds its first estimates until then), so set-point
+changes fall on the scheduled samples. Health on ``/diagnostics`` at ~1 Hz (motion reports,
+the schedule revision).
 """
 
 from __future__ import annotations
@@ -47,6 +48,9 @@ class Transmitter(UwocNode):
         self.make_publisher('link', topics.TRANSMITTER_LINK)
         self.make_publisher('setpoint', topics.SETPOINT)
         self.make_publisher('motion', topics.TRANSMITTER_MOTION)
+        self.motion_rate = self.frequency_check(
+            'motion reports', 1.0 / self.scenario_now.sample_period_s
+            if self.mode == 'realtime' else None)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.publish_link()
         # lockstep: t_0 is known (start_time_s); real time: once the channel announces it
@@ -63,22 +67,20 @@ class Transmitter(UwocNode):
         else:
             self.create_timer(self.scenario_now.sample_period_s, self.on_tick,
                               clock=self.steady_clock)
-            self.start_sub = self.subscribe(topics.DIAGNOSTICS, self.on_diagnostics)
+            self.start_sub = self.subscribe(topics.CHANNEL_STEP, self.on_channel_step)
 
-    def on_diagnostics(self, msg) -> None:
-        """Real time: anchor the schedule at the channel's t_0 (its 'run started' status)."""
-        channel = self.get_namespace().rstrip('/') + '/channel'
-        for name, values in msgs.unpack_diagnostics(msg):
-            if name != channel or msgs.START_TIME_KEY not in values:
-                continue
-            self.destroy_subscription(self.start_sub)
-            self.t0_ns = int(values[msgs.START_TIME_KEY])
-            self.t0_known = True
-            self.last_step = round((self.get_clock().now().nanoseconds - self.t0_ns)
-                                   / self.dt_ns)
-            self.publish_schedule()
-            self.publish_link()
+    def on_channel_step(self, msg) -> None:
+        """Real time: anchor the schedule at the channel's t_0 = stamp − k Δ of its first
+        ``channel/step`` message."""
+        step = msgs.unpack_step(msg).get('step')
+        if step is None or step != step:
             return
+        self.destroy_subscription(self.start_sub)
+        self.t0_ns = msgs.header_stamp_ns(msg) - int(step) * self.dt_ns
+        self.t0_known = True
+        self.last_step = round((self.get_clock().now().nanoseconds - self.t0_ns) / self.dt_ns)
+        self.publish_schedule()
+        self.publish_link()
 
     def _motion_from_params(self, changes=()) -> MotionProfile:
         values = {name: self.get_parameter(name).value for name in self.own_specs
@@ -124,7 +126,8 @@ class Transmitter(UwocNode):
         values[msgs.START_TIME_KEY] = self.t0_ns
         values[msgs.SAMPLE_PERIOD_KEY] = self.dt_ns
         stamp = self.get_clock().now().nanoseconds
-        self.publish('link', msgs.pack_link(stamp, self.diagnostics_name(), values))
+        self.publish('link', msgs.pack_link(stamp, self.diagnostics_name(), values, self.robot,
+                                            self.frame(topics.TRANSMITTER_LINK)))
 
     def publish_schedule(self) -> None:
         """Every entry of the set-point schedule, stamped with its step's time."""
@@ -135,13 +138,31 @@ class Transmitter(UwocNode):
         count = len(schedule.steps)
         for index, (step, value) in enumerate(zip(schedule.steps, schedule.values_rad)):
             self.publish('setpoint', msgs.pack_setpoint(msgs.SetpointEntry(
-                self.stamp_of_step(step), value, 0.0, self.revision, index, count)))
+                self.stamp_of_step(step), value, 0.0, self.revision, index, count),
+                self.scenario_now.sample_period_s, self.frame(topics.SETPOINT)))
         self.get_logger().info(f'set-point schedule revision {self.revision}: '
                                f'{list(zip(schedule.steps, schedule.values_rad))}')
 
     def publish_motion(self, step: int, stamp: int) -> None:
         """Bearing b_k of this step."""
-        self.publish('motion', msgs.pack_motion(stamp, bearing_rad(self.motion, step)))
+        self.publish('motion', msgs.pack_motion(stamp, bearing_rad(self.motion, step),
+                                                self.frame(topics.TRANSMITTER_MOTION)))
+        self.motion_rate.tick()
+
+    def health_state(self) -> tuple[bool, str]:
+        """Motion reports are expected once the run's clock (or t_0) is known."""
+        if self.last_step < 0:
+            return False, 'waiting for step 0'
+        return True, ''
+
+    def node_status(self) -> list[msgs.Status]:
+        """``<node>: schedule``: the set-point schedule in force (OK once published)."""
+        values = {'revision': self.revision, 'schedule_published': self.schedule_published,
+                  'step': self.last_step, 'motion': self.motion.kind,
+                  'published.diagnostics': self.published['diagnostics'] + 1}
+        message = (f'set-point schedule revision {self.revision} published'
+                   if self.schedule_published else 'waiting for t_0 to publish the schedule')
+        return [self.status('schedule', 'ok', message, values)]
 
     def on_clock(self, msg) -> None:
         """Lockstep: one motion sample per new step of the channel's clock."""

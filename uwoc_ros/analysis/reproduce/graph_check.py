@@ -20,6 +20,7 @@ from uwoc_ros.analysis.reproduce.cells import LABELS
 from uwoc_ros.analysis.score.bag_score import score_bag
 from uwoc_ros.core.scoring import score_run
 from uwoc_ros.core.sim import simulate
+from uwoc_ros.core.units import round_trip_state
 from uwoc_ros.core.world.link import minimum_voltage_v
 from uwoc_ros.params import load_scenario
 
@@ -95,8 +96,9 @@ def _check(controller: str, files: Sequence[str], work_dir: Path, env: dict[str,
                           vmin_v=minimum_voltage_v(scenario.link))
     arrays = scored.arrays
     samples = min(len(arrays.estimate), result.estimate.shape[1])
-    difference = float(np.nanmax(np.abs(arrays.estimate[:samples]
-                                        - result.estimate[0, :samples])))
+    # the bag holds x̂ in SI units: the simulator's x̂ as the estimate topic carries it
+    carried = round_trip_state(result.estimate[0, :samples], scenario.sample_period_s)
+    difference = float(np.nanmax(np.abs(arrays.estimate[:samples] - carried)))
     exits = ', '.join(line.strip() for line in output.splitlines() if ': exit ' in line)
     status = 'ok' if code == 0 and arrays.steps == result.steps else (
         f'{GRAPH_EXECUTABLE} exit {code} ({exits}), {arrays.steps} of {result.steps} steps')

@@ -3,7 +3,8 @@
 Every message about sample k carries ``t_k = t_0 + k Δ``, so the step index of a message is
 ``round((stamp − t_0) / Δ)`` (:mod:`uwoc_ros.contract.topics`). :func:`align` turns the
 series of :mod:`.read` into the per-step arrays :func:`uwoc_ros.core.scoring.score_run` needs
-(one formula, one place): estimate, truth, photodiode, commands, the set-point in effect.
+(one formula, one place): estimate, truth, photodiode, commands, the set-point in effect, in
+the paper's per-step units (the topics carry SI units: :func:`to_step_units`).
 """
 
 from __future__ import annotations
@@ -241,6 +242,19 @@ def _controller_reports(arrays: RunArrays, data: BagData,
     arrays.raw_command = np.where(np.isfinite(raw), raw, arrays.command)
 
 
+def to_step_units(data: BagData, sample_period_s: float) -> None:
+    """The series of ``data`` (SI, as on the topics) in the paper's per-step units, in place
+    and once (rad/s → rad/step, rad/s² → rad/step², by the contract's field kinds)."""
+    if data.step_units:
+        return
+    for name, series in data.series.items():
+        topic = contract.TOPICS_BY_NAME.get(name)
+        if topic is not None and series.values.size:
+            series.values = msgs.step_units(topic, series.labels, series.values,
+                                            sample_period_s)
+    data.step_units = True
+
+
 def align(data: BagData, sample_period_s: float | None = None,
           scenario: Scenario | None = None) -> RunArrays:
     """Turn a decoded bag into per-step arrays (step index from the stamps).
@@ -264,6 +278,7 @@ def align(data: BagData, sample_period_s: float | None = None,
     notes: list[str] = []
     if sample_period_s is None:
         sample_period_s = sample_period(data, scenario, notes)
+    to_step_units(data, sample_period_s)
     arrays, steps_of = _samples_and_commands(data, sample_period_s, notes)
     _controller_reports(arrays, data, steps_of)
     _setpoints(arrays, data, steps_of, scenario)

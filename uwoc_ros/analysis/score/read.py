@@ -101,20 +101,14 @@ def _unpack_rows(topic: str, messages: Sequence[Any],
     return TopicSeries(topic, stamps, values, labels or ())
 
 
-def _unpack_estimate(msg: Any) -> tuple[int, tuple[str, ...], Sequence[float]]:
-    stamp, x_hat = msgs.unpack_estimate(msg)
-    return stamp, (), x_hat
-
-
 def _unpack_command(msg: Any) -> tuple[int, tuple[str, ...], Sequence[float]]:
-    stamp, command = msgs.unpack_command(msg)
+    stamp, command = msgs.unpack_command(msg, 1.0)     # SI as recorded: align converts
     return stamp, (), (command,)
 
 
-#: How each per-step type becomes rows (stamp, names, values).
+#: How each per-step type becomes rows (stamp, names, values), SI as on the topics.
 _ROW_UNPACKERS = {
     'sensor_msgs/msg/JointState': msgs.unpack_named,
-    'geometry_msgs/msg/PoseWithCovarianceStamped': _unpack_estimate,
     'geometry_msgs/msg/AccelStamped': _unpack_command,
 }
 
@@ -223,6 +217,9 @@ class BagData:
     truncated : bool
     reason : str
     message_count : int
+    step_units : bool
+        The series are in the paper's per-step units (converted by
+        :func:`uwoc_ros.analysis.score.align.to_step_units`), else SI as recorded.
     """
 
     path: Path
@@ -232,6 +229,7 @@ class BagData:
     truncated: bool = False
     reason: str = ''
     message_count: int = 0
+    step_units: bool = False
 
 
 def _missing_topics_error(path: Path, missing: Sequence[str], with_messages: Iterable[str],
