@@ -180,7 +180,8 @@ def test_diagnostics_follow_the_ros_rules(lockstep_run):
     """One absolute ``/diagnostics`` stream the aggregator accepts: per node ~1 Hz of the
     steady clock (on average over the recording), statuses named ``<node>: <check>`` with
     frequency and timestamp checks, hardware_id = the node's robot, a level OK/WARN/ERROR
-    whose message says why (never "ok"); and every data topic's frame_id is ``<robot>/<frame>`` (REP-105 style)."""
+    whose message says why (never "ok"); and every data topic's frame_id is
+    ``<robot>/<frame>`` (REP-105 style)."""
     from uwoc_ros.contract.topics import DIAGNOSTICS, NODES, ROLE_OF_NODE, TOPICS_BY_NAME
 
     _, bag, _ = lockstep_run
