@@ -93,11 +93,11 @@ def test_schedule_and_topic_selection():
 
 
 def test_publish_in_order_on_a_private_domain(bag):
-    from geometry_msgs.msg import PoseWithCovarianceStamped
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
 
     from uwoc_ros.bag.reader import read_bag
 
@@ -109,7 +109,7 @@ def test_publish_in_order_on_a_private_domain(bag):
     try:
         node = rclpy.create_node('replay_test_listener', context=context)
         node.create_subscription(
-            PoseWithCovarianceStamped, '/replayed/estimate',
+            JointState, '/replayed/estimate',
             lambda m: received.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec),
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         executor = SingleThreadedExecutor(context=context)
