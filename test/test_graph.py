@@ -447,8 +447,10 @@ def test_transmitter_motion_disturbs_the_alignment(tmp_path, graph_env):
     assert series['photodiode'][0].position[0] == vd0[0]
     for k in range(200):
         w, v = step_noise(rng, scenario.plant)
-        applied = series['photodiode'][k + 1].position[2]
-        assert applied == command[k]
+        # the channel applied the command as it read it (command[k], per step) and reports
+        # it in SI on the next sample
+        applied = command[k]
+        assert series['photodiode'][k + 1].position[2] == to_si(applied, PER_S2, 0.1)
         x, vd = channel_step(x, np.array([applied]), w[None, :], np.array([v]),
                              scan_offset_rad(offsets, k + 1),
                              bearing_rad(motion, k + 1) - bearing_rad(motion, k))
