@@ -37,8 +37,8 @@ def bag(tmp_path_factory, sim, scenario):
 
 def test_reestimate_same_parameters_reproduces_the_recording(bag, sim):
     report = reestimate.reestimate_bag(bag, overrides={'steps': STEPS})
-    assert report['max_abs_difference'] <= 1e-9
-    np.testing.assert_allclose(report['estimate'], sim.estimate[0], atol=1e-9, rtol=0)
+    assert report['max_abs_difference'] == 0.0      # exact: the applied u as recorded (SI)
+    np.testing.assert_array_equal(report['estimate'], sim.estimate[0])
     for key in ('tracking_rmse_x2', 'estimation_rmse_x2'):
         assert report['reestimated'][key] == pytest.approx(report['recorded'][key], abs=1e-12)
 

@@ -22,6 +22,7 @@ from uwoc_ros.analysis.score.bag_score import score_bag
 from uwoc_ros.analysis.score.figures import parse_window, score_arrays
 from uwoc_ros.core.estimation.scanning_ekf import ScanningEkf
 from uwoc_ros.core.schema import EstimatorConfig
+from uwoc_ros.core.units import round_trip_state
 from uwoc_ros.params import load_scenario
 
 
@@ -112,7 +113,8 @@ def reestimate_bag(path: str | Path, params_files: Sequence[str] = (),
     new_arrays = RunArrays(**{**vars(arrays), 'estimate': estimate})
     figures = score_arrays(new_arrays, recorded.figures['u_max'], recorded.figures['vmin_v'],
                            parse_window(window_s, arrays.sample_period_s))
-    difference = np.abs(estimate - arrays.estimate)
+    # the recording holds x̂ as the estimate topic carries it (SI): compare alike
+    difference = np.abs(round_trip_state(estimate, arrays.sample_period_s) - arrays.estimate)
     return {'recorded': recorded.figures, 'reestimated': figures, 'estimate': estimate,
             'arrays': arrays, 'scenario': scenario, 'truncated': recorded.truncated,
             'max_abs_difference': float(np.nanmax(difference)) if difference.size else math.nan}
