@@ -169,7 +169,8 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'step k+1 only after command k) or realtime (wall-clock period Δ)',
               choices=MODES),
     ParamSpec('heartbeat_period_s', 'double', "period of every node's steady-clock timer "
-              '(diagnostics, signal handling)', 's', min_value=0.0, exclusive_min=True),
+              '(keeps the executor waking up: signal handling)', 's', min_value=0.0,
+              exclusive_min=True),
     ParamSpec('ack_timeout_s', 'double', 'on exit, wait at most this long until every '
               'published message is acknowledged by its subscribers', 's', min_value=0.0),
     ParamSpec('executor', 'string', 'executor of the node: single (rclpy '

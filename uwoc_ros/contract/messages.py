@@ -21,7 +21,7 @@ bags must stay readable by it.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import functools
 import importlib
 import math
@@ -44,7 +44,8 @@ from uwoc_ros.contract.topics import (
 from uwoc_ros.core.safety import REJECT_REASONS
 from uwoc_ros.core.units import PER_S, PER_S2, covariance_kind, from_si, to_si
 
-#: Diagnostic levels by name (``diagnostic_msgs/DiagnosticStatus``).
+#: Status levels by name, in the order of their values (``diagnostic_msgs/DiagnosticStatus``
+#: OK = 0, WARN = 1, ERROR = 2, STALE = 3).
 LEVELS = ('ok', 'warn', 'error', 'stale')
 #: Keys of ``transmitter/link`` (and of the channel's ``run started`` status) that other
 #: parts read: t_0 and Δ in nanoseconds, Vmin of the BER target in volts.
@@ -285,7 +286,7 @@ class Status:
     level: str
     message: str
     hardware_id: str = ''
-    values: Mapping[str, Any] = None
+    values: Mapping[str, Any] = field(default_factory=dict)
 
 
 def pack_statuses(ns: int, statuses: Sequence[Status], frame_id: str = ''):
@@ -299,7 +300,7 @@ def pack_statuses(ns: int, statuses: Sequence[Status], frame_id: str = ''):
         item = status_class(level=bytes([LEVELS.index(status.level)]), name=status.name,
                             message=status.message, hardware_id=status.hardware_id)
         item.values = [key_value(key=str(key), value=_status_value(value))
-                       for key, value in (status.values or {}).items()]
+                       for key, value in status.values.items()]
         packed.append(item)
     return message_class('diagnostic_msgs/msg/DiagnosticArray')(header=header(ns, frame_id),
                                                                  status=packed)
