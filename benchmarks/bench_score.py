@@ -2,8 +2,8 @@
 
 The bag is an in-process LQR run written by ``uwoc_ros.graph.sim_bag.write_simulation_bag``
 (clock, truth, photodiode, transmitter/motion, estimate, command, set-point, transmitter/link,
-the per-step typed topics and three diagnostics per step). The scorer reads it through the one
-decoder of the package (rosbags' CDR deserialiser, ``uwoc_ros.bag.decode``) and the
+the per-step typed topics and /diagnostics once per second of the run). The scorer reads it
+through the one decoder of the package (rosbags' CDR deserialiser, ``uwoc_ros.bag.decode``) and the
 contract's unpack functions. Its time is compared with what it is made of and with an
 independent decoder in the same run: reading the raw records only, decoding every message
 with the package's decoder (``uwoc_ros.bag.reader.read_bag``), decoding every message with

@@ -23,7 +23,7 @@ from uwoc_ros.core.schema import Scenario
 from uwoc_ros.core.units import PER_S2, covariance_trace_si, round_trip
 from uwoc_ros.core.world.link import minimum_voltage_v
 
-#: Counters the per-step diagnostics can be told to advance (``events``).
+#: Counters the per-step figures and the statuses can be told to advance (``events``).
 EVENT_KINDS = ('deadline_miss', 'late_command', 'rejection', 'fallback')
 # Log time of a message after t_k, by topic (the graph's order within a step), in units of 0.1 ms.
 _LOG_ORDER = {topics.CLOCK.name: 0, topics.TRUTH.name: 1, topics.TRANSMITTER_MOTION.name: 1,
@@ -211,7 +211,7 @@ def write_simulation_bag(bag_dir: str | Path, result: Any, scenario: Scenario, r
         Passed to :class:`~uwoc_ros.bag.writer.BagWriter`.
     events : mapping, optional
         Steps at which the nodes count one of :data:`EVENT_KINDS` (cumulative counters in the
-        per-step figures and the diagnostics, as the graph's nodes publish them).
+        per-step figures and the /diagnostics statuses, as the graph's nodes publish them).
     on_step : callable, optional
         Called with k after each sample (the tests kill the writer from there).
     """
