@@ -126,6 +126,27 @@ def test_two_switches_inside_one_step_are_both_visible(ros):
         node.destroy_node()
 
 
+def test_robot_parameter_names_frames_and_hardware_id(ros):
+    """``robot:=robot_a``: frame_ids ``robot_a/<frame>`` (REP-105 style) on what the node
+    publishes and ``hardware_id`` robot_a on its statuses."""
+    from uwoc_ros.contract.topics import COMMAND
+    from uwoc_ros.nodes.controller import ControllerNode
+
+    init, _ = ros
+    init('-p', 'expected_nodes:=[controller]', '-p', 'robot:=robot_a')
+    node = ControllerNode()
+    try:
+        published = capture(node)
+        node.on_estimate(msgs.pack_estimate(START_NS, (5.0, 0.1, 0.0), np.eye(3), DT))
+        node.flush_deferred()
+        frames = {key: m.header.frame_id for key, m in published}
+        assert frames == {'command': 'robot_a/gimbal', 'step': 'robot_a/gimbal'}
+        assert node.frame(COMMAND) == 'robot_a/gimbal'
+        assert {s.hardware_id for s in node.node_status()} == {'robot_a'}
+    finally:
+        node.destroy_node()
+
+
 def test_estimator_warns_with_its_reason_never_ok(ros):
     """A rejected sample: the estimator's next status is WARN and says how many and why; with
     no new rejection it is OK again (the totals in the message)."""
