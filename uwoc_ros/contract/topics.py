@@ -22,7 +22,8 @@ convert with :mod:`uwoc_ros.core.units` through the contract's pack and unpack f
 Stamps: every message about sample k carries the channel's time of that sample,
 ``t_k = t_0 + k Δ`` in integer nanoseconds (the sim time in lockstep), so the step index of
 any message is ``round((stamp − t_0) / Δ)``; a command carries the stamp of the estimate it
-was computed from.
+was computed from. ``/diagnostics`` arrays are stamped with the publishing node's clock at the
+update (sim time in lockstep), as diagnostic_updater does.
 
 Pure Python: importing the contract imports no ROS package.
 """
