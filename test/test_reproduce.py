@@ -80,7 +80,7 @@ def test_graph_cross_check_equals_in_process(tmp_path):
     [check] = graph_check.run_graph_checks([], ['lqr'], steps=100, work_dir=tmp_path,
                                          domain_id=65)
     assert check.status == 'ok', check.status
-    assert check.max_abs_difference <= 1e-9
+    assert check.max_abs_difference == 0.0      # the same bits, read from the SI topics
     assert check.graph['tracking_rmse_x2'] == pytest.approx(
         check.in_process['tracking_rmse_x2'], abs=1e-12)
     assert '| LQR | ok |' in report.format_graph_markdown([check])
