@@ -290,11 +290,13 @@ def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env)
             {'setpoint.steps': [0, 5000], 'setpoint.values_rad': [0.0, 1.0]},
             executor=executor, atomically=True)
         assert ok, why
-        result = graph.run_to_completion(50.0)
+        # a cap, not a performance target: 6000 lockstep steps took 69 s at a load of ~15
+        result = graph.run_to_completion(300.0)
     finally:
         graph.stop()
         rclpy.try_shutdown(context=context)
     assert result.ok, result.exit_codes
+    assert result.stats['channel']['done'], result.stats['channel']
     assert result.stats['controller']['switches'] == 1
     series = read_series(bag, ns)
     figures = {step_of(msg): msgs.unpack_step(msg) for name, msg in read_recording(bag, ns)[2]
