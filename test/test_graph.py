@@ -216,11 +216,11 @@ def test_diagnostics_follow_the_ros_rules(lockstep_run):
                 assert not status.message.lower().startswith('ok'), status
     assert set(arrays_by_node) == set(NODES), arrays_by_node.keys()
     for node, times in arrays_by_node.items():
-        # ~1 Hz on average over the recording (single gaps vary with the load: a late timer
-        # callback and the next one may reach the recorder together); at most one extra
-        # array, the channel's final status
+        # ~1 Hz on average over the recording (a node skips a timer call less than half a
+        # period after its last update; single gaps at the recorder vary with the load), plus
+        # the channel's final status
         span = (times[-1] - times[0]) / period_ns
-        assert len(times) >= 3 and len(times) - 1 <= span + 1 + (node == 'channel'), \
+        assert len(times) >= 3 and len(times) - 1 <= 2 * span + 1 + (node == 'channel'), \
             (node, np.diff(times))
         assert len(times) - 1 >= 0.5 * span, (node, np.diff(times))
         assert any(c.endswith(' frequency') for c in checks[node]), checks[node]

@@ -95,3 +95,17 @@ def test_simulator_passes_what_travels_through_the_same_conversion():
     for k in range(40):
         truth = propagate(truth, applied[k:k + 1], w[k][None, :])
         assert np.array_equal(truth[0], result.truth[0, k + 1]), k
+
+
+def test_the_gimbal_is_a_joint_angle_with_its_rate_as_velocity():
+    """truth, estimate, set-point: ``gimbal_angle``'s velocity is the rate (rad/s), the other
+    velocities and every effort are 0 (same length as position: rosbags reads them)."""
+    msg = msgs.pack_truth(7, (5.0, 2.0, 0.3), DT)
+    angle = list(msg.name).index('gimbal_angle')
+    assert msg.velocity[angle] == msg.position[list(msg.name).index('gimbal_rate')] == 0.3 / DT
+    assert sum(abs(v) for i, v in enumerate(msg.velocity) if i != angle) == 0.0
+    assert len(msg.velocity) == len(msg.effort) == len(msg.position) and not any(msg.effort)
+    estimate = msgs.pack_estimate(7, (5.0, 2.0, 0.3), np.eye(3), DT)
+    assert estimate.velocity[1] == 0.3 / DT
+    photodiode = msgs.pack_photodiode(7, 1.0, 0.5, 0.2, DT)
+    assert not any(photodiode.velocity)

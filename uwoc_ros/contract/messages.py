@@ -12,10 +12,10 @@ sample period in s) through :mod:`uwoc_ros.core.units`, the same functions the i
 simulator round-trips through, so the graph equals it bit for bit.
 
 ``sensor_msgs/JointState`` layouts carry named scalars (``name[i]`` labels ``position[i]``,
-which PlotJuggler and Foxglove plot per name). ``velocity`` and ``effort`` are always filled
-with zeros of the same length as ``position``: the rosbags reader rejects a JointState whose
-trailing float64 arrays are empty as rclpy serialises them ("CDR message size mismatch"), and
-bags must stay readable by it.
+which PlotJuggler and Foxglove plot per name). ``velocity`` and ``effort`` always have the
+length of ``position`` (zeros, except the gimbal angle's velocity: its rate): the rosbags
+reader rejects a JointState whose trailing float64 arrays are empty as rclpy serialises them
+("CDR message size mismatch"), and bags must stay readable by it.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from uwoc_ros.contract.topics import (
     CONTROLLER_STATUSES,
     ESTIMATE,
     ESTIMATE_COVARIANCE_INDEX,
+    JOINT_RATES,
     NS_PER_S,
     PHOTODIODE,
     SETPOINT,
@@ -107,12 +108,19 @@ def unpack_clock(msg: Any) -> int:
 # ---- named scalars (JointState) --------------------------------------------------------------
 
 def joint_state(ns: int, names: Sequence[str], positions: Iterable[float], frame_id: str = ''):
-    """``sensor_msgs/JointState`` of named scalars, velocity and effort zero-filled."""
+    """``sensor_msgs/JointState`` of named scalars, effort zero-filled; velocity zero-filled
+    except that a joint angle whose rate is also named carries it as its velocity
+    (:data:`~uwoc_ros.contract.topics.JOINT_RATES`: ``gimbal_angle`` gets ``gimbal_rate``, so a
+    viewer sees the gimbal as a joint, position in rad and velocity in rad/s)."""
+    names = list(names)
     positions = [float(p) for p in positions]
-    zeros = [0.0] * len(positions)
+    velocity = [0.0] * len(positions)
+    for angle, rate in JOINT_RATES.items():
+        if angle in names and rate in names:
+            velocity[names.index(angle)] = positions[names.index(rate)]
     return message_class('sensor_msgs/msg/JointState')(
-        header=header(ns, frame_id), name=list(names), position=positions, velocity=zeros,
-        effort=list(zeros))
+        header=header(ns, frame_id), name=names, position=positions, velocity=velocity,
+        effort=[0.0] * len(positions))
 
 
 def unpack_named(msg: Any) -> tuple[int, tuple[str, ...], list[float]]:

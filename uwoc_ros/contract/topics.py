@@ -221,6 +221,9 @@ ESTIMATE = Topic(
         ('cov_amplitude_gimbal_rate', 'V·rad/s', PER_S, 'P13 = P31'),
         ('cov_gimbal_angle_rate', 'rad²/s', PER_S, 'P23 = P32')),
     frame='gimbal', loop=True)
+#: A named joint angle and its named rate: the angle's JointState ``velocity`` carries the
+#: rate too (truth, estimate, set-point), so tools see the gimbal as a joint.
+JOINT_RATES = {'gimbal_angle': 'gimbal_rate'}
 #: (row, col) of P of each covariance field of ``estimate``, in its order after the state.
 ESTIMATE_COVARIANCE_INDEX = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
 COMMAND = Topic(

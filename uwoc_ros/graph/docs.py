@@ -78,7 +78,9 @@ def topic_table_markdown() -> str:
                      f'{topic.units} |')
     lines += ['', '### Fields and units', '',
               'JointState layouts: `name[i]` labels `position[i]` (velocity and effort are '
-              'zeros of the same length); PlotJuggler plots `<topic>/<name>/position`, '
+              'zeros of the same length, except that `gimbal_angle` carries the rate '
+              '`gimbal_rate` as its velocity too, in rad/s: the gimbal as a joint); '
+              'PlotJuggler plots `<topic>/<name>/position`, '
               "Foxglove `<topic>.position[<index>]`. Every value is in SI units; the paper's "
               'per-step units are converted with Δ in one place (`uwoc_ros/core/units.py`, '
               "through the contract). `<robot>` is the publishing node's `robot` parameter "

@@ -117,6 +117,7 @@ class UwocNode(Node):
             self.get_namespace(), ROLE_OF_NODE[node_name])
         self.checks: list[FrequencyCheck | TimestampCheck] = []
         self.make_publisher('diagnostics', DIAGNOSTICS)
+        self._last_health = -float('inf')
         self.diagnostics_timer = self.create_timer(
             self.get_parameter('diagnostics_period_s').value, self.publish_health,
             clock=self.steady_clock)
@@ -346,12 +347,18 @@ class UwocNode(Node):
         return any(info.node_name == RECORDER and info.node_namespace == ns
                    for info in self.get_subscriptions_info_by_topic(DIAGNOSTICS.name))
 
-    def publish_health(self) -> None:
-        """One ``/diagnostics`` array: the checks, then the node's own statuses."""
+    def publish_health(self, force: bool = False) -> None:
+        """One ``/diagnostics`` array: the checks, then the node's own statuses. A timer call
+        less than half a period after the last update is skipped (a timer starved by a busy
+        loop may fire in a burst); ``force``: publish now (a final status)."""
+        now = time.monotonic()
+        period = self.get_parameter('diagnostics_period_s').value
+        if not force and now - self._last_health < 0.5 * period:
+            return
         if not self.health_ready():
             return
+        self._last_health = now
         running, why = self.health_state()
-        now = time.monotonic()
         statuses = [check.status(now, self.robot, running, why)
                     if isinstance(check, FrequencyCheck)
                     else check.status(self.robot, running, why) for check in self.checks]

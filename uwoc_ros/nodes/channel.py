@@ -413,7 +413,7 @@ class Channel(UwocNode):
             f'run complete: {self.steps} steps in {self.run_wall_s:.3f} s '
             f'({self.steps / max(self.run_wall_s, 1e-9):.0f} steps/s), '
             f'{self.deadline_misses} deadline misses, {self.late_commands} late commands')
-        self.publish_health()              # the final status: run complete
+        self.publish_health(force=True)    # the final status: run complete
         if self.exit_when_done:
             self.finished = True
 
