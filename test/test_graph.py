@@ -390,6 +390,13 @@ def test_realtime_run(tmp_path, graph_env):
     # the transmitter anchored its schedule at the channel's t_0: the change lands at 30
     setpoint = {round((stamp - stamps[0]) / DT_NS): value for stamp, value in answers}
     assert setpoint[0] == 0.0 and setpoint[29] == 0.0 and setpoint[30] == 5.0
+    # real time: the frequency checks hold the nodes to 1/Δ = 10 Hz
+    targets = {status.name.rsplit('/', 1)[-1]: status.values.get('Target frequency (Hz)')
+               for _, _, _, m in read_bag(bag, topics=['/diagnostics'])
+               for status in msgs.unpack_statuses(m) if status.name.endswith(' frequency')}
+    assert {name: float(value) for name, value in targets.items() if value is not None} == {
+        'channel: photodiode samples frequency': 10.0, 'estimator: estimates frequency': 10.0,
+        'controller: commands frequency': 10.0, 'transmitter: motion reports frequency': 10.0}
 
 
 def test_two_pairs_side_by_side(tmp_path, graph_env):
