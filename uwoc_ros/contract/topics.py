@@ -254,8 +254,9 @@ TRANSMITTER_MOTION = Topic(
 TRANSMITTER_LINK = Topic(
     'transmitter/link', 'diagnostic_msgs/msg/DiagnosticArray', LATCHED,
     'LED / water / link-budget parameters and the motion profile (motion.*, '
-    'core/world/motion.py) as key–value pairs (SI units in the key names); not a health '
-    'status',
+    'core/world/motion.py) as key–value pairs, the units in the key names (the motion '
+    "profile keeps its parameters' names: motion.rate_rad_per_step, motion.period_steps); "
+    'not a health status',
     ('transmitter',), ('channel', RECORDER), frame='led')
 DIAGNOSTICS = Topic(
     '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', DIAGNOSTICS_QOS,
