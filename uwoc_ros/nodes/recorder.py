@@ -1,10 +1,12 @@
 """Recorder node: every topic of the pair into a rosbag2 (MCAP) bag via ``BagWriter``.
 
-Discovers topics periodically (every ``discovery_period_s``): each topic of the namespaces in
-``namespaces`` (default ``['.']``: the recorder's own, i.e. its pair's; the pair's ``clock``
-included, remapped there) that has a publisher is added to the bag with the publishers'
-offered QoS (``get_publishers_info_by_topic``) and subscribed raw (``raw=True``: the CDR
-bytes are stored as sent) with reliable, KEEP_ALL QoS, transient-local
+Records ``/diagnostics`` (absolute, shared by every pair) keeping only the statuses of its
+own robots (``robots``; by ``hardware_id``). Discovers the other topics periodically (every
+``discovery_period_s``): each topic of the namespaces in ``namespaces`` (default ``['.']``:
+the recorder's own, i.e. its pair's; the pair's ``clock`` included, remapped there) that has a
+publisher is added to the bag with the publishers' offered QoS
+(``get_publishers_info_by_topic``) and subscribed raw (``raw=True``: the CDR bytes are stored
+as sent) with reliable, KEEP_ALL QoS, transient-local
 when every publisher is (latched topics). Log time is the wall-clock receive time, publish
 time the publisher's source timestamp. The channel waits for this node's subscriptions before
 step 0, so nothing of the run is missed.
@@ -94,11 +96,18 @@ class Recorder(UwocNode):
                                 flush_interval_s=self.get_parameter('flush_interval_s').value,
                                 append=True)
         self.subscriptions_by_topic: dict[str, object] = {}
-        self.make_publisher('diagnostics', topics.DIAGNOSTICS)
+        ns = self.get_namespace()
+        robots = self.get_parameter('robots').value
+        self.robots = {r.strip() for r in robots.split(',') if r.strip()} if robots else {
+            topics.default_robot(ns, role) for role in topics.ROLES}
+        self.foreign_statuses = 0
+        self.write_rate = self.frequency_check('messages written')
         continued = (f' (continued as split file {self.writer.file_name})'
                      if self.writer.split_index else '')
-        self.get_logger().info(f'recording namespaces {", ".join(self.namespaces)} into '
-                               f'{self.bag_dir}{continued}')
+        self.get_logger().info(f'recording namespaces {", ".join(self.namespaces)} and the '
+                               f'/diagnostics statuses of {", ".join(sorted(self.robots))} '
+                               f'into {self.bag_dir}{continued}')
+        self.subscribe_diagnostics()
         self.discover()
         self.create_timer(self.get_parameter('discovery_period_s').value, self.discover,
                           clock=self.steady_clock)
@@ -106,7 +115,8 @@ class Recorder(UwocNode):
     def discover(self) -> None:
         """Subscribe to every new topic of the namespace that has a publisher."""
         for topic, types in self.get_topic_names_and_types():
-            if topic in self.subscriptions_by_topic or not in_namespaces(topic, self.namespaces):
+            if topic in self.subscriptions_by_topic or topic == topics.DIAGNOSTICS.name \
+                    or not in_namespaces(topic, self.namespaces):
                 continue
             infos = self.get_publishers_info_by_topic(topic)
             if not infos or len(types) != 1:
@@ -134,20 +144,63 @@ class Recorder(UwocNode):
     def _writer_callback(self, topic: str):
         def write(data: bytes, info: dict) -> None:
             self.received[topic] += 1
+            self.write_rate.tick()
             self.writer.write(topic, data, time.time_ns(), info.get('source_timestamp'))
         return write
 
-    def heartbeat(self) -> None:
-        """Messages written so far, per topic."""
-        values = {f'written.{topic}': count for topic, count in self.writer.topic_counts().items()}
+    def subscribe_diagnostics(self) -> None:
+        """``/diagnostics`` (shared by every pair): only the statuses of this recorder's
+        robots (by ``hardware_id``) go into the bag; an array of other robots only is skipped,
+        a mixed one is written with the foreign statuses left out (counted)."""
+        name = topics.DIAGNOSTICS.name
+        msg_type = msgs.message_class(topics.DIAGNOSTICS.type_name)
+        self.writer.add_topic(name, topics.DIAGNOSTICS.type_name)
+        self.received[name] = 0
+        from rclpy.serialization import deserialize_message, serialize_message
+
+        def write(data: bytes, info: dict) -> None:
+            msg = deserialize_message(data, msg_type)
+            keep = [status for status in msg.status if status.hardware_id in self.robots]
+            self.foreign_statuses += len(msg.status) - len(keep)
+            if not keep:
+                return
+            if len(keep) < len(msg.status):
+                msg.status = keep
+                data = serialize_message(msg)
+            self.received[name] += 1
+            self.write_rate.tick()
+            self.writer.write(name, data, time.time_ns(), info.get('source_timestamp'))
+
+        self.subscriptions_by_topic[name] = self.create_subscription(
+            msg_type, name, write, QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                              reliability=ReliabilityPolicy.RELIABLE,
+                                              durability=DurabilityPolicy.VOLATILE), raw=True)
+
+    def health_state(self) -> tuple[bool, str]:
+        """Messages are expected once the first arrived (the pair's statuses come at least
+        once a second), until the bag is closed."""
+        if self.writer.closed:
+            return False, f'bag closed: {self.bag_dir}'
+        if self.write_rate.count == 0:
+            return False, 'waiting for the first message'
+        return True, ''
+
+    def node_status(self) -> list[msgs.Status]:
+        """``<node>: bag``: messages written so far, per topic (OK while the bag is open)."""
+        counts = self.writer.topic_counts()
+        values = {f'written.{topic}': count for topic, count in counts.items()}
         values['bag_dir'] = str(self.bag_dir)
+        values['foreign_statuses_skipped'] = self.foreign_statuses
         values['published.diagnostics'] = self.published['diagnostics'] + 1
-        self.publish('diagnostics', msgs.pack_diagnostics(
-            time.time_ns(), self.diagnostics_name(), values, message='recording'))
+        if self.writer.closed:
+            return [self.status('bag', 'ok', f'bag closed: {self.bag_dir}', values)]
+        return [self.status('bag', 'ok', f'recording: {sum(counts.values())} messages of '
+                            f'{len(counts)} topics in {self.bag_dir}', values)]
 
     def drain(self, timeout_s: float | None = None) -> None:
         """Take every message still queued (quiet for 0.2 s, at most 5 s), then close."""
         self.heartbeat_timer.cancel()
+        self.diagnostics_timer.cancel()
         executor = self.executor
         if executor is None:
             return
@@ -172,6 +225,7 @@ class Recorder(UwocNode):
         """Messages written per topic and the bag path."""
         stats = super().stats()
         stats.update({'bag_dir': str(self.bag_dir), 'written': self.writer.topic_counts(),
+                      'foreign_statuses_skipped': self.foreign_statuses,
                       'closed': self.writer.closed})
         return stats
 

@@ -108,20 +108,14 @@ def _unpack_rows(topic: str, messages: Sequence[Any],
     return TopicSeries(topic, stamps, values, labels or ())
 
 
-def _unpack_estimate(msg: Any) -> tuple[int, tuple[str, ...], Sequence[float]]:
-    stamp, x_hat = msgs.unpack_estimate(msg)
-    return stamp, (), x_hat
-
-
 def _unpack_command(msg: Any) -> tuple[int, tuple[str, ...], Sequence[float]]:
-    stamp, command = msgs.unpack_command(msg)
+    stamp, command = msgs.unpack_command(msg, 1.0)     # SI as recorded: align converts
     return stamp, (), (command,)
 
 
-#: How each per-step type becomes rows (stamp, names, values).
+#: How each per-step type becomes rows (stamp, names, values), SI as on the topics.
 _ROW_UNPACKERS = {
     'sensor_msgs/msg/JointState': msgs.unpack_named,
-    'geometry_msgs/msg/PoseWithCovarianceStamped': _unpack_estimate,
     'geometry_msgs/msg/AccelStamped': _unpack_command,
 }
 
@@ -287,6 +281,9 @@ class BagData:
         (``malformed``, ``field names``, ``type <other type>``).
     files : list of Path
         The MCAP files read, in order (several: split files, e.g. a restarted recorder's).
+    step_units : bool
+        The series are in the paper's per-step units (converted by
+        :func:`uwoc_ros.analysis.score.align.to_step_units`), else SI as recorded.
     """
 
     path: Path
@@ -298,6 +295,7 @@ class BagData:
     message_count: int = 0
     rejected: dict[str, dict[str, int]] = field(default_factory=dict)
     files: list[Path] = field(default_factory=list)
+    step_units: bool = False
 
 
 def _missing_topics_error(path: Path, missing: Sequence[str], with_messages: Iterable[str],
