@@ -23,7 +23,7 @@ from std_msgs.msg import Float64
 from uwoc_ros.analysis.score import bag_score, cli, table
 from uwoc_ros.bag.reader import BagReader
 from uwoc_ros.bag.writer import BagWriter
-from uwoc_ros.contract import messages as msgs
+from uwoc_ros.contract import messages as msgs, topics
 from uwoc_ros.core.sim import simulate
 from uwoc_ros.graph.sim_bag import write_simulation_bag
 from uwoc_ros.params import load_scenario
@@ -125,8 +125,7 @@ def test_foreign_and_malformed_messages_are_skipped_and_counted(tmp_path, lqr_ru
     _append(bag, [
         ('/pair1/photodiode', 'sensor_msgs/msg/JointState', other_names, 1),
         ('/pair1/truth', 'std_msgs/msg/Float64', Float64(data=3.0), 2),   # another type
-        ('/pair1/estimate', 'geometry_msgs/msg/PoseWithCovarianceStamped',
-         b'\x00\x01\x00\x00\x01', 3),                                      # malformed CDR
+        ('/pair1/estimate', topics.ESTIMATE.type_name, b'\x00\x01\x00\x00\x01', 3),  # malformed
     ])
     result = bag_score.score_bag(bag, scenario=scenario)
     assert result.figures['foreign_messages'] == 3
