@@ -31,6 +31,8 @@
     missing_command:              # a step whose command did not arrive (deadline miss)
       hold_steps: 3               # repeat the last command this many times in a row, then
       policy: brake               # hold | zero | brake (u = -clip(x3, +-u_max), true state)
+    actuator:
+      hard_limit: 5.0             # [rad/step²] |u| beyond: never applied (>= controller.u_max)
     fault:                        # fault injection (tests, docs/reliability.md); 0 steps: off
       vd_nan_start_step: 0        # first sample whose Vd is NaN
       vd_nan_steps: 0             # number of NaN samples [step]

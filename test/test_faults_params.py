@@ -30,6 +30,7 @@ CASES = [
     ('channel', ['-p', 'fault.fade_gain:=-1.0'], 'fault.fade_gain'),
     ('channel', ['-p', 'fault.vd_nan_steps:=-3'], 'fault.vd_nan_steps'),
     ('channel', ['-p', 'command_timeout_s:=0.0'], 'command_timeout_s'),
+    ('channel', ['-p', 'actuator.hard_limit:=1.0'], 'actuator.hard_limit'),   # < u_max 1.5
     ('channel', ['-p', 'steps:=abc'], "'steps'"),               # wrong type
     ('controller', ['-p', 'stale_estimate_timeout_s:=0.0'], 'stale_estimate_timeout_s'),
     ('controller', ['-p', 'controller.lqr.q_diag:=[1.0]'], 'controller.lqr.q_diag'),

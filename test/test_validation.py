@@ -14,6 +14,7 @@ from uwoc_ros.core.safety import (
     FaultPlan,
     SampleLimits,
     ScanPhase,
+    check_command,
     check_sample,
     inject_vd,
     missing_command,
@@ -197,6 +198,17 @@ def test_scan_phase_relearns_after_repeated_mismatches():
     phase.mismatch()
     phase.accept(T0 + 7 * DT, OFFSETS[7])           # an accepted sample resets the streak
     assert phase.mismatch_streak == 0
+
+
+def test_check_command_rejects_nonfinite_and_beyond_the_hard_limit():
+    """The actuator applies a finite command within ±hard_limit (a u_max violation below the
+    hard limit included), never NaN, ±Inf or beyond."""
+    assert check_command(0.0, 5.0) is None and check_command(-5.0, 5.0) is None
+    assert check_command(2.0, 5.0) is None                     # beyond u_max 1.5: applied
+    for value in (math.nan, math.inf, -math.inf):
+        assert check_command(value, 5.0) == 'nonfinite'
+    assert check_command(5.0 + 1e-9, 5.0) == 'over_hard_limit'
+    assert check_command(-1e300, 5.0) == 'over_hard_limit'
 
 
 def test_missing_command_holds_then_applies_the_policy():

@@ -213,6 +213,11 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('missing_command.policy', 'string', 'actuator timeout: hold (repeat the last '
               'command), zero (u = 0) or brake (u = −clip(x3, ±u_max) on the true state); '
               'core/safety.missing_command', choices=MISSING_COMMAND_POLICIES),
+    ParamSpec('actuator.hard_limit', 'double', "the actuator's own bound: a received command "
+              'that is not finite or beyond ±hard_limit is never applied (rejected, counted '
+              'by reason; the step counts as missing its command); must be >= controller.u_max, '
+              'whose violations are applied and counted', 'rad/step²', min_value=0.0,
+              exclusive_min=True),
     # fault injection (issue 6, core/safety.py FaultPlan); 0 steps: off
     ParamSpec('fault.vd_nan_start_step', 'integer', 'fault injection: first sample whose '
               'Vd is replaced by NaN', 'step', min_value=0),
@@ -271,7 +276,7 @@ COMMON_NODE_PARAMETERS = ('mode', 'heartbeat_period_s', 'ack_timeout_s', 'execut
 NODE_PARAMETER_NAMES: dict[str, tuple[str, ...]] = {
     'transmitter': ('start_time_s', 'motion.'),
     'channel': ('start_time_s', 'deferred_publish_s', 'command_timeout_s', 'exit_when_done',
-                'start_not_before_unix_s', 'missing_command.', 'fault.'),
+                'start_not_before_unix_s', 'missing_command.', 'actuator.', 'fault.'),
     'estimator': ('start_time_s', 'deferred_publish_s', 'validation.', 'checkpoint_path',
                   'checkpoint_max_gap_steps'),
     'controller': ('start_time_s', 'deferred_publish_s', 'controller',

@@ -15,6 +15,8 @@ command for a stale estimate, the estimator's restart prior, channel fault injec
   covariance grows with the gap.
 * :class:`FaultPlan` / :func:`inject_vd` are the channel's fault injection (NaN samples,
   a multiplicative fade window).
+* :func:`check_command` decides whether the actuator may apply a received command (finite and
+  within its hard limit), and if not, why (one of :data:`COMMAND_REJECT_REASONS`).
 """
 
 from __future__ import annotations
@@ -227,6 +229,31 @@ def missing_command(policy: str, missed_in_a_row: int, hold_steps: int, last_com
     if policy == 'zero':
         return 0.0
     return safe_command(true_state, u_max)[0]
+
+
+#: Why the channel rejected a received command (counted per reason in its diagnostics).
+COMMAND_REJECT_REASONS = ('nonfinite', 'over_hard_limit')
+
+
+def check_command(command: float, hard_limit: float) -> str | None:
+    """None if the actuator may apply ``command``, else the reason it must not.
+
+    The hard limit is the actuator's own (physical) bound, above the controller's u_max: a
+    command beyond u_max but within the hard limit is applied (and counted as a u_max violation
+    by the controller and the scorer), one beyond the hard limit is never applied.
+
+    Parameters
+    ----------
+    command : float
+        u_k as received (rad/step²).
+    hard_limit : float
+        Largest |u| the actuator applies (> 0).
+    """
+    if not math.isfinite(command):
+        return 'nonfinite'
+    if abs(command) > hard_limit:
+        return 'over_hard_limit'
+    return None
 
 
 def safe_command(estimate: Sequence[float], u_max: float) -> tuple[float, np.ndarray]:

@@ -15,6 +15,15 @@ k → k+1 applies u_k:
   computed from sample k is a deadline miss, a command that arrives after its sample was
   superseded is counted late.
 
+Every received command is checked first (:func:`uwoc_ros.core.safety.check_command`): one that
+is not finite or beyond ``actuator.hard_limit`` is never applied; it is counted per reason
+(``rejected_commands.<reason>``) and logged (throttled), and the step goes on waiting for its
+command (so without a valid one it is a deadline miss: the missing-command policy below).
+Violations of ``controller.u_max`` within the hard limit are applied and counted by the
+controller and the scorer, as before. **First wins**: the first valid command for a sample is
+the one applied; any further command for that sample (a second publisher, a safe command that
+crossed a normal one) is not applied and is counted as ``duplicate_commands``.
+
 A deadline miss repeats the last applied command up to ``missing_command.hold_steps`` times in
 a row; after that the actuator times out and applies ``missing_command.policy`` (default
 ``brake``: u = −clip(x3, ±u_max) on the true state,
@@ -39,7 +48,13 @@ import numpy as np
 
 from uwoc_ros.contract import messages as msgs
 from uwoc_ros.contract import topics
-from uwoc_ros.core.safety import FaultPlan, inject_vd, missing_command
+from uwoc_ros.core.safety import (
+    COMMAND_REJECT_REASONS,
+    FaultPlan,
+    check_command,
+    inject_vd,
+    missing_command,
+)
 from uwoc_ros.core.world.motion import MotionProfile, bearing_change_rad, channel_step
 from uwoc_ros.core.world.paper_plant import (
     initial_noise,
@@ -106,6 +121,13 @@ class Channel(UwocNode):
         self.timeout_policy = self.get_parameter('missing_command.policy').value
         self.late_commands = 0
         self.commands_received = 0
+        self.hard_limit = self.get_parameter('actuator.hard_limit').value
+        if self.hard_limit < self.scn.controller.u_max:
+            raise ValueError(f"parameter 'actuator.hard_limit' (in channel): {self.hard_limit} "
+                             f'is below controller.u_max {self.scn.controller.u_max}')
+        self.rejected_commands = dict.fromkeys(COMMAND_REJECT_REASONS, 0)
+        self.duplicate_commands = 0
+        self.answered: set[int] = set()   # steps whose applied command was a received one
         self.started = False
         self.done = False
         self.wait_started = time.monotonic()
@@ -294,13 +316,29 @@ class Channel(UwocNode):
             self.step_timer.reset()
 
     def on_command(self, msg) -> None:
-        """A command answers the sample whose stamp it carries."""
+        """A command answers the sample whose stamp it carries: checked (rejected if not
+        finite or beyond the hard limit), the first valid one per sample wins."""
         self.count_received('command')
         if not self.started or self.done:
             return
         self.commands_received += 1
         stamp, command = msgs.unpack_command(msg)
         step = topics.step_of_stamp(stamp, self.t0_ns, self.scn.sample_period_s)
+        reason = check_command(command, self.hard_limit)
+        if reason is not None:
+            self.rejected_commands[reason] += 1
+            self.get_logger().warning(
+                f'rejected command stamped {stamp} (step {step}): {reason} ({command!r}, hard '
+                f'limit {self.hard_limit}); {sum(self.rejected_commands.values())} so far',
+                throttle_duration_sec=1.0)
+            return
+        if step in self.answered or (self.latest_command is not None
+                                     and self.latest_command[0] == step):
+            self.duplicate_commands += 1
+            self.get_logger().warning(
+                f'second command for step {step} ({command!r}) not applied (the first wins); '
+                f'{self.duplicate_commands} so far', throttle_duration_sec=1.0)
+            return
         if 0 <= step < len(self.sample_sent_ns):
             self.latencies_ns.append(time.monotonic_ns() - self.sample_sent_ns[step])
         if step < self.k:
@@ -308,6 +346,7 @@ class Channel(UwocNode):
             return
         if self.mode == 'lockstep':
             if step == self.k:
+                self.answered.add(step)
                 self.command_arrived()
                 self.advance(command)
         else:
@@ -328,6 +367,7 @@ class Channel(UwocNode):
             return
         if self.latest_command is not None and self.latest_command[0] == self.k:
             command = self.latest_command[1]
+            self.answered.add(self.k)
             self.command_arrived()
         else:
             command = self.command_for_miss()
@@ -351,7 +391,10 @@ class Channel(UwocNode):
                   msgs.START_TIME_KEY: self.t0_ns,
                   'deadline_misses': self.deadline_misses, 'late_commands': self.late_commands,
                   'commands_received': self.commands_received,
-                  'timeout_commands': self.timeout_commands}
+                  'timeout_commands': self.timeout_commands,
+                  'rejected_commands': sum(self.rejected_commands.values()),
+                  **{f'rejected_commands.{r}': n for r, n in self.rejected_commands.items()},
+                  'duplicate_commands': self.duplicate_commands}
         if self.faults.active:
             values.update({f'faults.{kind}': n for kind, n in self.faults_injected.items()})
             nan_steps, fade = self.faults.vd_nan_steps, self.faults
@@ -375,7 +418,8 @@ class Channel(UwocNode):
     def heartbeat(self) -> None:
         """Periodic diagnostics while running."""
         if self.started and not self.done:
-            level = 'warn' if self.deadline_misses else 'ok'
+            level = 'warn' if (self.deadline_misses or self.duplicate_commands
+                               or any(self.rejected_commands.values())) else 'ok'
             self.publish_diagnostics('running', level)
 
     def finish(self) -> None:
@@ -400,7 +444,9 @@ class Channel(UwocNode):
         stats.update({'steps': self.k, 'run_wall_s': wall,
                       'deadline_misses': self.deadline_misses,
                       'timeout_commands': self.timeout_commands,
-                      'late_commands': self.late_commands, 'done': self.done})
+                      'late_commands': self.late_commands, 'done': self.done,
+                      'rejected_commands': dict(self.rejected_commands),
+                      'duplicate_commands': self.duplicate_commands})
         stats.update(latency_summary(self.latencies_ns))
         return stats
 
