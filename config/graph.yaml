@@ -45,12 +45,17 @@
                                   # -10 V it is negative beyond amplitude + noise (σ_v 0.03 V)
       vd_max_v: 100.0             # [V] above: absurd (x1 = 5 V in the paper)
       psi_tolerance_rad: 1.0e-9   # [rad] ψ must be the scan sequence's for that stamp
-    checkpoint_path: ''           # '' -> restart from the prior; else a file for (x̂, P)
+    checkpoint_path: ''           # '' -> $ROS_HOME/uwoc/checkpoints/<ns>/estimator.json;
+                                  # off -> a restart starts from the prior
     checkpoint_max_gap_steps: 200 # [step] a restart older than this starts from the prior
+    restart_rate_variance: 1.0    # [(rad/step)²] mid-run restart without checkpoint: x̂3 = 0
     # controller
     controller_checkpoint_path: ''        # the controller's memory, for a restart ('' = off)
     controller_checkpoint_max_gap_steps: 100
     stale_estimate_timeout_s: 1.5 # [s] steady clock; < command_timeout_s (lockstep)
+    covariance_gate:              # estimates not acted on (after the first trusted one)
+      max_rate_variance: 10.0     # [(rad/step)²] P33 above (P0 = 1000; converged < 1)
+      max_bearing_variance: 100.0 # [rad²] P22 above (converged < 5)
     # recorder
     bag_dir: ''                   # '' -> $ROS_HOME/bags/<namespace>_<date>
     discovery_period_s: 0.1

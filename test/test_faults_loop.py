@@ -17,13 +17,17 @@ import itertools
 import math
 import os
 from pathlib import Path
+import signal
+import subprocess
 import time
 
 from graph_helpers import (  # test/graph_helpers.py
     probe_node,
     read_recording,
     ros_context,
+    spin_until,
     step_of,
+    wait_for_graph_ready,
 )
 import numpy as np
 import pytest
@@ -140,3 +144,102 @@ def test_foreign_bad_commands_are_rejected_and_first_command_wins(tmp_path):
     assert 0 < log.count('rejected command stamped') <= 3, log     # throttled (1 s)
     print(f'\nrejected {channel["rejected_commands"]}, duplicates '
           f'{channel["duplicate_commands"]}, deadline misses {channel["deadline_misses"]}')
+
+
+# --------------------------------------------------------------------------------------------
+# Items 2 and 3: restarts with the default settings
+# --------------------------------------------------------------------------------------------
+
+def restart_node(graph: Graph, node: str, ns: str, env, extra, logs: Path, tag: str,
+                 before=None) -> None:
+    """SIGKILL ``node`` and start it again with its start script and the same --ros-args
+    (the defaults: no checkpoint parameter); ``before()`` runs while it is down."""
+    from uwoc_ros.graph.args import graph_ros_args
+
+    graph.send(node, signal.SIGKILL)
+    graph.wait_for(node, 10.0)
+    (logs / f'{node}.log').rename(logs / f'{node}.{tag}.log')
+    if before is not None:
+        before()
+    args = graph_ros_args(node, ns, mode='lockstep', controller='lqr', extra=extra)
+    log = open(logs / f'{node}.log', 'w')  # noqa: SIM115 - closed by the child
+    graph.processes[node] = subprocess.Popen(
+        [str(ROOT / 'scripts' / f'{node}.sh'), '--ros-args', *args], stdout=log,
+        stderr=subprocess.STDOUT, env=env, start_new_session=True)
+    log.close()
+
+
+def watch(context, ns: str):
+    """A probe recording the step of the latest ``truth`` sample; (executor, latest)."""
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+
+    latest = {'truth': -1}
+    probe, executor = probe_node(context, 'probe')
+    probe.create_subscription(JointState, f'{ns}/truth',
+                              lambda m: latest.update(truth=step_of(m)), qos_profile_sensor_data)
+    return executor, latest
+
+
+def test_estimator_restart_with_defaults_keeps_the_receiver(tmp_path):
+    """The estimator is SIGKILLed mid-run and restarted with the default settings: it starts
+    from its default checkpoint (ROS_HOME) and the alignment holds. Killed again with that
+    checkpoint removed, it starts from the prior with x̂3 = 0 (P0 = 1000 I otherwise): the
+    controller's covariance gate does not act on those first estimates (safe commands), the
+    true bearing does not run away and is re-acquired. Today: the restart with the defaults
+    starts from the Table I prior and sends x2 to hundreds of radians."""
+    import rclpy
+
+    from uwoc_ros.analysis.score.bag_score import score_bag
+
+    ns, steps = f'/estdef{SUFFIX}', 1500
+    env = private_env(tmp_path)
+    bag, logs = tmp_path / 'bag', tmp_path / 'logs'
+    extra = ['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.3',
+             '-p', 'stale_estimate_timeout_s:=0.2']
+    graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
+                  controller='lqr', extra=extra)
+    context = ros_context(env['ROS_DOMAIN_ID'])
+    checkpoint = tmp_path / 'ros' / 'uwoc' / 'checkpoints' / ns.strip('/') / 'estimator.json'
+    kills, existed = [], []
+    try:
+        assert wait_for_graph_ready(graph), graph.log('channel')
+        executor, latest = watch(context, ns)
+        for tag, before in (('first', None),
+                            ('second', lambda: checkpoint.unlink(missing_ok=True))):
+            target = latest['truth'] + 300
+            assert spin_until(executor, lambda t=target: latest['truth'] >= t, 120.0), \
+                (latest, graph.log('channel')[-1500:])
+            existed.append(checkpoint.is_file())
+            kills.append(latest['truth'])
+            restart_node(graph, 'estimator', ns, env, extra, logs, tag, before)
+        spin_while_running(graph, executor, 'channel', 300.0)
+        result = graph.run_to_completion(30.0)
+    finally:
+        rclpy.try_shutdown(context=context)
+        graph.stop()
+    assert result.ok, (result.exit_codes, graph.log('channel')[-2000:])
+    series, _, _ = read_recording(bag, ns)
+    setpoint = simulate(load_scenario(overrides={'steps': steps}), 'lqr').setpoint_rad
+    error = {k: abs(m.position[1] - setpoint[min(k, steps - 1)]) for k, m in
+             series['truth'].items()}
+    between = max(e for k, e in error.items() if kills[0] <= k < kills[1])
+    assert between < 0.2, (between, kills)          # restarted from the default checkpoint
+    assert existed == [True, True]
+    assert 'restarted from the checkpoint' in (logs / 'estimator.second.log').read_text()
+    after = max(e for k, e in error.items() if k >= kills[1])
+    assert after < 4 * math.pi, (after, kills)      # no run-away (today: thousands of rad)
+    # re-acquired: without a checkpoint the bearing is known modulo 2π only (Vd is periodic
+    # in x2), so the receiver may settle a whole turn away, which is aligned all the same
+    end = max(abs(math.remainder(float(series['truth'][k].position[1]) - setpoint[k - 1],
+                                 2 * math.pi)) for k in range(steps - 100, steps + 1))
+    assert end < 0.1, end
+    assert 'no usable checkpoint' in graph.log('estimator')
+    controller = result.stats['controller']
+    assert controller['gated_estimates'] > 0, controller
+    assert 'not trusted' in graph.log('controller')
+    score = score_bag(bag)
+    print(f'\nkilled at {kills}; |x2 − r| max {between:.3f} rad after the first restart '
+          f'(checkpoint), {after:.3f} rad after the second (prior, '
+          f'{controller["gated_estimates"]} gated estimates), {end:.3f} rad in the last 100 '
+          f'steps; notes {score.notes[-2:]}')

@@ -14,15 +14,19 @@ from uwoc_ros.core.safety import (
     FaultPlan,
     SampleLimits,
     ScanPhase,
+    blind_restart_prior,
     check_command,
     check_sample,
     inject_vd,
     missing_command,
+    positive_branch,
     restart_prior,
     safe_command,
     stale_command_stamp,
+    untrusted_estimate,
 )
 from uwoc_ros.core.scoring import reacquire_steps
+from uwoc_ros.core.sim import simulate
 from uwoc_ros.core.world.paper_plant import measure, scan_offsets_rad
 from uwoc_ros.params import load_scenario
 
@@ -198,6 +202,38 @@ def test_scan_phase_relearns_after_repeated_mismatches():
     phase.mismatch()
     phase.accept(T0 + 7 * DT, OFFSETS[7])           # an accepted sample resets the streak
     assert phase.mismatch_streak == 0
+
+
+def test_covariance_gate_and_restart_priors():
+    """The gate: P0 = 1000 I or x̂1 ≤ 0 is not trusted, a converged paper estimate is; the
+    mid-run prior has x̂3 = 0; the mirror branch measures the same Vd with x̂1 > 0."""
+    scn = load_scenario()
+    sim = simulate(scn)
+    P0 = np.diag(scn.estimator.initial_covariance_diag)
+    assert untrusted_estimate([5.0, 2.0, 3.0], P0, 10.0, 100.0) == 'uncertain_rate'
+    assert untrusted_estimate([5.0, 2.0, 3.0], np.diag([1.0, 1e3, 1.0]), 10.0, 100.0) == \
+        'uncertain_bearing'
+    assert untrusted_estimate([-5.0, 2.0, 0.0], np.eye(3), 10.0, 100.0) == \
+        'nonpositive_amplitude'
+    assert untrusted_estimate([5.0, math.nan, 0.0], np.eye(3), 10.0, 100.0) == 'nonfinite'
+    # the paper run: once trusted (step 3), every later estimate is trusted (cold start kept)
+    verdicts = [untrusted_estimate(sim.estimate[0, k], sim.covariance[0, k], 10.0, 100.0)
+                for k in range(scn.steps + 1)]
+    first = verdicts.index(None)
+    assert 0 < first <= 5 and all(v is None for v in verdicts[first:]), verdicts[:8]
+    x, P = blind_restart_prior([5.0, 2.0, 3.0], [1e3, 1e3, 1e3], 1.0)
+    assert list(x) == [5.0, 2.0, 0.0] and np.allclose(np.diag(P), [1e3, 1e3, 1.0])
+    with pytest.raises(ValueError):
+        blind_restart_prior([5.0, 2.0, 3.0], [1e3, 1e3, 1e3], 0.0)
+    cov = np.array([[2.0, 0.3, 0.1], [0.3, 1.0, 0.2], [0.1, 0.2, 0.5]])
+    x, P, flipped = positive_branch([-4.0, 2.5, 0.1], cov)
+    assert flipped and x[0] == 4.0 and x[1] == pytest.approx(2.5 - math.pi)
+    for psi in (0.0, 1.0, -2.0):
+        assert x[0] * math.cos(x[1] + psi) == pytest.approx(-4.0 * math.cos(2.5 + psi))
+    J = np.diag([-1.0, 1.0, 1.0])
+    assert np.allclose(P, J @ cov @ J)
+    same = positive_branch([4.0, 2.5, 0.1], cov)
+    assert not same[2] and np.array_equal(same[1], cov)
 
 
 def test_check_command_rejects_nonfinite_and_beyond_the_hard_limit():

@@ -237,11 +237,16 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('validation.psi_tolerance_rad', 'double', 'allowed difference of ψ from the '
               'scan sequence', 'rad', min_value=0.0),
     ParamSpec('checkpoint_path', 'string', "file of the estimator's last (x̂, P), written "
-              'every heartbeat; a restarted estimator starts from it (empty: from the '
-              'prior)'),
+              'every step; a restarted estimator starts from it (empty: '
+              '$ROS_HOME/uwoc/checkpoints/<namespace>/estimator.json; off: none, a restart '
+              'starts from the prior)'),
     ParamSpec('checkpoint_max_gap_steps', 'integer', 'use the checkpoint only if the first '
               'sample after a restart is at most this many steps newer', 'step',
               min_value=0),
+    ParamSpec('restart_rate_variance', 'double', 'a restart in the middle of a lockstep run '
+              'without a usable checkpoint starts from the prior with x̂3 = 0 and this P33 '
+              '(core/safety.py blind_restart_prior)', '(rad/step)²', min_value=0.0,
+              exclusive_min=True),
     # controller
     ParamSpec('controller', 'string', 'active controller, switchable at run time '
               '(initialised from controller.name)', choices=CONTROLLER_NAMES),
@@ -254,6 +259,12 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('stale_estimate_timeout_s', 'double', 'no estimate for this long (steady '
               'clock): send the safe command u = −clip(x̂3, ±u_max) on the propagated '
               'last estimate, once per timeout, until estimates return', 's',
+              min_value=0.0, exclusive_min=True),
+    ParamSpec('covariance_gate.max_rate_variance', 'double', 'an estimate whose P33 exceeds '
+              'this is not acted on (safe command on the last trusted estimate instead), once '
+              'an estimate was trusted in this run (the cold start from P0 is not gated)',
+              '(rad/step)²', min_value=0.0, exclusive_min=True),
+    ParamSpec('covariance_gate.max_bearing_variance', 'double', 'the same for P22', 'rad²',
               min_value=0.0, exclusive_min=True),
     # recorder
     ParamSpec('bag_dir', 'string', 'bag directory to create (empty: '
@@ -278,10 +289,10 @@ NODE_PARAMETER_NAMES: dict[str, tuple[str, ...]] = {
     'channel': ('start_time_s', 'deferred_publish_s', 'command_timeout_s', 'exit_when_done',
                 'start_not_before_unix_s', 'missing_command.', 'actuator.', 'fault.'),
     'estimator': ('start_time_s', 'deferred_publish_s', 'validation.', 'checkpoint_path',
-                  'checkpoint_max_gap_steps'),
+                  'checkpoint_max_gap_steps', 'restart_rate_variance'),
     'controller': ('start_time_s', 'deferred_publish_s', 'controller',
                    'controller_checkpoint_path', 'controller_checkpoint_max_gap_steps',
-                   'stale_estimate_timeout_s'),
+                   'stale_estimate_timeout_s', 'covariance_gate.'),
     'recorder': ('bag_dir', 'discovery_period_s', 'chunk_size', 'flush_interval_s'),
 }
 SCENARIO_KEYS_OF: dict[str, tuple[str, ...]] = {

@@ -168,7 +168,7 @@ DIAGNOSTICS = Topic(
 #: ``controller/step`` ``status``: the index of the controller's status in this list
 #: (``fallback:<reason>`` counts as ``fallback``; any other status as len(list)).
 CONTROLLER_STATUSES = ('ok', 'fallback', 'nonfinite_input', 'nonfinite_command',
-                       'stale_estimate')
+                       'stale_estimate', 'untrusted_estimate')
 CONTROLLER_STEP = Topic(
     'controller/step', 'sensor_msgs/msg/JointState', STREAM,
     'one message per command, stamped as the command: u_k as sent and as the law asked, the '

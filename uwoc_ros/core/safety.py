@@ -15,6 +15,8 @@ command for a stale estimate, the estimator's restart prior, channel fault injec
   covariance grows with the gap.
 * :class:`FaultPlan` / :func:`inject_vd` are the channel's fault injection (NaN samples,
   a multiplicative fade window).
+* :func:`untrusted_estimate` is the controller's covariance gate: an estimate whose covariance
+  says it knows (next to) nothing, or with a non-positive amplitude, is not acted on.
 * :func:`check_command` decides whether the actuator may apply a received command (finite and
   within its hard limit), and if not, why (one of :data:`COMMAND_REJECT_REASONS`).
 """
@@ -256,6 +258,34 @@ def check_command(command: float, hard_limit: float) -> str | None:
     return None
 
 
+#: Why the controller's covariance gate did not trust an estimate.
+GATE_REASONS = ('uncertain_rate', 'uncertain_bearing', 'nonpositive_amplitude', 'nonfinite')
+
+
+def untrusted_estimate(estimate: Sequence[float], covariance, max_rate_variance: float,
+                       max_bearing_variance: float) -> str | None:
+    """None if the controller may act on the estimate, else why not (:data:`GATE_REASONS`).
+
+    An estimate is not trusted when its velocity variance P33 exceeds ``max_rate_variance``
+    ((rad/step)²) or its bearing variance P22 exceeds ``max_bearing_variance`` (rad²): the
+    filter says it does not know where the receiver points or how fast it turns (P0 = 1000 I
+    of a restart from the prior); or when x̂1 ≤ 0 (the amplitude of Vd = x1 cos(x2 + ψ) is
+    positive; x̂1 < 0 with x̂2 + π is the measurement's mirror image, into which a filter
+    started from far away can fall).
+    """
+    x = np.asarray(estimate, dtype=float).reshape(3)
+    P = np.asarray(covariance, dtype=float).reshape(3, 3)
+    if not (np.isfinite(x).all() and np.isfinite(P).all()):
+        return 'nonfinite'
+    if P[2, 2] > max_rate_variance:
+        return 'uncertain_rate'
+    if P[1, 1] > max_bearing_variance:
+        return 'uncertain_bearing'
+    if x[0] <= 0.0:
+        return 'nonpositive_amplitude'
+    return None
+
+
 def safe_command(estimate: Sequence[float], u_max: float) -> tuple[float, np.ndarray]:
     """The command for a stale estimate and the estimate it leads to.
 
@@ -318,6 +348,46 @@ def restart_prior(estimate: Sequence[float], covariance, gap_steps: int,
         x = A_MATRIX @ x
         P = A_MATRIX @ P @ A_MATRIX.T + Q
     return x, 0.5 * (P + P.T)
+
+
+def blind_restart_prior(initial_estimate: Sequence[float], initial_covariance_diag,
+                        rate_variance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Prior of an estimator restarted in the middle of a run without a usable checkpoint.
+
+    The Table I prior (x̂3 = 3 rad/step, P0 = 1000 I) is the receiver's state at step 0 only;
+    mid-run, the controller's safe commands have stopped the rotation while the estimator was
+    away (u = −clip(x̂3, ±u_max), :func:`safe_command`), so x̂3 = 0 with variance
+    ``rate_variance`` ((rad/step)²); amplitude and bearing keep the prior's x̂ and P0 (unknown).
+    From the Table I prior the filter was measured to fall into the measurement's mirror
+    image (x̂1 < 0, x̂3 ≈ 2π) and never re-acquire.
+    """
+    if not rate_variance > 0.0 or not math.isfinite(rate_variance):
+        raise ValueError(f'blind_restart_prior: rate_variance must be finite and > 0, got '
+                         f'{rate_variance}')
+    x = np.asarray(initial_estimate, dtype=float).reshape(3).copy()
+    P = np.diag(np.asarray(initial_covariance_diag, dtype=float).reshape(3))
+    x[2], P[2, 2] = 0.0, rate_variance
+    return x, P
+
+
+def positive_branch(estimate: Sequence[float], covariance) -> tuple[np.ndarray, np.ndarray,
+                                                                     bool]:
+    """(x̂, P) on the branch x̂1 ≥ 0 of the measurement's mirror symmetry; flipped or not.
+
+    Vd = x1 cos(x2 + ψ) is unchanged by (x1, x2) → (−x1, x2 + π), and the model's dynamics
+    commute with it (x1 is constant, x2 ← x2 + x3), so a filter on the branch x̂1 < 0 is
+    equivalent to its mirror image, whose x̂2 is the real bearing: x̂1 → −x̂1, x̂2 → x̂2 − π,
+    P → J P J with J = diag(−1, 1, 1). A filter started from far away (a restart from the prior)
+    can fall on that branch; the controller would then turn the receiver by π.
+    """
+    x = np.asarray(estimate, dtype=float).reshape(3).copy()
+    P = np.asarray(covariance, dtype=float).reshape(3, 3).copy()
+    if not x[0] < 0.0:
+        return x, P, False
+    x[0], x[1] = -x[0], x[1] - math.pi
+    P[0, 1:] *= -1.0
+    P[1:, 0] *= -1.0
+    return x, P, True
 
 
 @dataclass(frozen=True)

@@ -248,6 +248,25 @@ class UwocNode(Node):
         for work in pending:
             work()
 
+    def checkpoint_path(self, parameter: str) -> Path | None:
+        """The checkpoint file of parameter ``parameter``: its value, or for ``''`` the
+        default ``$ROS_HOME/uwoc/checkpoints/<namespace>/<node>.json`` (ROS_HOME defaults to
+        ``~/.ros``), or None for ``off``."""
+        value = self.get_parameter(parameter).value
+        if value == 'off':
+            return None
+        if value:
+            return Path(value)
+        home = Path(os.environ.get('ROS_HOME') or Path.home() / '.ros')
+        label = self.get_namespace().strip('/').replace('/', '_') or 'root'
+        path = home / 'uwoc' / 'checkpoints' / label / f'{self.node_key}.json'
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            self.get_logger().warning(f'no checkpoint ({path.parent}: {error})')
+            return None
+        return path
+
     def read_checkpoint(self, path: Path | None, stamp: int, dt_ns: int, max_gap_steps: int
                         ) -> tuple[dict[str, Any], int] | None:
         """A checkpoint of :meth:`write_checkpoint_file` that is 1 … ``max_gap_steps`` steps

@@ -27,6 +27,16 @@ start and set-point flags, the static laws' transfer offset) is written after ev
 (atomic replace, off the loop's critical path); a restarted controller whose first estimate is
 1 … ``controller_checkpoint_max_gap_steps`` steps newer and that runs the same controller
 continues from it, otherwise it starts fresh (logged; ``started_from`` in its stats).
+
+Covariance gate (:func:`uwoc_ros.core.safety.untrusted_estimate`): once an estimate of the run
+was trusted (P33 ≤ ``covariance_gate.max_rate_variance``, P22 ≤
+``covariance_gate.max_bearing_variance``, x̂1 > 0), an estimate that fails the gate (an
+estimator restarted from the prior P0 = 1000 I says it knows nothing) is not acted on: the
+command for it is the safe command on the last trusted estimate propagated with the safe
+commands sent since (status ``untrusted_estimate``, WARN, counted as ``gated_estimates``),
+until an estimate passes again. The paper's cold start from P0 at step 0 is not gated (no
+estimate was trusted yet), so it stays exactly as it is; a controller restarted mid-run in
+lockstep (first estimate after step 0) gates from its first estimate on.
 """
 
 from __future__ import annotations
@@ -41,7 +51,7 @@ from rcl_interfaces.msg import SetParametersResult
 from uwoc_ros.contract import messages as msgs
 from uwoc_ros.contract import topics
 from uwoc_ros.core.control.controllers import make_controller
-from uwoc_ros.core.safety import safe_command, stale_command_stamp
+from uwoc_ros.core.safety import safe_command, stale_command_stamp, untrusted_estimate
 from uwoc_ros.core.schema import scenario_from_params
 from uwoc_ros.nodes.base import UwocNode, run
 
@@ -86,6 +96,13 @@ class ControllerNode(UwocNode):
         self.stale_events = 0
         self.safe_commands = 0
         self.last_safe_stamp = 0
+        self.max_rate_var = self.get_parameter('covariance_gate.max_rate_variance').value
+        self.max_bearing_var = self.get_parameter('covariance_gate.max_bearing_variance').value
+        self.gate_armed = False           # an estimate of this run was trusted
+        self.gated_estimate = None        # last trusted estimate, propagated while gated
+        self.trusted_estimate = None
+        self.gated_estimates = 0
+        self.t0_ns = topics.period_ns(self.get_parameter('start_time_s').value)
         # real time: how far the channel's samples lag their stamps (wall clock at arrival of
         # the estimate minus its stamp; the smallest of the last ones, robust to latency spikes)
         self.arrival_lags_ns: deque[int] = deque(maxlen=10)
@@ -199,6 +216,10 @@ class ControllerNode(UwocNode):
         if not self.checkpoint_checked:
             self.checkpoint_checked = True
             self.restore_checkpoint(stamp)
+            # restarted in the middle of a lockstep run: the estimator is running, gate at once
+            self.gate_armed = self.mode == 'lockstep' and stamp > self.t0_ns
+        if self.gate(stamp, x_hat, msgs.unpack_covariance(msg), setpoint):
+            return
         started = time.perf_counter()
         out = self.ctrl.compute(estimate, setpoint)
         elapsed = time.perf_counter() - started
@@ -230,6 +251,52 @@ class ControllerNode(UwocNode):
             state = self.ctrl.state()       # now: the memory this command left
             self.defer(lambda: self.write_checkpoint_file(self.checkpoint, stamp,
                                                           {'state': state}))
+
+    def gate(self, stamp: int, x_hat, covariance, setpoint) -> bool:
+        """Covariance gate: True if estimate ``stamp`` was not trusted and its safe command
+        was sent instead of the controller's."""
+        reason = untrusted_estimate(x_hat, covariance, self.max_rate_var, self.max_bearing_var)
+        if reason is None:
+            if self.gated_estimate is not None:
+                self.get_logger().info(f'estimate trusted again at stamp {stamp} '
+                                       f'({self.gated_estimates} gated so far)')
+            self.gate_armed, self.gated_estimate = True, None
+            self.trusted_estimate = np.array(x_hat, dtype=float)
+            return False
+        if not self.gate_armed:
+            return False          # the run's cold start: the paper's loop, unchanged
+        if self.gated_estimate is None:
+            self.gated_estimate = (self.trusted_estimate if self.trusted_estimate is not None
+                                   else np.zeros(3))
+        u, self.gated_estimate = safe_command(self.gated_estimate, self.scn.controller.u_max)
+        self.gated_estimates += 1
+        self.last_step_stamp, self.last_command = stamp, u
+        self.get_logger().warn(f'estimate stamped {stamp} not trusted ({reason}: P22 '
+                               f'{covariance[1][1]:.3g}, P33 {covariance[2][2]:.3g}, x̂1 '
+                               f'{x_hat[0]:.3g}): safe command u = {u:.4f}',
+                               throttle_duration_sec=1.0)
+        self.publish('command', msgs.pack_command(stamp, u, topics.COMMAND.frame_id))
+        r2 = float(setpoint[0, 0])
+        step = {'command': u, 'raw_command': u, 'u_max': float(self.ctrl.u_max),
+                'setpoint': r2, 'status': msgs.controller_status_code('untrusted_estimate'),
+                'violated': 0.0, 'clipped': 0.0, 'fallbacks': self.fallbacks,
+                'safe_commands': self.safe_commands, 'switches': self.switches}
+        self.publish_deferred('step', lambda: msgs.pack_step(topics.CONTROLLER_STEP, stamp,
+                                                             step))
+        values = {'controller': self.name, 'command': u, 'raw': u,
+                  'status': 'untrusted_estimate', 'gate_reason': reason, 'setpoint': r2,
+                  'gated_estimates': self.gated_estimates, 'safe_commands': self.safe_commands,
+                  'stale_events': self.stale_events,
+                  'published.command': self.published['command']}
+
+        def build():
+            values['published.diagnostics'] = self.published['diagnostics'] + 1
+            return msgs.pack_diagnostics(stamp, self.diagnostics_name(), values,
+                                         message='untrusted estimate: safe command',
+                                         level='warn')
+
+        self.publish_deferred('diagnostics', build)
+        return True
 
     def restore_checkpoint(self, stamp: int) -> None:
         """Restart: continue from the checkpoint if it is of this controller and recent."""
@@ -385,7 +452,8 @@ class ControllerNode(UwocNode):
         stats = super().stats()
         stats.update({'controller': self.name, 'switches': self.switches,
                       'safe_commands': self.safe_commands, 'stale_events': self.stale_events,
-                      'started_from': self.restored})
+                      'started_from': self.restored,
+                      'gated_estimates': self.gated_estimates})
         return stats
 
 

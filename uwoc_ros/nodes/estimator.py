@@ -11,15 +11,20 @@ predict-only steps, stamp gaps) on the heartbeat.
 Every sample is checked first (:func:`uwoc_ros.core.safety.check_sample`): an implausible
 Vd or ψ is rejected (counted per reason, logged with throttling) and the filter does a
 predict-only step (an estimate is still published, so the loop goes on); a stamp that is not
-newer than the last one is dropped without any step. With ``checkpoint_path`` the last (x̂, P)
-is written at every step and a restarted estimator starts from it (predicted over the gap,
-:func:`uwoc_ros.core.safety.restart_prior`), else from the prior.
+newer than the last one is dropped without any step.
+
+Restart: the last (x̂, P) is written at every step (after the estimate went out) to
+``checkpoint_path``, by default ``$ROS_HOME/uwoc/checkpoints/<namespace>/estimator.json``
+(``off``: none), and marked ``ended`` when the node stops cleanly. A restarted estimator whose
+first sample is 1 … ``checkpoint_max_gap_steps`` steps newer than a checkpoint that did not end
+starts from it (predicted over the gap, :func:`uwoc_ros.core.safety.restart_prior`), else from
+the prior. The run's cold start (lockstep: the sample stamped t_0) always starts from the
+prior, as in the paper.
 """
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 from uwoc_ros.contract import messages as msgs
 from uwoc_ros.contract import topics
@@ -29,7 +34,9 @@ from uwoc_ros.core.safety import (
     REJECT_REASONS,
     SampleLimits,
     ScanPhase,
+    blind_restart_prior,
     check_sample,
+    positive_branch,
     rejected_step,
     restart_prior,
 )
@@ -60,9 +67,10 @@ class Estimator(UwocNode):
             if self.mode == 'lockstep' else None
         self.phase = ScanPhase(scan_offsets_rad(self.scn.scan), self.dt_ns, t0_ns, tolerance)
         self.rejected = dict.fromkeys(REJECT_REASONS, 0)
-        path = self.get_parameter('checkpoint_path').value
-        self.checkpoint = Path(path) if path else None
+        self.t0_ns = t0_ns
+        self.checkpoint = self.checkpoint_path('checkpoint_path')
         self.restored = 'prior'
+        self.mirror_flips = 0
         self.make_publisher('estimate', topics.ESTIMATE)
         self.make_publisher('step', topics.ESTIMATOR_STEP)
         self.make_publisher('diagnostics', topics.DIAGNOSTICS)
@@ -100,12 +108,24 @@ class Estimator(UwocNode):
             predict_only = bool(self.ekf.step(applied, vd, psi).predict_only[0])
         self.samples += 1
         self.last_stamp = stamp
+        if self.ekf.x[0, 0] < 0.0:   # never in a normal run (x̂1 ≈ 5 V); after a restart
+            self.ekf.x[0], self.ekf.P[0], _ = positive_branch(self.ekf.x[0], self.ekf.P[0])
+            self.mirror_flips += 1
+            self.get_logger().warning(f'estimate stamped {stamp} had x̂1 < 0: taken on its '
+                                      f'mirror branch ({self.mirror_flips} so far)',
+                                      throttle_duration_sec=1.0)
         x, P = self.ekf.x[0], self.ekf.P[0]
         self.publish('estimate', msgs.pack_estimate(stamp, x, P, topics.ESTIMATE.frame_id))
         step = self.step_figures(reason, predict_only)
         self.publish_deferred('step', lambda: msgs.pack_step(topics.ESTIMATOR_STEP, stamp, step))
         if self.checkpoint is not None:
             self.write_checkpoint(stamp, x, P)
+
+    def close(self) -> None:
+        """A clean stop: the checkpoint is marked ``ended`` (a later start is a new run)."""
+        if self.checkpoint is not None and self.last_stamp is not None:
+            self.write_checkpoint(self.last_stamp, self.ekf.x[0], self.ekf.P[0], ended=True)
+        super().close()
 
     def step_figures(self, reason: str | None, predict_only: bool) -> dict[str, float]:
         """The ``estimator/step`` figures of the estimate just published."""
@@ -120,24 +140,47 @@ class Estimator(UwocNode):
 
     def restore(self, stamp: int) -> None:
         """Restart: start from the checkpoint if it is recent (predicted over the gap)."""
+        if stamp == self.t0_ns:
+            return               # lockstep: sample 0, the run's cold start from the prior
         found = self.read_checkpoint(self.checkpoint, stamp, self.dt_ns,
                                      self.get_parameter('checkpoint_max_gap_steps').value)
-        if found is None:
-            return
-        saved, gap = found
+        if found is not None and found[0].get('ended'):
+            self.get_logger().info(f'checkpoint {self.checkpoint} is of a run that ended: '
+                                   'not used')
+            found = None
         try:
+            if found is None:
+                self.blind_restart(stamp)
+                return
+            saved, gap = found
             x, P = restart_prior(saved['x'], saved['P'], gap, self.ekf.process_cov)
         except (ValueError, KeyError, TypeError) as error:
             self.get_logger().warning(f'checkpoint {self.checkpoint} unusable: {error}')
+            self.blind_restart(stamp)
             return
         self.ekf.reset(x, P)
         self.restored = f'checkpoint stamped {saved["stamp_ns"]}, gap {gap} steps'
         self.get_logger().info(f'restarted from the {self.restored}')
 
-    def write_checkpoint(self, stamp: int, x, P) -> None:
+    def blind_restart(self, stamp: int) -> None:
+        """No usable checkpoint: in the middle of a lockstep run (a stamp after t_0) the prior
+        with x̂3 = 0 (:func:`uwoc_ros.core.safety.blind_restart_prior`); in real time, where
+        the run's start is not known here, the Table I prior."""
+        if self.t0_ns is None or stamp <= self.t0_ns:
+            return
+        config = self.scn.estimator
+        x, P = blind_restart_prior(config.initial_estimate, config.initial_covariance_diag,
+                                   self.get_parameter('restart_rate_variance').value)
+        self.ekf.reset(x, P)
+        self.restored = 'mid-run prior (x̂3 = 0)'
+        self.get_logger().warning(f'no usable checkpoint at stamp {stamp} (mid-run): starting '
+                                  f'from the prior with x̂3 = 0, P33 {P[2, 2]:g}')
+
+    def write_checkpoint(self, stamp: int, x, P, ended: bool = False) -> None:
         """(x̂, P) of the last step, replaced atomically."""
         self.write_checkpoint_file(self.checkpoint, stamp, {
-            'x': [float(v) for v in x], 'P': [[float(v) for v in row] for row in P]})
+            'x': [float(v) for v in x], 'P': [[float(v) for v in row] for row in P],
+            'ended': ended})
 
     def heartbeat(self) -> None:
         """Rejections and predict-only steps."""
@@ -150,7 +193,7 @@ class Estimator(UwocNode):
             **{f'rejected.{reason}': n for reason, n in self.rejected.items()},
             'predict_only_steps': int(self.ekf.predict_only_steps[0]),
             'updates': int(self.ekf.updates[0]), 'started_from': self.restored,
-            'scan_phase_relearned': self.phase.relearned,
+            'scan_phase_relearned': self.phase.relearned, 'mirror_flips': self.mirror_flips,
             'covariance_trace': float(self.ekf.P[0].trace()),
             'published.estimate': self.published['estimate'],
             'published.diagnostics': self.published['diagnostics'] + 1}
