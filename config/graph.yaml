@@ -33,6 +33,8 @@
       policy: brake               # hold | zero | brake (u = -clip(x3, +-u_max), true state)
     actuator:
       hard_limit: 5.0             # [rad/step²] |u| beyond: never applied (>= controller.u_max)
+    channel_checkpoint_path: ''   # '' -> $ROS_HOME/uwoc/checkpoints/<ns>/channel.json; off
+    channel_checkpoint_max_age_s: 60.0  # [s] a restarted channel continues a run this recent
     fault:                        # fault injection (tests, docs/reliability.md); 0 steps: off
       vd_nan_start_step: 0        # first sample whose Vd is NaN
       vd_nan_steps: 0             # number of NaN samples [step]

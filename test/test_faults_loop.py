@@ -243,3 +243,69 @@ def test_estimator_restart_with_defaults_keeps_the_receiver(tmp_path):
           f'(checkpoint), {after:.3f} rad after the second (prior, '
           f'{controller["gated_estimates"]} gated estimates), {end:.3f} rad in the last 100 '
           f'steps; notes {score.notes[-2:]}')
+
+
+def test_channel_restart_continues_its_run(tmp_path):
+    """The channel is SIGKILLed mid-run and restarted with the default settings: it continues
+    its own run from its default checkpoint (state, generator state, step) instead of starting
+    a new one (x0 again, at t_0): every truth stamp once (the resumed sample again, the same),
+    the truth after the restart follows from the recorded commands and the seed's noise
+    exactly as an uninterrupted channel's would, the estimator is never reset, and the bag
+    scores as one run. Today the restarted channel starts over at step 0."""
+    import rclpy
+
+    from uwoc_ros.analysis.score.bag_score import score_bag
+    from uwoc_ros.core.sim import _noise
+    from uwoc_ros.core.world.paper_plant import propagate
+
+    ns, steps = f'/chdef{SUFFIX}', 800
+    env = private_env(tmp_path)
+    bag, logs = tmp_path / 'bag', tmp_path / 'logs'
+    extra = ['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.3',
+             '-p', 'stale_estimate_timeout_s:=0.2']
+    graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
+                  controller='lqr', extra=extra)
+    context = ros_context(env['ROS_DOMAIN_ID'])
+    try:
+        assert wait_for_graph_ready(graph), graph.log('channel')
+        executor, latest = watch(context, ns)
+        assert spin_until(executor, lambda: latest['truth'] >= 300, 120.0), latest
+        killed_at = latest['truth']
+        restart_node(graph, 'channel', ns, env, extra, logs, 'killed')
+        spin_while_running(graph, executor, 'channel', 300.0)
+        result = graph.run_to_completion(30.0)
+    finally:
+        rclpy.try_shutdown(context=context)
+        graph.stop()
+    assert result.ok, (result.exit_codes, graph.log('channel')[-2000:])
+    from uwoc_ros.bag.reader import read_bag
+
+    truth: dict[int, list] = {}
+    applied: dict[int, float] = {}
+    for topic, _, _, msg in read_bag(bag):
+        if topic == f'{ns}/truth':
+            truth.setdefault(step_of(msg), []).append(np.array(msg.position))
+        elif topic == f'{ns}/photodiode' and step_of(msg) > 0:
+            applied[step_of(msg) - 1] = msg.position[2]
+    assert sorted(truth) == list(range(steps + 1))
+    repeated = {k: len(v) for k, v in truth.items() if len(v) > 1}
+    assert len(repeated) <= 2 and all(k >= killed_at - 2 for k in repeated), repeated
+    assert all(np.array_equal(v[0], w) for v in truth.values() for w in v)   # the same sample
+    # the generator continued: x_{k+1} = A x_k + B u_k + w_k with the seed's w_k throughout
+    scenario = load_scenario(overrides={'steps': steps})
+    _, w, _ = _noise(scenario.plant, np.array([scenario.seed]), steps)
+    for k in range(steps):
+        expected = propagate(truth[k][0][None, :], np.array([applied[k]]), w[:, k])[0]
+        assert np.abs(truth[k + 1][0] - expected).max() <= 1e-9, (k, truth[k + 1][0], expected)
+    log = graph.log('channel')
+    assert 'resumed the run at step' in log, log[-1500:]
+    assert result.stats['channel']['steps'] == steps and result.stats['channel']['done']
+    estimator = result.stats['estimator']
+    assert estimator['published']['estimate'] >= steps - 2     # never restarted: one filter
+    score = score_bag(bag)
+    gaps = {t.rsplit('/', 1)[-1]: g for t, g in score.topic_gaps.items()}
+    assert gaps['truth']['missing'] == 0, gaps
+    assert math.isfinite(score.figures['tracking_rmse_x2'])
+    print(f'\nchannel killed at step {killed_at}; repeated samples {repeated}; '
+          f'deadline misses after the resume {result.stats["channel"]["deadline_misses"]}; '
+          f'{score.notes[-1:]}')

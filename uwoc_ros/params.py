@@ -218,6 +218,13 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'by reason; the step counts as missing its command); must be >= controller.u_max, '
               'whose violations are applied and counted', 'rad/step²', min_value=0.0,
               exclusive_min=True),
+    ParamSpec('channel_checkpoint_path', 'string', "file of the channel's run (step, true "
+              'state, generator state, counters), written after every sample; a restarted '
+              'channel continues the run from it (empty: '
+              '$ROS_HOME/uwoc/checkpoints/<namespace>/channel.json; off: none)'),
+    ParamSpec('channel_checkpoint_max_age_s', 'double', 'continue a run from the channel '
+              'checkpoint only if it was written at most this long ago (wall clock)', 's',
+              min_value=0.0),
     # fault injection (issue 6, core/safety.py FaultPlan); 0 steps: off
     ParamSpec('fault.vd_nan_start_step', 'integer', 'fault injection: first sample whose '
               'Vd is replaced by NaN', 'step', min_value=0),
@@ -287,7 +294,8 @@ COMMON_NODE_PARAMETERS = ('mode', 'heartbeat_period_s', 'ack_timeout_s', 'execut
 NODE_PARAMETER_NAMES: dict[str, tuple[str, ...]] = {
     'transmitter': ('start_time_s', 'motion.'),
     'channel': ('start_time_s', 'deferred_publish_s', 'command_timeout_s', 'exit_when_done',
-                'start_not_before_unix_s', 'missing_command.', 'actuator.', 'fault.'),
+                'start_not_before_unix_s', 'missing_command.', 'actuator.', 'fault.',
+                'channel_checkpoint_path', 'channel_checkpoint_max_age_s'),
     'estimator': ('start_time_s', 'deferred_publish_s', 'validation.', 'checkpoint_path',
                   'checkpoint_max_gap_steps', 'restart_rate_variance'),
     'controller': ('start_time_s', 'deferred_publish_s', 'controller',

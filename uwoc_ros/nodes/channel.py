@@ -35,6 +35,16 @@ transmitter's latched link message, which carries the motion profile, has arrive
 ``steps`` steps it publishes a final diagnostics status ``run complete`` and, with
 ``exit_when_done``, exits after its subscribers acknowledged everything.
 
+Restart (issue 12 item 3): after every published sample the channel writes its run to
+``channel_checkpoint_path`` (default ``$ROS_HOME/uwoc/checkpoints/<namespace>/channel.json``,
+``off``: none): step k, t_0, the true state x_k, the generator's state, Vd_k, the last applied
+command and the counters; marked ``ended`` at the end of the run and on a clean stop. A
+channel started while a checkpoint of the same run (steps, seed, mode, Δ, t_0 in lockstep) that
+did not end was written at most ``channel_checkpoint_max_age_s`` ago continues that run: once
+the graph is ready it publishes sample k again (the estimator drops it if it had it: a
+duplicate stamp) and waits for command k as usual, so the run keeps one time line, one truth
+and one noise sequence (``run resumed`` in its diagnostics, ``resumed_from`` in its stats).
+
 Fault injection (``fault.*``, :class:`uwoc_ros.core.safety.FaultPlan`): NaN samples and a
 multiplicative fade window on the published Vd (the truth is untouched); the diagnostics count
 the injected samples (``faults.nan``, ``faults.fade``).
@@ -42,6 +52,7 @@ the injected samples (``faults.nan``, ``faults.fade``).
 
 from __future__ import annotations
 
+import json
 import time
 
 import numpy as np
@@ -135,7 +146,7 @@ class Channel(UwocNode):
         self.run_wall_s = 0.0
         # Loop latency (issue 7): steady-clock time from publishing photodiode k to the arrival
         # of the command stamped t_k; reported in diagnostics and stats (latency_summary).
-        self.sample_sent_ns: list[int] = []
+        self.sample_sent_ns: list[int | None] = []
         self.latencies_ns: list[int] = []
 
         if self.mode == 'lockstep':
@@ -148,6 +159,10 @@ class Channel(UwocNode):
         self.subscribe(topics.TRANSMITTER_LINK, self.on_link)
         self.start_timer = self.create_timer(0.05, self.try_start, clock=self.steady_clock)
         self.step_timer = None
+        self.raw_vd = float('nan')        # Vd_k before fault injection (checkpoint)
+        self.resumed_from = ''
+        self.checkpoint = self.checkpoint_path('channel_checkpoint_path')
+        self.resume = self.find_resume()
 
     # ---- start -----------------------------------------------------------------------------
 
@@ -231,16 +246,20 @@ class Channel(UwocNode):
         waited = time.monotonic() - self.wait_started
         self.started = True
         self.run_started = time.perf_counter()
-        if self.mode == 'realtime':
-            # wall-clock stamps, the frame of the transmitter's schedule in real time
-            self.t0_ns = self.get_clock().now().nanoseconds
-        self.get_logger().info(f'graph ready after {waited:.2f} s; running {self.steps} steps '
-                               f'({self.mode})')
-        v0 = initial_noise(self.rng, self.scn.plant)
-        vd = measure(self.truth, scan_offset_rad(self.offsets, 0), np.array([v0]))
-        self.k = 0
-        self.publish_sample(vd, float('nan'))
-        self.publish_diagnostics('run started')   # carries start_time_ns (real time: t_0)
+        if self.resume is not None:
+            self.get_logger().info(f'graph ready after {waited:.2f} s; resuming')
+            self.resume_run(self.resume)
+        else:
+            if self.mode == 'realtime':
+                # wall-clock stamps, the frame of the transmitter's schedule in real time
+                self.t0_ns = self.get_clock().now().nanoseconds
+            self.get_logger().info(f'graph ready after {waited:.2f} s; running {self.steps} '
+                                   f'steps ({self.mode})')
+            v0 = initial_noise(self.rng, self.scn.plant)
+            vd = measure(self.truth, scan_offset_rad(self.offsets, 0), np.array([v0]))
+            self.k = 0
+            self.publish_sample(vd, float('nan'))
+            self.publish_diagnostics('run started')   # carries start_time_ns (real time: t_0)
         if self.mode == 'lockstep':
             self.step_timer = self.create_timer(self.timeout_s, self.on_deadline,
                                                 clock=self.steady_clock)
@@ -258,7 +277,8 @@ class Channel(UwocNode):
         """Photodiode (first: the loop's input), clock and truth of sample ``self.k``."""
         stamp = self.stamp(self.k)
         psi = scan_offset_rad(self.offsets, self.k)
-        measured, fault = inject_vd(float(vd[0]), self.k, self.faults)
+        self.raw_vd = float(vd[0])
+        measured, fault = inject_vd(self.raw_vd, self.k, self.faults)
         if fault is not None:
             self.faults_injected[fault] += 1
         self.publish('photodiode', msgs.pack_photodiode(stamp, measured, psi, applied))
@@ -269,6 +289,8 @@ class Channel(UwocNode):
         self.publish_deferred('truth', lambda: msgs.pack_truth(stamp, truth))
         step = self.step_figures()
         self.publish_deferred('step', lambda: msgs.pack_step(topics.CHANNEL_STEP, stamp, step))
+        if self.checkpoint is not None:   # while the estimator works on the sample
+            self.write_run_checkpoint()
 
     def step_figures(self) -> dict[str, float]:
         """The ``channel/step`` figures of sample ``self.k``."""
@@ -339,7 +361,7 @@ class Channel(UwocNode):
                 f'second command for step {step} ({command!r}) not applied (the first wins); '
                 f'{self.duplicate_commands} so far', throttle_duration_sec=1.0)
             return
-        if 0 <= step < len(self.sample_sent_ns):
+        if 0 <= step < len(self.sample_sent_ns) and self.sample_sent_ns[step] is not None:
             self.latencies_ns.append(time.monotonic_ns() - self.sample_sent_ns[step])
         if step < self.k:
             self.late_commands += 1
@@ -382,6 +404,72 @@ class Channel(UwocNode):
         except ValueError as error:
             self.get_logger().error(f'ignoring transmitter motion: {error}')
         self.link_received = True
+
+    # ---- restart -----------------------------------------------------------------------------
+
+    def run_identity(self) -> dict:
+        """What a checkpoint must match to be this run's."""
+        return {'steps': self.steps, 'seed': self.scn.seed, 'mode': self.mode,
+                'dt_ns': self.dt_ns, 't0_ns': self.t0_ns if self.mode == 'lockstep' else None}
+
+    def write_run_checkpoint(self, ended: bool = False) -> None:
+        """The run as of sample ``self.k`` (atomic replace)."""
+        self.write_checkpoint_file(self.checkpoint, self.stamp(self.k), {
+            'identity': self.run_identity(), 'ended': ended, 'written_unix_s': time.time(),
+            'k': self.k, 't0_ns': self.t0_ns, 'truth': [float(v) for v in self.truth[0]],
+            'rng': self.rng.bit_generator.state, 'vd': self.raw_vd,
+            'last_command': self.last_command, 'missed_in_a_row': self.missed_in_a_row,
+            'counters': {'deadline_misses': self.deadline_misses,
+                         'timeout_commands': self.timeout_commands,
+                         'late_commands': self.late_commands,
+                         'commands_received': self.commands_received,
+                         'duplicate_commands': self.duplicate_commands},
+            'rejected_commands': self.rejected_commands, 'faults': self.faults_injected})
+
+    def find_resume(self) -> dict | None:
+        """The checkpoint of this run to continue, or None (a new run; logged why)."""
+        if self.checkpoint is None or not self.checkpoint.is_file():
+            return None
+        try:
+            saved = json.loads(self.checkpoint.read_text())
+            age = time.time() - float(saved['written_unix_s'])
+            why = ('the run ended' if saved['ended'] else
+                   'of another run' if saved['identity'] != self.run_identity() else
+                   f'written {age:.0f} s ago (limit channel_checkpoint_max_age_s)'
+                   if age > self.get_parameter('channel_checkpoint_max_age_s').value else
+                   None)
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            why = f'unusable: {error}'
+        if why is not None:
+            self.get_logger().info(f'checkpoint {self.checkpoint} not continued ({why}): '
+                                   'a new run')
+            return None
+        return saved
+
+    def resume_run(self, saved: dict) -> None:
+        """Continue the checkpointed run: its state, generator, counters; sample k again."""
+        self.k, self.t0_ns = int(saved['k']), int(saved['t0_ns'])
+        self.truth = np.asarray(saved['truth'], dtype=float)[None, :]
+        self.rng.bit_generator.state = saved['rng']
+        self.last_command = float(saved['last_command'])
+        self.missed_in_a_row = int(saved['missed_in_a_row'])
+        for name, value in saved['counters'].items():
+            setattr(self, name, int(value))
+        self.rejected_commands.update(saved['rejected_commands'])
+        self.sample_sent_ns = [None] * self.k
+        self.answered = set(range(self.k))       # earlier samples had their commands
+        self.resumed_from = f'checkpoint of step {self.k}'
+        self.get_logger().warning(f'resumed the run at step {self.k} from {self.checkpoint}')
+        self.publish_sample(np.array([float(saved['vd'])]),
+                            self.last_command if self.k > 0 else float('nan'))
+        self.faults_injected.update(saved['faults'])   # sample k was counted already
+        self.publish_diagnostics('run resumed')
+
+    def close(self) -> None:
+        """A clean stop: the checkpoint is marked ``ended`` (a later start is a new run)."""
+        if self.checkpoint is not None and self.started:
+            self.write_run_checkpoint(ended=True)
+        super().close()
 
     # ---- reporting -------------------------------------------------------------------------
 
@@ -433,6 +521,8 @@ class Channel(UwocNode):
             f'({self.steps / max(self.run_wall_s, 1e-9):.0f} steps/s), '
             f'{self.deadline_misses} deadline misses, {self.late_commands} late commands')
         self.publish_diagnostics('run complete')
+        if self.checkpoint is not None:
+            self.write_run_checkpoint(ended=True)
         if self.exit_when_done:
             self.finished = True
 
@@ -446,7 +536,8 @@ class Channel(UwocNode):
                       'timeout_commands': self.timeout_commands,
                       'late_commands': self.late_commands, 'done': self.done,
                       'rejected_commands': dict(self.rejected_commands),
-                      'duplicate_commands': self.duplicate_commands})
+                      'duplicate_commands': self.duplicate_commands,
+                      'resumed_from': self.resumed_from})
         stats.update(latency_summary(self.latencies_ns))
         return stats
 
