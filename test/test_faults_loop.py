@@ -19,6 +19,7 @@ import os
 from pathlib import Path
 import signal
 import subprocess
+import sys
 import time
 
 from graph_helpers import (  # test/graph_helpers.py
@@ -309,3 +310,103 @@ def test_channel_restart_continues_its_run(tmp_path):
     print(f'\nchannel killed at step {killed_at}; repeated samples {repeated}; '
           f'deadline misses after the resume {result.stats["channel"]["deadline_misses"]}; '
           f'{score.notes[-1:]}')
+
+
+# --------------------------------------------------------------------------------------------
+# Item 5: a stalled outside subscriber
+# --------------------------------------------------------------------------------------------
+
+STALLED_SUBSCRIBER = """
+import sys, time
+import rclpy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from geometry_msgs.msg import AccelStamped, PoseWithCovarianceStamped
+from sensor_msgs.msg import JointState
+ns, sleep_s = sys.argv[1], float(sys.argv[2])
+rclpy.init()
+node = rclpy.create_node('stalled')
+qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+for name, kind in (('truth', JointState), ('photodiode', JointState),
+                   ('channel/step', JointState), ('estimate', PoseWithCovarianceStamped),
+                   ('command', AccelStamped)):
+    node.create_subscription(kind, f'{ns}/{name}', lambda m: time.sleep(sleep_s), qos)
+print('subscribed', flush=True)
+rclpy.spin(node)
+"""
+LONG_LEASE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="long_lease" is_default_profile="true">
+    <rtps><builtin><discovery_config>
+      <leaseDuration><sec>1000</sec></leaseDuration>
+    </discovery_config></builtin></rtps>
+  </participant>
+</profiles>
+"""
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of a process (MiB), NaN once it is gone."""
+    try:
+        with open(f'/proc/{pid}/status') as status:
+            for line in status:
+                if line.startswith('VmRSS:'):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return math.nan
+
+
+@pytest.mark.slow
+def test_stalled_outside_subscriber_neither_stalls_nor_grows_the_loop(tmp_path):
+    """An outside process subscribes to the loop's topics reliably with KEEP_ALL history and
+    sleeps in its callback, then freezes (SIGSTOP, with a participant lease long enough that
+    DDS keeps it matched): the pair's writers keep at most STREAM_DEPTH samples for it, so the
+    run completes (today, with KEEP_ALL writers, the channel's writer history fills up, publish
+    fails at Fast DDS's 5000-sample limit and the channel dies) and the channel's memory
+    stops growing once the history is full."""
+    from uwoc_ros.contract.topics import STREAM, STREAM_DEPTH
+
+    assert STREAM.history == 'keep_last' and STREAM.depth == STREAM_DEPTH
+    steps = 5000 + 2 * STREAM_DEPTH    # beyond Fast DDS's default 5000 samples of history
+    ns = f'/stalled{SUFFIX}'
+    env = private_env(tmp_path)
+    (tmp_path / 'lease.xml').write_text(LONG_LEASE)
+    subscriber = subprocess.Popen(
+        [sys.executable, '-c', STALLED_SUBSCRIBER, ns, '0.5'],
+        env=dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(tmp_path / 'lease.xml')),
+        stdout=subprocess.PIPE, text=True)
+    graph = None
+    samples: list[tuple[int, float]] = []
+    try:
+        assert subscriber.stdout.readline().strip() == 'subscribed'
+        graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', bag_dir=tmp_path / 'bag',
+                      env=env, mode='lockstep', controller='lqr',
+                      extra=['-p', f'steps:={steps}'])
+        assert wait_for_graph_ready(graph), graph.log('channel')
+        time.sleep(2.0)                          # sleeping in its callback …
+        subscriber.send_signal(signal.SIGSTOP)   # … then frozen: no acknowledgement at all
+        channel = graph.processes['channel']
+        deadline = time.monotonic() + 600.0
+        while channel.poll() is None and time.monotonic() < deadline:
+            samples.append((time.monotonic(), rss_mb(channel.pid)))
+            time.sleep(1.0)
+        result = graph.run_to_completion(60.0)
+    finally:
+        subscriber.send_signal(signal.SIGCONT)
+        subscriber.kill()
+        subscriber.wait()
+        if graph is not None:
+            graph.stop()
+    assert result.ok, (result.exit_codes, graph.log('channel')[-1500:])
+    stats = result.stats['channel']
+    assert stats['steps'] == steps and stats['done'], stats
+    # memory: the history the frozen reader pins is full after STREAM_DEPTH steps; over the
+    # second half of the run the channel's RSS may not grow by more than that history could
+    # hold (3 writers the reader subscribes × STREAM_DEPTH × 1 KiB per sample)
+    half = [mb for _, mb in samples[len(samples) // 2:] if math.isfinite(mb)]
+    bound = 3 * STREAM_DEPTH * 1024 / 2 ** 20
+    assert len(half) >= 3 and max(half) - half[0] <= bound, (half, bound)
+    print(f'\nstalled then frozen KEEP_ALL subscriber: {steps} steps in '
+          f'{stats["run_wall_s"]:.1f} s, {stats["deadline_misses"]} deadline misses; channel '
+          f'RSS {samples[0][1]:.1f} → {samples[-1][1]:.1f} MiB (second half +'
+          f'{max(half) - half[0]:.2f} MiB, bound {bound:.2f})')

@@ -59,9 +59,14 @@ class Qos:
         return f'{self.reliability}, {history}, {self.durability}'
 
 
-#: Every stream of the graph: reliable with KEEP_ALL history, nothing is dropped; a slow
-#: subscriber (the recorder) applies back-pressure instead of losing samples.
-STREAM = Qos('reliable', 'volatile', 'keep_all')
+#: History depth of every stream (docs/reliability.md, "QoS"): reliable KEEP_LAST, so a
+#: subscriber that does not acknowledge (a stalled or frozen outside reader) holds at most this
+#: many samples per writer in the publisher's memory and never blocks it, while one sample per
+#: step and topic leaves a lagging recorder this many steps (≥ 2 s of lockstep, 100 s at
+#: Δ = 0.1 s) before it would lose any. The loop topics have one sample in flight (lockstep).
+STREAM_DEPTH = 1000
+#: Every stream of the graph.
+STREAM = Qos('reliable', 'volatile', 'keep_last', STREAM_DEPTH)
 #: Set-point schedule and link parameters: latched, a late joiner gets the whole history.
 LATCHED = Qos('reliable', 'transient_local', 'keep_all')
 
