@@ -210,8 +210,6 @@ class ControllerNode(UwocNode):
     def process(self, msg) -> None:
         """One core call: ``compute(x̂_k, r_k)``; publish the command and its diagnostics."""
         stamp, x_hat = msgs.unpack_estimate(msg)
-        estimate = self.estimate_buffer
-        estimate[0, 0], estimate[0, 1], estimate[0, 2] = x_hat
         setpoint = self.setpoint_at(stamp)
         if not self.checkpoint_checked:
             self.checkpoint_checked = True
@@ -219,7 +217,9 @@ class ControllerNode(UwocNode):
             # restarted in the middle of a lockstep run: the estimator is running, gate at once
             self.gate_armed = self.mode == 'lockstep' and stamp > self.t0_ns
         if self.gate(stamp, x_hat, msgs.unpack_covariance(msg), setpoint):
-            return
+            return     # (the buffer keeps the last trusted estimate for the stale watchdog)
+        estimate = self.estimate_buffer
+        estimate[0, 0], estimate[0, 1], estimate[0, 2] = x_hat
         started = time.perf_counter()
         out = self.ctrl.compute(estimate, setpoint)
         elapsed = time.perf_counter() - started
