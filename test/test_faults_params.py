@@ -31,6 +31,10 @@ CASES = [
     ('channel', ['-p', 'fault.vd_nan_steps:=-3'], 'fault.vd_nan_steps'),
     ('channel', ['-p', 'command_timeout_s:=0.0'], 'command_timeout_s'),
     ('channel', ['-p', 'actuator.hard_limit:=1.0'], 'actuator.hard_limit'),   # < u_max 1.5
+    ('channel', ['-p', 'channel_checkpoint_max_age_s:=-1.0'], 'channel_checkpoint_max_age_s'),
+    ('estimator', ['-p', 'restart_rate_variance:=0.0'], 'restart_rate_variance'),
+    ('controller', ['-p', 'covariance_gate.max_rate_variance:=0.0'],
+     'covariance_gate.max_rate_variance'),
     ('channel', ['-p', 'steps:=abc'], "'steps'"),               # wrong type
     ('controller', ['-p', 'stale_estimate_timeout_s:=0.0'], 'stale_estimate_timeout_s'),
     ('controller', ['-p', 'controller.lqr.q_diag:=[1.0]'], 'controller.lqr.q_diag'),
