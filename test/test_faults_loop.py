@@ -147,6 +147,72 @@ def test_foreign_bad_commands_are_rejected_and_first_command_wins(tmp_path):
           f'{channel["duplicate_commands"]}, deadline misses {channel["deadline_misses"]}')
 
 
+def test_realtime_foreign_commands_never_override(tmp_path):
+    """Real time (the channel steps on its timer with the command of the current sample): the
+    same attack; nothing non-finite or beyond the hard limit is applied, rejections are counted
+    exactly, and a second valid command for a sample never replaces the first (before, the
+    latest one was taken): it is a duplicate, or late if its sample had gone without one."""
+    from geometry_msgs.msg import AccelStamped
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from uwoc_ros.bag.reader import read_bag
+    from uwoc_ros.contract import messages as msgs
+    from uwoc_ros.contract.topics import STREAM
+    from uwoc_ros.nodes.qos import qos_profile
+
+    hard_limit = graph_param('actuator.hard_limit')
+    bad = [math.nan, math.inf, -math.inf, 100.0, hard_limit * 1.01]
+    extra_valid, steps = 5, 120
+    ns = f'/rtattack{SUFFIX}'
+    env = private_env(tmp_path)
+    graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', bag_dir=tmp_path / 'bag', env=env,
+                  mode='realtime', controller='lqr',
+                  extra=['-p', f'steps:={steps}',
+                         '-p', f'start_not_before_unix_s:={time.time() + 6.0:.3f}'])
+    context = ros_context(env['ROS_DOMAIN_ID'])
+    seen: list[int] = []
+    sent: dict[int, float] = {}
+    try:
+        node, executor = probe_node(context, 'attacker')
+        pub = node.create_publisher(AccelStamped, f'{ns}/command', qos_profile(STREAM))
+
+        def on_sample(msg) -> None:
+            stamp = msgs.unpack_photodiode(msg).stamp_ns
+            seen.append(stamp)
+            index = len(seen) - 1 - 10          # from the 11th sample seen on
+            plan = bad + [math.nan] * 20 + [0.0] * extra_valid
+            if 0 <= index < len(plan) and (index < len(bad) or index >= len(bad) + 20):
+                pub.publish(msgs.pack_command(stamp, plan[index]))
+                sent[stamp] = plan[index]
+
+        node.create_subscription(JointState, f'{ns}/photodiode', on_sample, qos_profile(STREAM))
+        spin_while_running(graph, executor, 'channel', 120.0)
+        result = graph.run_to_completion(30.0)
+    finally:
+        rclpy.try_shutdown(context=context)
+        graph.stop()
+    assert result.ok, (result.exit_codes, graph.log('channel')[-2000:])
+    assert len(sent) == len(bad) + extra_valid, (len(sent), len(seen))
+    truth, applied = [], []
+    for topic, _, _, msg in read_bag(tmp_path / 'bag'):
+        if topic == f'{ns}/truth':
+            truth.append(msg.position)
+        elif topic == f'{ns}/photodiode' and math.isfinite(msg.position[2]):
+            applied.append(msg.position[2])
+        elif topic == f'{ns}/photodiode':
+            assert msgs.unpack_photodiode(msg).stamp_ns == min(seen), 'only sample 0 has none'
+    assert len(truth) == steps + 1 and np.isfinite(np.array(truth)).all()
+    assert len(applied) == steps and max(abs(u) for u in applied) <= hard_limit
+    channel = result.stats['channel']
+    assert channel['rejected_commands'] == {'nonfinite': 3, 'over_hard_limit': 2}, channel
+    assert channel['duplicate_commands'] >= 1, channel
+    assert channel['duplicate_commands'] + channel['late_commands'] >= extra_valid, channel
+    print(f'\nreal time: rejected {channel["rejected_commands"]}, duplicates '
+          f'{channel["duplicate_commands"]}, late {channel["late_commands"]}, deadline misses '
+          f'{channel["deadline_misses"]}')
+
+
 # --------------------------------------------------------------------------------------------
 # Items 2 and 3: restarts with the default settings
 # --------------------------------------------------------------------------------------------
