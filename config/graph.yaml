@@ -34,6 +34,10 @@
     missing_command:              # a step whose command did not arrive (deadline miss)
       hold_steps: 3               # repeat the last command this many times in a row, then
       policy: brake               # hold | zero | brake (u = -clip(x3, +-u_max), true state)
+    actuator:
+      hard_limit: 5.0             # [rad/step²] |u| beyond: never applied (>= controller.u_max)
+    channel_checkpoint_path: ''   # '' -> $ROS_HOME/uwoc/checkpoints/<ns>/channel.json; off
+    channel_checkpoint_max_age_s: 60.0  # [s] a restarted channel continues a run this recent
     fault:                        # fault injection (tests, docs/reliability.md); 0 steps: off
       vd_nan_start_step: 0        # first sample whose Vd is NaN
       vd_nan_steps: 0             # number of NaN samples [step]
@@ -46,12 +50,17 @@
                                   # -10 V it is negative beyond amplitude + noise (σ_v 0.03 V)
       vd_max_v: 100.0             # [V] above: absurd (x1 = 5 V in the paper)
       psi_tolerance_rad: 1.0e-9   # [rad] ψ must be the scan sequence's for that stamp
-    checkpoint_path: ''           # '' -> restart from the prior; else a file for (x̂, P)
+    checkpoint_path: ''           # '' -> $ROS_HOME/uwoc/checkpoints/<ns>/estimator.json;
+                                  # off -> a restart starts from the prior
     checkpoint_max_gap_steps: 200 # [step] a restart older than this starts from the prior
+    restart_rate_variance: 1.0    # [(rad/step)²] mid-run restart without checkpoint: x̂3 = 0
     # controller
     controller_checkpoint_path: ''        # the controller's memory, for a restart ('' = off)
     controller_checkpoint_max_gap_steps: 100
     stale_estimate_timeout_s: 1.5 # [s] steady clock; < command_timeout_s (lockstep)
+    covariance_gate:              # estimates not acted on (after the first trusted one)
+      max_rate_variance: 10.0     # [(rad/step)²] P33 above (P0 = 1000; converged < 1)
+      max_bearing_variance: 100.0 # [rad²] P22 above (converged < 5)
     # recorder
     robots: ''                    # /diagnostics kept by hardware_id ('' = the pair's two)
     bag_dir: ''                   # '' -> $ROS_HOME/bags/<namespace>_<date>

@@ -23,7 +23,8 @@ from std_msgs.msg import Float64
 from uwoc_ros.analysis.score import bag_score, cli, table
 from uwoc_ros.bag.reader import BagReader
 from uwoc_ros.bag.writer import BagWriter
-from uwoc_ros.contract import messages as msgs, topics
+from uwoc_ros.contract import messages as msgs
+from uwoc_ros.contract import topics
 from uwoc_ros.core.sim import simulate
 from uwoc_ros.graph.sim_bag import write_simulation_bag
 from uwoc_ros.params import load_scenario

@@ -282,6 +282,18 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('missing_command.policy', 'string', 'actuator timeout: hold (repeat the last '
               'command), zero (u = 0) or brake (u = −clip(x3, ±u_max) on the true state); '
               'core/safety.missing_command', choices=MISSING_COMMAND_POLICIES),
+    ParamSpec('actuator.hard_limit', 'double', "the actuator's own bound: a received command "
+              'that is not finite or beyond ±hard_limit is never applied (rejected, counted '
+              'by reason; the step counts as missing its command); must be >= controller.u_max, '
+              'whose violations are applied and counted', 'rad/step²', min_value=0.0,
+              exclusive_min=True),
+    ParamSpec('channel_checkpoint_path', 'string', "file of the channel's run (step, true "
+              'state, generator state, counters), written after every sample; a restarted '
+              'channel continues the run from it (empty: '
+              '$ROS_HOME/uwoc/checkpoints/<namespace>/channel.json; off: none)'),
+    ParamSpec('channel_checkpoint_max_age_s', 'double', 'continue a run from the channel '
+              'checkpoint only if it was written at most this long ago (wall clock)', 's',
+              min_value=0.0),
     # fault injection (issue 6, core/safety.py FaultPlan); 0 steps: off
     ParamSpec('fault.vd_nan_start_step', 'integer', 'fault injection: first sample whose '
               'Vd is replaced by NaN', 'step', min_value=0),
@@ -301,11 +313,16 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('validation.psi_tolerance_rad', 'double', 'allowed difference of ψ from the '
               'scan sequence', 'rad', min_value=0.0),
     ParamSpec('checkpoint_path', 'string', "file of the estimator's last (x̂, P), written "
-              'every heartbeat; a restarted estimator starts from it (empty: from the '
-              'prior)'),
+              'every step; a restarted estimator starts from it (empty: '
+              '$ROS_HOME/uwoc/checkpoints/<namespace>/estimator.json; off: none, a restart '
+              'starts from the prior)'),
     ParamSpec('checkpoint_max_gap_steps', 'integer', 'use the checkpoint only if the first '
               'sample after a restart is at most this many steps newer', 'step',
               min_value=0),
+    ParamSpec('restart_rate_variance', 'double', 'a restart in the middle of a lockstep run '
+              'without a usable checkpoint starts from the prior with x̂3 = 0 and this P33 '
+              '(core/safety.py blind_restart_prior)', '(rad/step)²', min_value=0.0,
+              exclusive_min=True),
     # controller
     ParamSpec('controller', 'string', 'active controller, switchable at run time '
               '(initialised from controller.name)', choices=CONTROLLER_NAMES),
@@ -318,6 +335,12 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('stale_estimate_timeout_s', 'double', 'no estimate for this long (steady '
               'clock): send the safe command u = −clip(x̂3, ±u_max) on the propagated '
               'last estimate, once per timeout, until estimates return', 's',
+              min_value=0.0, exclusive_min=True),
+    ParamSpec('covariance_gate.max_rate_variance', 'double', 'an estimate whose P33 exceeds '
+              'this is not acted on (safe command on the last trusted estimate instead), once '
+              'an estimate was trusted in this run (the cold start from P0 is not gated)',
+              '(rad/step)²', min_value=0.0, exclusive_min=True),
+    ParamSpec('covariance_gate.max_bearing_variance', 'double', 'the same for P22', 'rad²',
               min_value=0.0, exclusive_min=True),
     # recorder
     ParamSpec('robots', 'string', 'the robots whose /diagnostics statuses the recorder '
@@ -347,12 +370,13 @@ COMMON_NODE_PARAMETERS = ('mode', 'heartbeat_period_s', 'ack_timeout_s', 'execut
 NODE_PARAMETER_NAMES: dict[str, tuple[str, ...]] = {
     'transmitter': ('start_time_s', 'motion.'),
     'channel': ('start_time_s', 'deferred_publish_s', 'command_timeout_s', 'exit_when_done',
-                'start_not_before_unix_s', 'missing_command.', 'fault.'),
+                'start_not_before_unix_s', 'missing_command.', 'actuator.', 'fault.',
+                'channel_checkpoint_path', 'channel_checkpoint_max_age_s'),
     'estimator': ('start_time_s', 'deferred_publish_s', 'validation.', 'checkpoint_path',
-                  'checkpoint_max_gap_steps'),
+                  'checkpoint_max_gap_steps', 'restart_rate_variance'),
     'controller': ('start_time_s', 'deferred_publish_s', 'controller',
                    'controller_checkpoint_path', 'controller_checkpoint_max_gap_steps',
-                   'stale_estimate_timeout_s'),
+                   'stale_estimate_timeout_s', 'covariance_gate.'),
     'recorder': ('robots', 'bag_dir', 'discovery_period_s', 'chunk_size', 'flush_interval_s',
                  'namespaces'),
 }

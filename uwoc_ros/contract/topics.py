@@ -70,9 +70,14 @@ class Qos:
         return f'{self.reliability}, {history}, {self.durability}'
 
 
-#: Every stream of the graph: reliable with KEEP_ALL history, nothing is dropped; a slow
-#: subscriber (the recorder) applies back-pressure instead of losing samples.
-STREAM = Qos('reliable', 'volatile', 'keep_all')
+#: History depth of every stream (docs/reliability.md, "QoS"): reliable KEEP_LAST, so a
+#: subscriber that does not acknowledge (a stalled or frozen outside reader) holds at most this
+#: many samples per writer in the publisher's memory and never blocks it, while one sample per
+#: step and topic leaves a lagging recorder this many steps (≥ 2 s of lockstep, 100 s at
+#: Δ = 0.1 s) before it would lose any. The loop topics have one sample in flight (lockstep).
+STREAM_DEPTH = 1000
+#: Every stream of the graph.
+STREAM = Qos('reliable', 'volatile', 'keep_last', STREAM_DEPTH)
 #: Set-point schedule and link parameters: latched, a late joiner gets the whole history.
 LATCHED = Qos('reliable', 'transient_local', 'keep_all')
 #: ``/diagnostics``: what diagnostic_updater offers (reliable, volatile, a bounded history).
@@ -274,7 +279,7 @@ DIAGNOSTICS = Topic(
 #: ``controller/step`` ``status``: the index of the controller's status in this list
 #: (``fallback:<reason>`` counts as ``fallback``; any other status as len(list)).
 CONTROLLER_STATUSES = ('ok', 'fallback', 'nonfinite_input', 'nonfinite_command',
-                       'stale_estimate')
+                       'stale_estimate', 'untrusted_estimate')
 CONTROLLER_STEP = Topic(
     'controller/step', JOINT_STATE, STREAM,
     'one message per command, stamped as the command; NaN where the controller has none '

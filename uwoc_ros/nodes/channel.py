@@ -15,6 +15,15 @@ k → k+1 applies u_k:
   computed from sample k is a deadline miss, a command that arrives after its sample was
   superseded is counted late.
 
+Every received command is checked first (:func:`uwoc_ros.core.safety.check_command`): one that
+is not finite or beyond ``actuator.hard_limit`` is never applied; it is counted per reason
+(``rejected_commands.<reason>``) and logged (throttled), and the step goes on waiting for its
+command (so without a valid one it is a deadline miss: the missing-command policy below).
+Violations of ``controller.u_max`` within the hard limit are applied and counted by the
+controller and the scorer, as before. **First wins**: the first valid command for a sample is
+the one applied; any further command for that sample (a second publisher, a safe command that
+crossed a normal one) is not applied and is counted as ``duplicate_commands``.
+
 A deadline miss repeats the last applied command up to ``missing_command.hold_steps`` times in
 a row; after that the actuator times out and applies ``missing_command.policy`` (default
 ``brake``: u = −clip(x3, ±u_max) on the true state,
@@ -26,6 +35,16 @@ transmitter's latched link message, which carries the motion profile, has arrive
 ``steps`` steps it publishes a final ``/diagnostics`` status ``run complete`` and, with
 ``exit_when_done``, exits after its subscribers acknowledged everything.
 
+Restart (issue 12 item 3): after every published sample the channel writes its run to
+``channel_checkpoint_path`` (default ``$ROS_HOME/uwoc/checkpoints/<namespace>/channel.json``,
+``off``: none): step k, t_0, the true state x_k, the generator's state, Vd_k, the last applied
+command and the counters; marked ``ended`` at the end of the run and on a clean stop. A
+channel started while a checkpoint of the same run (steps, seed, mode, Δ, t_0 in lockstep) that
+did not end was written at most ``channel_checkpoint_max_age_s`` ago continues that run: once
+the graph is ready it publishes sample k again (the estimator drops it if it had it: a
+duplicate stamp) and waits for command k as usual, so the run keeps one time line, one truth
+and one noise sequence (``run resumed`` in its diagnostics, ``resumed_from`` in its stats).
+
 Fault injection (``fault.*``, :class:`uwoc_ros.core.safety.FaultPlan`): NaN samples and a
 multiplicative fade window on the published Vd (the truth is untouched); the diagnostics count
 the injected samples (``faults.nan``, ``faults.fade``).
@@ -33,13 +52,20 @@ the injected samples (``faults.nan``, ``faults.fade``).
 
 from __future__ import annotations
 
+import json
 import time
 
 import numpy as np
 
 from uwoc_ros.contract import messages as msgs
 from uwoc_ros.contract import topics
-from uwoc_ros.core.safety import FaultPlan, inject_vd, missing_command
+from uwoc_ros.core.safety import (
+    COMMAND_REJECT_REASONS,
+    FaultPlan,
+    check_command,
+    inject_vd,
+    missing_command,
+)
 from uwoc_ros.core.world.motion import MotionProfile, bearing_change_rad, channel_step
 from uwoc_ros.core.world.paper_plant import (
     initial_noise,
@@ -106,6 +132,13 @@ class Channel(UwocNode):
         self.timeout_policy = self.get_parameter('missing_command.policy').value
         self.late_commands = 0
         self.commands_received = 0
+        self.hard_limit = self.get_parameter('actuator.hard_limit').value
+        if self.hard_limit < self.scn.controller.u_max:
+            raise ValueError(f"parameter 'actuator.hard_limit' (in channel): {self.hard_limit} "
+                             f'is below controller.u_max {self.scn.controller.u_max}')
+        self.rejected_commands = dict.fromkeys(COMMAND_REJECT_REASONS, 0)
+        self.duplicate_commands = 0
+        self.answered: set[int] = set()   # steps whose applied command was a received one
         self.started = False
         self.done = False
         self.wait_started = time.monotonic()
@@ -113,7 +146,7 @@ class Channel(UwocNode):
         self.run_wall_s = 0.0
         # Loop latency (issue 7): steady-clock time from publishing photodiode k to the arrival
         # of the command stamped t_k; reported in diagnostics and stats (latency_summary).
-        self.sample_sent_ns: list[int] = []
+        self.sample_sent_ns: list[int | None] = []
         self.latencies_ns: list[int] = []
 
         if self.mode == 'lockstep':
@@ -125,11 +158,15 @@ class Channel(UwocNode):
         self.sample_rate = self.frequency_check(
             'photodiode samples', 1.0 / self.dt if self.mode == 'realtime' else None)
         self.command_stamps = self.timestamp_check('command')
-        self.reported = (0, 0, 0)          # misses, late, timeouts at the last health update
+        self.reported = (0, 0, 0, 0)   # misses, late, timeouts, refused at the last health update
         self.command_sub = self.subscribe_loop(topics.COMMAND, self.on_command)
         self.subscribe(topics.TRANSMITTER_LINK, self.on_link)
         self.start_timer = self.create_timer(0.05, self.try_start, clock=self.steady_clock)
         self.step_timer = None
+        self.raw_vd = float('nan')        # Vd_k before fault injection (checkpoint)
+        self.resumed_from = ''
+        self.checkpoint = self.checkpoint_path('channel_checkpoint_path')
+        self.resume = self.find_resume()
 
     # ---- start -----------------------------------------------------------------------------
 
@@ -213,15 +250,19 @@ class Channel(UwocNode):
         waited = time.monotonic() - self.wait_started
         self.started = True
         self.run_started = time.perf_counter()
-        if self.mode == 'realtime':
-            # wall-clock stamps, the frame of the transmitter's schedule in real time
-            self.t0_ns = self.get_clock().now().nanoseconds
-        self.get_logger().info(f'graph ready after {waited:.2f} s; running {self.steps} steps '
-                               f'({self.mode})')
-        v0 = initial_noise(self.rng, self.scn.plant)
-        vd = measure(self.truth, scan_offset_rad(self.offsets, 0), np.array([v0]))
-        self.k = 0
-        self.publish_sample(vd, float('nan'))
+        if self.resume is not None:
+            self.get_logger().info(f'graph ready after {waited:.2f} s; resuming')
+            self.resume_run(self.resume)
+        else:
+            if self.mode == 'realtime':
+                # wall-clock stamps, the frame of the transmitter's schedule in real time
+                self.t0_ns = self.get_clock().now().nanoseconds
+            self.get_logger().info(f'graph ready after {waited:.2f} s; running {self.steps} '
+                                   f'steps ({self.mode})')
+            v0 = initial_noise(self.rng, self.scn.plant)
+            vd = measure(self.truth, scan_offset_rad(self.offsets, 0), np.array([v0]))
+            self.k = 0
+            self.publish_sample(vd, float('nan'))
         if self.mode == 'lockstep':
             self.step_timer = self.create_timer(self.timeout_s, self.on_deadline,
                                                 clock=self.steady_clock)
@@ -239,7 +280,8 @@ class Channel(UwocNode):
         """Photodiode (first: the loop's input), clock and truth of sample ``self.k``."""
         stamp = self.stamp(self.k)
         psi = scan_offset_rad(self.offsets, self.k)
-        measured, fault = inject_vd(float(vd[0]), self.k, self.faults)
+        self.raw_vd = float(vd[0])
+        measured, fault = inject_vd(self.raw_vd, self.k, self.faults)
         if fault is not None:
             self.faults_injected[fault] += 1
         self.publish('photodiode', msgs.pack_photodiode(stamp, measured, psi, applied, self.dt,
@@ -254,6 +296,8 @@ class Channel(UwocNode):
         step = self.step_figures()
         self.publish_deferred('step', lambda: msgs.pack_step(
             topics.CHANNEL_STEP, stamp, step, self.dt, self.frame(topics.CHANNEL_STEP)))
+        if self.checkpoint is not None:   # while the estimator works on the sample
+            self.write_run_checkpoint()
 
     def step_figures(self) -> dict[str, float]:
         """The ``channel/step`` figures of sample ``self.k``."""
@@ -302,7 +346,8 @@ class Channel(UwocNode):
             self.step_timer.reset()
 
     def on_command(self, msg) -> None:
-        """A command answers the sample whose stamp it carries."""
+        """A command answers the sample whose stamp it carries: checked (rejected if not
+        finite or beyond the hard limit), the first valid one per sample wins."""
         self.count_received('command')
         if not self.started or self.done:
             return
@@ -310,13 +355,29 @@ class Channel(UwocNode):
         stamp, command = msgs.unpack_command(msg, self.dt)
         self.command_stamps.tick(stamp, self.get_clock().now().nanoseconds)
         step = topics.step_of_stamp(stamp, self.t0_ns, self.scn.sample_period_s)
-        if 0 <= step < len(self.sample_sent_ns):
+        reason = check_command(command, self.hard_limit)
+        if reason is not None:
+            self.rejected_commands[reason] += 1
+            self.get_logger().warning(
+                f'rejected command stamped {stamp} (step {step}): {reason} ({command!r}, hard '
+                f'limit {self.hard_limit}); {sum(self.rejected_commands.values())} so far',
+                throttle_duration_sec=1.0)
+            return
+        if step in self.answered or (self.latest_command is not None
+                                     and self.latest_command[0] == step):
+            self.duplicate_commands += 1
+            self.get_logger().warning(
+                f'second command for step {step} ({command!r}) not applied (the first wins); '
+                f'{self.duplicate_commands} so far', throttle_duration_sec=1.0)
+            return
+        if 0 <= step < len(self.sample_sent_ns) and self.sample_sent_ns[step] is not None:
             self.latencies_ns.append(time.monotonic_ns() - self.sample_sent_ns[step])
         if step < self.k:
             self.late_commands += 1
             return
         if self.mode == 'lockstep':
             if step == self.k:
+                self.answered.add(step)
                 self.command_arrived()
                 self.advance(command)
         else:
@@ -337,6 +398,7 @@ class Channel(UwocNode):
             return
         if self.latest_command is not None and self.latest_command[0] == self.k:
             command = self.latest_command[1]
+            self.answered.add(self.k)
             self.command_arrived()
         else:
             command = self.command_for_miss()
@@ -352,6 +414,72 @@ class Channel(UwocNode):
             self.get_logger().error(f'ignoring transmitter motion: {error}')
         self.link_received = True
 
+    # ---- restart -----------------------------------------------------------------------------
+
+    def run_identity(self) -> dict:
+        """What a checkpoint must match to be this run's."""
+        return {'steps': self.steps, 'seed': self.scn.seed, 'mode': self.mode,
+                'dt_ns': self.dt_ns, 't0_ns': self.t0_ns if self.mode == 'lockstep' else None}
+
+    def write_run_checkpoint(self, ended: bool = False) -> None:
+        """The run as of sample ``self.k`` (atomic replace)."""
+        self.write_checkpoint_file(self.checkpoint, self.stamp(self.k), {
+            'identity': self.run_identity(), 'ended': ended, 'written_unix_s': time.time(),
+            'k': self.k, 't0_ns': self.t0_ns, 'truth': [float(v) for v in self.truth[0]],
+            'rng': self.rng.bit_generator.state, 'vd': self.raw_vd,
+            'last_command': self.last_command, 'missed_in_a_row': self.missed_in_a_row,
+            'counters': {'deadline_misses': self.deadline_misses,
+                         'timeout_commands': self.timeout_commands,
+                         'late_commands': self.late_commands,
+                         'commands_received': self.commands_received,
+                         'duplicate_commands': self.duplicate_commands},
+            'rejected_commands': self.rejected_commands, 'faults': self.faults_injected})
+
+    def find_resume(self) -> dict | None:
+        """The checkpoint of this run to continue, or None (a new run; logged why)."""
+        if self.checkpoint is None or not self.checkpoint.is_file():
+            return None
+        try:
+            saved = json.loads(self.checkpoint.read_text())
+            age = time.time() - float(saved['written_unix_s'])
+            why = ('the run ended' if saved['ended'] else
+                   'of another run' if saved['identity'] != self.run_identity() else
+                   f'written {age:.0f} s ago (limit channel_checkpoint_max_age_s)'
+                   if age > self.get_parameter('channel_checkpoint_max_age_s').value else
+                   None)
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            why = f'unusable: {error}'
+        if why is not None:
+            self.get_logger().info(f'checkpoint {self.checkpoint} not continued ({why}): '
+                                   'a new run')
+            return None
+        return saved
+
+    def resume_run(self, saved: dict) -> None:
+        """Continue the checkpointed run: its state, generator, counters; sample k again."""
+        self.k, self.t0_ns = int(saved['k']), int(saved['t0_ns'])
+        self.truth = np.asarray(saved['truth'], dtype=float)[None, :]
+        self.rng.bit_generator.state = saved['rng']
+        self.last_command = float(saved['last_command'])
+        self.missed_in_a_row = int(saved['missed_in_a_row'])
+        for name, value in saved['counters'].items():
+            setattr(self, name, int(value))
+        self.rejected_commands.update(saved['rejected_commands'])
+        self.sample_sent_ns = [None] * self.k
+        self.answered = set(range(self.k))       # earlier samples had their commands
+        self.resumed_from = f'checkpoint of step {self.k}'
+        self.get_logger().warning(f'resumed the run at step {self.k} from {self.checkpoint}')
+        self.publish_sample(np.array([float(saved['vd'])]),
+                            self.last_command if self.k > 0 else float('nan'))
+        self.faults_injected.update(saved['faults'])   # sample k was counted already
+        self.publish_health(force=True)   # 'run resumed' in the loop status
+
+    def close(self) -> None:
+        """A clean stop: the checkpoint is marked ``ended`` (a later start is a new run)."""
+        if self.checkpoint is not None and self.started:
+            self.write_run_checkpoint(ended=True)
+        super().close()
+
     # ---- reporting -------------------------------------------------------------------------
 
     def diag_values(self) -> dict:
@@ -360,7 +488,10 @@ class Channel(UwocNode):
                   msgs.START_TIME_KEY: self.t0_ns,
                   'deadline_misses': self.deadline_misses, 'late_commands': self.late_commands,
                   'commands_received': self.commands_received,
-                  'timeout_commands': self.timeout_commands}
+                  'timeout_commands': self.timeout_commands,
+                  'rejected_commands': sum(self.rejected_commands.values()),
+                  **{f'rejected_commands.{r}': n for r, n in self.rejected_commands.items()},
+                  'duplicate_commands': self.duplicate_commands}
         if self.faults.active:
             values.update({f'faults.{kind}': n for kind, n in self.faults_injected.items()})
             nan_steps, fade = self.faults.vd_nan_steps, self.faults
@@ -384,23 +515,29 @@ class Channel(UwocNode):
     def node_status(self) -> list[msgs.Status]:
         """``<node>: loop``: ERROR while the actuator timeout policy acts, WARN for deadline
         misses or late commands since the last update, else OK."""
-        now = (self.deadline_misses, self.late_commands, self.timeout_commands)
-        new_misses, new_late, new_timeouts = (a - b for a, b in zip(now, self.reported))
+        rejected = sum(self.rejected_commands.values())
+        now = (self.deadline_misses, self.late_commands, self.timeout_commands,
+               rejected + self.duplicate_commands)
+        new_misses, new_late, new_timeouts, new_refused = (
+            a - b for a, b in zip(now, self.reported))
         self.reported = now
         summary = (f'{self.deadline_misses} deadline misses, {self.late_commands} late '
-                   f'commands, {self.timeout_commands} actuator timeouts so far')
+                   f'commands, {self.timeout_commands} actuator timeouts, {rejected} rejected '
+                   f'and {self.duplicate_commands} duplicate commands so far')
         if not self.started:
             level, message = 'ok', 'waiting for the graph before step 0'
         elif new_timeouts:
             level, message = 'error', (f'actuator timeout: {self.timeout_policy} for '
                                        f'{new_timeouts} steps without a command; {summary}')
-        elif new_misses or new_late:
-            level, message = 'warn', (f'{new_misses} deadline misses and {new_late} late '
-                                      f'commands since the last update; {summary}')
+        elif new_misses or new_late or new_refused:
+            level, message = 'warn', (f'{new_misses} deadline misses, {new_late} late and '
+                                      f'{new_refused} refused (rejected or duplicate) commands '
+                                      f'since the last update; {summary}')
         elif self.done:
             level, message = 'ok', f'run complete: {self.steps} steps; {summary}'
         else:
-            level, message = 'ok', f'step {self.k} of {self.steps}; {summary}'
+            resumed = f'; run resumed from a {self.resumed_from}' if self.resumed_from else ''
+            level, message = 'ok', f'step {self.k} of {self.steps}{resumed}; {summary}'
         return [self.status('loop', level, message, self.diag_values())]
 
     def finish(self) -> None:
@@ -414,6 +551,8 @@ class Channel(UwocNode):
             f'({self.steps / max(self.run_wall_s, 1e-9):.0f} steps/s), '
             f'{self.deadline_misses} deadline misses, {self.late_commands} late commands')
         self.publish_health(force=True)    # the final status: run complete
+        if self.checkpoint is not None:
+            self.write_run_checkpoint(ended=True)
         if self.exit_when_done:
             self.finished = True
 
@@ -425,7 +564,10 @@ class Channel(UwocNode):
         stats.update({'steps': self.k, 'run_wall_s': wall,
                       'deadline_misses': self.deadline_misses,
                       'timeout_commands': self.timeout_commands,
-                      'late_commands': self.late_commands, 'done': self.done})
+                      'late_commands': self.late_commands, 'done': self.done,
+                      'rejected_commands': dict(self.rejected_commands),
+                      'duplicate_commands': self.duplicate_commands,
+                      'resumed_from': self.resumed_from})
         stats.update(latency_summary(self.latencies_ns))
         return stats
 
