@@ -7,12 +7,12 @@ from setuptools import find_packages, setup
 PACKAGE = 'uwoc_ros'
 
 CONSOLE_SCRIPTS = [
-    # nodes (one Node subclass per executable)
-    'uwoc_transmitter = uwoc_ros.nodes.transmitter:main',
-    'uwoc_channel = uwoc_ros.nodes.channel:main',
-    'uwoc_estimator = uwoc_ros.nodes.estimator:main',
-    'uwoc_controller = uwoc_ros.nodes.controller:main',
-    'uwoc_recorder = uwoc_ros.nodes.recorder:main',
+    # nodes (one Node subclass per executable; entry.py: signals handled from the start)
+    'uwoc_transmitter = uwoc_ros.nodes.entry:transmitter',
+    'uwoc_channel = uwoc_ros.nodes.entry:channel',
+    'uwoc_estimator = uwoc_ros.nodes.entry:estimator',
+    'uwoc_controller = uwoc_ros.nodes.entry:controller',
+    'uwoc_recorder = uwoc_ros.nodes.entry:recorder',
     # running graphs
     'uwoc_container = uwoc_ros.graph.container:main',   # single-process mode (issue 7)
     'uwoc_graph = uwoc_ros.graph.runner:main',

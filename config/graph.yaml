@@ -17,6 +17,7 @@
     start_timeout_s: 30.0         # wait for the expected matches before going on
     deferred_publish_s: 0.005     # truth and per-step controller diagnostics go out this late
     cpu_affinity: ''              # CPUs of the node's process ('1', '0,2-3'); '' = unchanged
+    autostart: true               # configure + activate at start (the graph runner: false)
     # transmitter
     motion:
       kind: none                  # none | step | ramp | sine (core/world/motion.py)

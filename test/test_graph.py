@@ -406,7 +406,8 @@ def test_recorder_sigkill_loses_at_most_a_second(tmp_path, graph_env):
 
 
 def test_graph_script_sigterm_stops_the_pair(tmp_path, graph_env):
-    """scripts/graph.sh on SIGTERM stops every node in order (exit 0), the bag is closed."""
+    """scripts/graph.sh on SIGTERM stops every node in order (each exits 0), the bag is
+    closed; the run ended before its last step, so the runner exits 128 + SIGTERM."""
     bag, logs = tmp_path / 'bag', tmp_path / 'logs'
     process = subprocess.Popen(
         [str(ROOT / 'scripts' / 'graph.sh'), '--ns', SCRIPT, '--bag', str(bag), '--log-dir',
@@ -424,7 +425,8 @@ def test_graph_script_sigterm_stops_the_pair(tmp_path, graph_env):
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
-    assert process.returncode == 0, output
+    assert process.returncode == 128 + signal.SIGTERM, output
+    assert 'run stopped by SIGTERM before its last step' in output, output
     for node in ('transmitter', 'channel', 'estimator', 'controller', 'recorder'):
         assert f'{node}: exit 0' in output
         assert 'UWOC_STATS' in (logs / f'{node}.log').read_text()

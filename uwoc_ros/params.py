@@ -184,6 +184,10 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('cpu_affinity', 'string', "CPUs the node's process may run on, as taskset "
               "lists them ('1', '0,2-3'; empty: unchanged); applied to every thread at start "
               '(separate processes only: a container process keeps its own)'),
+    ParamSpec('autostart', 'bool', 'a managed (lifecycle) node configures and activates '
+              'itself at start (true: a node started by hand); false: it waits unconfigured '
+              'for its lifecycle services (the graph runner drives configure, then activate, '
+              'of the whole pair)'),
     # some nodes
     ParamSpec('start_time_s', 'double', 'time t_0 of sample 0 in lockstep (sim time); '
               't_k = t_0 + k Δ', 's', min_value=0.0, exclusive_min=True),
@@ -264,7 +268,7 @@ NODE_PARAMETER_SPECS: dict[str, ParamSpec] = {spec.name: spec for spec in NODE_P
 
 #: Node parameters every node declares (the base class uses them).
 COMMON_NODE_PARAMETERS = ('mode', 'heartbeat_period_s', 'ack_timeout_s', 'executor',
-                          'expected_nodes', 'start_timeout_s', 'cpu_affinity')
+                          'expected_nodes', 'start_timeout_s', 'cpu_affinity', 'autostart')
 #: Which node declares which node parameters (beyond :data:`COMMON_NODE_PARAMETERS`) and which
 #: scenario parameters it uses (names, or prefixes ending in '.'). A node declares only these;
 #: the rest of its scenario comes from the packaged defaults and is not used by it.

@@ -140,7 +140,8 @@ def instantiate(spec: NodeSpec, context=None, barrier: StartBarrier | None = Non
     The node classes take no arguments; a mixin placed between :class:`UwocNode` and
     :class:`rclpy.node.Node` in the method resolution order adds ``cli_args`` (and
     ``use_global_arguments=False``, so one pair's arguments never reach another's nodes). A
-    channel also joins ``barrier`` (its ``try_start`` waits for it).
+    channel also joins ``barrier`` (its ``try_start`` waits for it). The node is configured
+    and activated here (lifecycle, without services: the container drives it).
     """
     from rclpy.node import Node
 
@@ -155,7 +156,8 @@ def instantiate(spec: NodeSpec, context=None, barrier: StartBarrier | None = Non
                 kwargs.setdefault('context', context)
             super().__init__(node_name, **kwargs)
 
-    attributes = {'__doc__': base.__doc__}
+    # the container drives the lifecycle of its nodes itself: no lifecycle services
+    attributes = {'__doc__': base.__doc__, 'lifecycle_services': False}
     if barrier is not None and spec.node == 'channel':
         def try_start(self) -> None:
             if barrier.open_for(self):
@@ -164,6 +166,7 @@ def instantiate(spec: NodeSpec, context=None, barrier: StartBarrier | None = Non
         attributes['try_start'] = try_start
     contained = type(base.__name__, (base, _LocalArgs), attributes)
     node = contained()
+    node.configure_and_activate()
     if barrier is not None and spec.node == 'channel':
         barrier.channels.append(node)
     return node

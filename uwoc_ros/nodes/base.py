@@ -6,9 +6,13 @@
   :mod:`uwoc_ros.contract.topics`), outputs matched before inputs are subscribed, counted and
   deferred publishing, intra-process delivery of the loop topics in single-process mode, a
   heartbeat timer on the steady clock, checkpoints, a final ``UWOC_STATS`` line on stdout,
-  draining (wait until every message is acknowledged) before exit;
+  draining (wait until every message is acknowledged) before exit; a managed (lifecycle)
+  node: configure checks the configuration, activate starts its work (inputs subscribed, the
+  channel's start wait); ``autostart`` (default true) drives both at start, the graph runner
+  sets it false and drives the whole pair itself;
 * :func:`run`, the standard ``main()``: SIGINT and SIGTERM both ask the spin loop to stop, the
-  node then drains and shuts down cleanly with exit code 0 (2 for a configuration error).
+  node then drains and shuts down cleanly with exit code 0 (2 for a configuration error, a
+  one-line message and never a traceback).
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -47,8 +52,13 @@ from uwoc_ros.nodes.ros_params import NodeParameters, plain_value
 from uwoc_ros.params import node_specs, packaged_defaults, scenario_specs
 
 
-class UwocNode(Node):
-    """Base of the graph's nodes.
+class UwocNode(Node, LifecycleNodeMixin):
+    """Base of the graph's nodes: a managed (lifecycle) node.
+
+    Constructed, a node has its parameters, publishers and state (lifecycle: unconfigured);
+    configure checks the configuration (:meth:`configure`), activate starts the node's work
+    (what it registered with :meth:`when_active`, e.g. :meth:`when_outputs_matched`). A
+    running node refuses deactivate (a loop cannot pause); shutdown stops it like SIGINT.
 
     Parameters
     ----------
@@ -65,6 +75,9 @@ class UwocNode(Node):
 
     #: The process's intra-process manager (set by the container), None: DDS only.
     intra_process = None
+    #: Offer the lifecycle services (``~/change_state``, ...); the container drives its own
+    #: nodes without them.
+    lifecycle_services = True
 
     def __init__(self, node_name: str, scenario_read_only: bool = True,
                  writable: Callable[[str], bool] | None = None,
@@ -103,6 +116,96 @@ class UwocNode(Node):
         self.heartbeat_timer = self.create_timer(
             self.get_parameter('heartbeat_period_s').value, self.heartbeat,
             clock=self.steady_clock)
+        self.lifecycle_active = False
+        self._when_active: list[Callable[[], None]] = []
+        LifecycleNodeMixin.__init__(self, enable_communication_interface=self.lifecycle_services)
+
+    # ---- lifecycle -------------------------------------------------------------------------
+
+    def configure(self) -> None:
+        """Hook of the configure transition: check the configuration (default: the scenario
+        of the current parameters validates); raise ValueError with the reason."""
+        self.scenario()
+
+    def when_active(self, work: Callable[[], None]) -> None:
+        """Run ``work()`` once the node is active (now if it is)."""
+        if self.lifecycle_active:
+            work()
+        else:
+            self._when_active.append(work)
+
+    def _transition(self, label: str, work: Callable[[], None]) -> TransitionCallbackReturn:
+        """Run a transition's work; FAILURE (the reason logged) if it raises."""
+        try:
+            work()
+        except Exception as error:  # noqa: BLE001 - reported, the transition fails
+            self.get_logger().error(f'{label} failed: {error}')
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """unconfigured → inactive: :meth:`configure`."""
+        result = self._transition('configure', self.configure)
+        if result == TransitionCallbackReturn.SUCCESS:
+            self.get_logger().info('lifecycle: inactive (configured)')
+        return result
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """inactive → active: the work registered with :meth:`when_active` starts."""
+        def activate() -> None:
+            self.lifecycle_active = True
+            pending, self._when_active = self._when_active, []
+            for work in pending:
+                work()
+
+        result = self._transition('activate', activate)
+        if result == TransitionCallbackReturn.SUCCESS:
+            self.get_logger().info('lifecycle: active')
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Refused: a node of the loop cannot pause (stop it, or shut it down)."""
+        self.get_logger().warning('deactivate refused: a running node of the loop cannot '
+                                  'pause (shut it down instead)')
+        return TransitionCallbackReturn.FAILURE
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """inactive → unconfigured: nothing to release (configure allocates nothing)."""
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """→ finalized: the node stops as on SIGINT (drain, stats, exit 0)."""
+        self.finished = True
+        return TransitionCallbackReturn.SUCCESS
+
+    def autostart(self) -> None:
+        """With ``autostart`` (a node started by hand): configure and activate now.
+
+        Raises
+        ------
+        ValueError
+            If a transition failed (its reason is in the log).
+        """
+        if not self.get_parameter('autostart').value:
+            self.get_logger().info('lifecycle: unconfigured, waiting for configure '
+                                   '(autostart false)')
+            return
+        self.configure_and_activate()
+
+    def configure_and_activate(self) -> None:
+        """Drive configure, then activate, in this process (:meth:`autostart`, the
+        container).
+
+        Raises
+        ------
+        ValueError
+            If a transition failed (its reason is in the log).
+        """
+        for trigger, label in ((self.trigger_configure, 'configure'),
+                               (self.trigger_activate, 'activate')):
+            if trigger() != TransitionCallbackReturn.SUCCESS:
+                raise ValueError(f'lifecycle {label} of {self.get_fully_qualified_name()} '
+                                 'failed')
 
     # ---- parameters ------------------------------------------------------------------------
 
@@ -175,8 +278,12 @@ class UwocNode(Node):
                 if pub.get_subscription_count() < self.required_matches(key)]
 
     def when_outputs_matched(self, on_ready: Callable[[], None]) -> None:
-        """Call ``on_ready`` (which creates the input subscriptions) once every publisher is
-        matched by its expected subscribers, or after ``start_timeout_s`` with a warning."""
+        """Once active (:meth:`when_active`), call ``on_ready`` (which creates the input
+        subscriptions) once every publisher is matched by its expected subscribers, or after
+        ``start_timeout_s`` with a warning."""
+        self.when_active(lambda: self._match_outputs(on_ready))
+
+    def _match_outputs(self, on_ready: Callable[[], None]) -> None:
         started = time.monotonic()
         timeout = self.get_parameter('start_timeout_s').value
         timer = None
@@ -343,19 +450,56 @@ def report_failure(error: Exception) -> int:
     return 1
 
 
+def one_line(error: Exception | str) -> str:
+    """An error message on one line (rcl's and YAML's messages span several)."""
+    text = ' '.join(str(error).split())
+    return text.split(', at /')[0]         # rcl appends its C source locations
+
+
+def check_params_files(argv: Iterable[str]) -> None:
+    """Every ``--params-file`` of ``argv`` is readable YAML (rcl would fail with a traceback
+    and its own log line otherwise).
+
+    Raises
+    ------
+    ValueError
+        Naming the file, the line and the problem.
+    """
+    import yaml
+
+    argv = list(argv)
+    for flag, path in zip(argv, argv[1:]):
+        if flag != '--params-file':
+            continue
+        try:
+            yaml.safe_load(Path(path).read_text())
+        except OSError as error:
+            raise ValueError(f'params file {path}: {error.strerror}') from None
+        except yaml.YAMLError as error:
+            mark = getattr(error, 'problem_mark', None)
+            where = f' line {mark.line + 1}, column {mark.column + 1}:' if mark else ''
+            problem = getattr(error, 'problem', None) or error
+            raise ValueError(f'params file {path}:{where} not valid YAML '
+                             f'({one_line(problem)})') from None
+
+
 def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
     """Standard main: init, spin until SIGINT/SIGTERM or the node finishes, drain, shut down.
 
     rclpy's own signal handlers are replaced by handlers that only set a flag, so a signal
     never interrupts a callback half-way (e.g. the recorder in the middle of a write); the spin
-    loop wakes at least every 0.1 s (and on every heartbeat) and then stops.
+    loop wakes at least every 0.1 s (and on every heartbeat) and then stops. A signal that
+    arrived while the process was still starting (:mod:`uwoc_ros.nodes.entry`) ends it at once.
 
     Returns
     -------
     int
         0 on a clean stop, 2 on a configuration error, 1 on any other error.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    from rclpy._rclpy_pybind11 import RCLError
+
+    from uwoc_ros.nodes.entry import early_stop_requested
+
     stop = threading.Event()
 
     def request_stop(signum, frame) -> None:  # noqa: ARG001
@@ -363,17 +507,27 @@ def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
+    if early_stop_requested():
+        return 0
+    try:
+        check_params_files(sys.argv[1:] if args is None else args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except (ValueError, RCLError) as error:
+        print(f'configuration error: {one_line(error)}', file=sys.stderr)
+        return 2
     node = None
     executor = None
     code = 0
     try:
-        node = factory()
-        apply_cpu_affinity(node)
-        executor = make_executor(node)
-        executor.add_node(node)
-        while rclpy.ok() and not stop.is_set() and not node.finished:
+        if not stop.is_set():
+            node = factory()
+            apply_cpu_affinity(node)
+            executor = make_executor(node)
+            executor.add_node(node)
+            node.autostart()
+        while node is not None and rclpy.ok() and not stop.is_set() and not node.finished:
             executor.spin_once(timeout_sec=0.1)
-        if rclpy.ok():
+        if node is not None and rclpy.ok():
             node.drain()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -392,4 +546,3 @@ def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         del executor
     return code
-

@@ -177,7 +177,11 @@ class Channel(UwocNode):
 
     def try_start(self) -> None:
         """Start step 0 once the expected nodes are matched (or the start timeout passed),
-        not before ``start_not_before_unix_s``."""
+        not before ``start_not_before_unix_s``; only once active (lifecycle), the wait counted
+        from then."""
+        if not self.lifecycle_active:
+            self.wait_started = time.monotonic()
+            return
         missing = self._missing()
         waited = time.monotonic() - self.wait_started
         if missing and waited < self.get_parameter('start_timeout_s').value:
@@ -397,7 +401,7 @@ class Channel(UwocNode):
         stats = super().stats()
         wall = self.run_wall_s if self.done or not self.started else \
             time.perf_counter() - self.run_started
-        stats.update({'steps': self.k, 'run_wall_s': wall,
+        stats.update({'steps': self.k, 'run_steps': self.steps, 'run_wall_s': wall,
                       'deadline_misses': self.deadline_misses,
                       'timeout_commands': self.timeout_commands,
                       'late_commands': self.late_commands, 'done': self.done})

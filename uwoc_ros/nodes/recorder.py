@@ -49,12 +49,14 @@ class Recorder(UwocNode):
         ns = self.get_namespace()
         self.prefix = '/' if ns == '/' else ns + '/'
         self.get_logger().info(f'recording {self.prefix}* into {self.bag_dir}')
-        self.discover()
+        self.when_active(self.discover)
         self.create_timer(self.get_parameter('discovery_period_s').value, self.discover,
                           clock=self.steady_clock)
 
     def discover(self) -> None:
-        """Subscribe to every new topic of the namespace that has a publisher."""
+        """Subscribe to every new topic of the namespace that has a publisher (once active)."""
+        if not self.lifecycle_active:
+            return
         for topic, types in self.get_topic_names_and_types():
             if topic in self.subscriptions_by_topic or not topic.startswith(self.prefix):
                 continue
