@@ -115,7 +115,10 @@ def test_bag_holds_every_message(lockstep_run):
     stats = result.stats
     info = bag_info(bag)
     assert not info.truncated
-    counts = {name[len(LOCK) + 1:]: topic.message_count for name, topic in info.topics.items()}
+    # the lifecycle transitions (<node>/transition_event, issue 13 item 8) are recorded from
+    # whenever the recorder found them: not counted here
+    counts = {name[len(LOCK) + 1:]: topic.message_count for name, topic in info.topics.items()
+              if not name.endswith('/transition_event')}
     pub = {node: stats[node]['published'] for node in stats}
     expected = {
         'clock': pub['channel']['clock'], 'truth': pub['channel']['truth'],

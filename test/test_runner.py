@@ -82,6 +82,17 @@ def alive(pid: int) -> bool:
     return state != 'Z'
 
 
+def wait_for_text_after(path: Path, mark: str, text: str, timeout_s: float) -> bool:
+    """Wait until ``path`` holds ``text`` after the last ``mark``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        content = path.read_text(errors='replace') if path.is_file() else ''
+        if mark in content and text in content.rsplit(mark, 1)[1]:
+            return True
+        time.sleep(0.05)
+    return False
+
+
 def no_traceback(text: str) -> None:
     assert 'Traceback' not in text, text
 
@@ -185,6 +196,7 @@ def test_children_die_with_a_sigkilled_runner(tmp_path):
         while any(alive(pid) for pid in nodes) and time.monotonic() < deadline:
             time.sleep(0.1)
         survivors = [pid for pid in nodes if alive(pid)]
+        gone_s = time.monotonic() - deadline + 30.0
     finally:
         for pid in nodes:
             if alive(pid):
@@ -193,14 +205,14 @@ def test_children_die_with_a_sigkilled_runner(tmp_path):
     assert wait_for_file_text(logs / 'recorder.log', '"closed": true', 10.0), \
         (logs / 'recorder.log').read_text()
     assert not bag_info(bag).truncated
+    print(f'\nrunner SIGKILLed: every node gone {gone_s:.1f} s later, bag closed')
 
 
 @pytest.mark.graph
 def test_respawn_survives_a_node_death(tmp_path):
     """``--respawn estimator``: a SIGKILLed estimator is started again, configured and
-    activated by the runner, and the run completes (exit 0); the second death exceeds
-    ``--respawn-max-retries 1`` and ends the run early: non-zero exit, the reason printed.
-    Today one death tears the pair down."""
+    activated by the runner (its log continues after the respawn line), and the run completes:
+    exit 0, every step. Today one death tears the pair down."""
     logs, bag = tmp_path / 'logs', tmp_path / 'bag'
     steps = 3000
     process = start_script(['--ns', f'/respawn{SUFFIX}', '--log-dir', str(logs), '--bag',
@@ -215,10 +227,11 @@ def test_respawn_survives_a_node_death(tmp_path):
                  if 'estimator' in Path(f'/proc/{pid}/cmdline').read_text()]
         assert len(first) == 1
         os.kill(first[0], signal.SIGKILL)
-        assert wait_for_file_text(estimator_log, 'respawn 1 of 1', 10.0)
-        # the respawned estimator is driven to active by the runner and answers again
-        assert wait_for_file_text(estimator_log, 'lifecycle: active', 3 * START_S), \
-            estimator_log.read_text()
+        killed_at = time.monotonic()
+        # the respawned estimator is driven to active by the runner
+        assert wait_for_text_after(estimator_log, 'respawn 1 of 1', 'lifecycle: active',
+                                   3 * START_S), estimator_log.read_text()
+        downtime = time.monotonic() - killed_at
         output, _ = process.communicate(timeout=10 * START_S)
     finally:
         if process.poll() is None:
@@ -227,6 +240,10 @@ def test_respawn_survives_a_node_death(tmp_path):
     assert 'estimator: exit 0 (respawned 1 time' in output, output
     assert f'steps: {steps} of {steps}' in output, output
     assert not bag_info(bag).truncated
+    log = estimator_log.read_text()
+    assert log.count('lifecycle: inactive') == 2 and log.count('UWOC_STATS') == 1, log
+    print(f'\nestimator SIGKILLed, active again {downtime:.1f} s later; '
+          + next(line.strip() for line in output.splitlines() if 'steps:' in line))
 
 
 @pytest.mark.graph

@@ -114,7 +114,7 @@ class UwocNode(Node, LifecycleNodeMixin):
             self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
         self.steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.heartbeat_timer = self.create_timer(
-            self.get_parameter('heartbeat_period_s').value, self.heartbeat,
+            self.get_parameter('heartbeat_period_s').value, self._heartbeat,
             clock=self.steady_clock)
         self.lifecycle_active = False
         self._when_active: list[Callable[[], None]] = []
@@ -393,6 +393,12 @@ class UwocNode(Node, LifecycleNodeMixin):
         return self.get_fully_qualified_name()
 
     # ---- life cycle ------------------------------------------------------------------------
+
+    def _heartbeat(self) -> None:
+        """The heartbeat timer: :meth:`heartbeat` once active (an inactive node publishes
+        nothing, as a lifecycle publisher would not)."""
+        if self.lifecycle_active:
+            self.heartbeat()
 
     def heartbeat(self) -> None:
         """Periodic steady-clock callback (keeps the executor waking up; override to report)."""
