@@ -195,13 +195,15 @@ def test_children_die_with_a_sigkilled_runner(tmp_path):
         deadline = time.monotonic() + 30.0
         while any(alive(pid) for pid in nodes) and time.monotonic() < deadline:
             time.sleep(0.1)
-        survivors = [pid for pid in nodes if alive(pid)]
+        survivors = {pid: Path(f'/proc/{pid}/cmdline').read_text().split('\0')[3]
+                     for pid in nodes if alive(pid)}
         gone_s = time.monotonic() - deadline + 30.0
     finally:
         for pid in nodes:
             if alive(pid):
                 os.kill(pid, signal.SIGKILL)
-    assert not survivors
+    assert not survivors, (survivors, {node: (logs / f'{node}.log').read_text()[-1500:]
+                                       for node in survivors.values()})
     assert wait_for_file_text(logs / 'recorder.log', '"closed": true', 10.0), \
         (logs / 'recorder.log').read_text()
     assert not bag_info(bag).truncated

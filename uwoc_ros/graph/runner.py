@@ -22,7 +22,7 @@ into the result; a failed node's first error line is printed. Exit code: 0 for a
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 import json
@@ -131,6 +131,8 @@ class Graph:
         Drive configure → activate from here (else every node autostarts).
     lifecycle_timeout_s : float
         Wait at most this long for one node's lifecycle service or answer.
+    stop_requested : callable, optional
+        True when a stop was asked for (e.g. a signal to the runner): the lifecycle waits end.
     """
 
     def __init__(self, namespace: str = '/', log_dir: str | Path | None = None,
@@ -141,7 +143,8 @@ class Graph:
                  per_node_args: Mapping[str, Sequence[str]] | None = None,
                  cpu_affinity: Mapping[str, str] | None = None,
                  respawn: Mapping[str, RespawnPolicy] | None = None, lifecycle: bool = True,
-                 lifecycle_timeout_s: float = 120.0) -> None:
+                 lifecycle_timeout_s: float = 120.0,
+                 stop_requested: Callable[[], bool] | None = None) -> None:
         self.namespace = namespace
         stamp = f'{datetime.now():%Y%m%d_%H%M%S}'
         home = Path(os.environ.get('ROS_HOME', Path.home() / '.ros'))
@@ -161,6 +164,7 @@ class Graph:
         self.lifecycle_errors: dict[str, str] = {}
         self.lifecycle_timeout_s = lifecycle_timeout_s
         self.stopping = False
+        self.stop_requested = stop_requested or (lambda: False)
         self.pgid: int | None = None
         self.driver = None
         self.started = time.monotonic()
@@ -210,10 +214,14 @@ class Graph:
                 process = self.processes[node]
                 error = self.driver.change_state(
                     self.full_name(node), transition,
-                    lambda p=process: p.poll() is None and not self.stopping,
+                    lambda p=process: (p.poll() is None and not self.stopping
+                                       and not self.stop_requested()),
                     self.lifecycle_timeout_s)
                 if error is None:
                     self.lifecycle_times.setdefault(node, {})[state] = time.monotonic()
+                elif self.stopping or self.stop_requested():
+                    self.lifecycle_errors[node] = f'{transition} interrupted by a stop'
+                    return False
                 else:
                     self.lifecycle_errors[node] = error
             if any(node in self.lifecycle_errors for node in nodes):
@@ -232,7 +240,7 @@ class Graph:
                 continue
             policy = self.respawn.get(node)
             lives = self.respawns.setdefault(node, [])
-            if policy is not None and not self.stopping:
+            if policy is not None and not self.stopping and not self.stop_requested():
                 if code == CONFIG_ERROR:
                     self.notes.setdefault(node, []).append('configuration error: not respawned')
                 elif policy.allows(len(lives)):
@@ -462,19 +470,17 @@ def run_processes(args: argparse.Namespace, extra: Sequence[str],
                   respawn: Mapping[str, RespawnPolicy]) -> int:
     """Start the pair as processes (configure, then activate all), wait for the channel (or a
     signal), respawn what may be, stop, report."""
-    stop: dict[str, Any] = {'signum': None, 'graph': None}
+    stop: dict[str, Any] = {'signum': None}
 
     def on_signal(signum, frame) -> None:  # noqa: ARG001
         stop['signum'] = signum
-        if stop['graph'] is not None:
-            stop['graph'].stopping = True
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     graph = Graph(namespace=args.ns, log_dir=args.log_dir, params=args.params, mode=args.mode,
                   controller=args.controller, bag_dir=args.bag, extra=extra,
-                  cpu_affinity=pinning, respawn=respawn)
-    stop['graph'] = graph
+                  cpu_affinity=pinning, respawn=respawn,
+                  stop_requested=lambda: stop['signum'] is not None)
     print(f'graph {args.ns}: logs in {graph.log_dir} (process group {graph.pgid})', flush=True)
     deadline = time.monotonic() + args.timeout
     while stop['signum'] is None and time.monotonic() < deadline:
