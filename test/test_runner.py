@@ -102,18 +102,20 @@ def no_traceback(text: str) -> None:
 # --------------------------------------------------------------------------------------------
 
 def test_malformed_params_file_is_one_line(tmp_path):
-    """``channel.sh --ros-args --params-file malformed.yaml``: one line naming the file, exit 2
-    (today: 16 traceback lines of an RCLError, exit 1)."""
+    """``channel.sh --ros-args --params-file malformed.yaml`` and ``graph.sh --params
+    malformed.yaml``: one line naming the file, exit 2 (today: 16 traceback lines of an
+    RCLError, exit 1; the runner: 7 lines of the YAML parser)."""
     bad = tmp_path / 'malformed.yaml'
     bad.write_text('/**:\n  ros__parameters:\n    steps: [1, 2\n')
-    done = subprocess.run([str(SCRIPTS / 'channel.sh'), '--ros-args', '--params-file',
-                           str(bad)], env=private_env(), capture_output=True, text=True,
-                          timeout=120)
-    output = (done.stdout + done.stderr).strip()
-    assert done.returncode == 2, output
-    no_traceback(output)
-    lines = [line for line in output.splitlines() if line.strip()]
-    assert len(lines) == 1 and str(bad) in lines[0] and 'error' in lines[0], output
+    for command in ([str(SCRIPTS / 'channel.sh'), '--ros-args', '--params-file', str(bad)],
+                    [str(SCRIPTS / 'graph.sh'), '--params', str(bad)]):
+        done = subprocess.run(command, env=private_env(), capture_output=True, text=True,
+                              timeout=120)
+        output = (done.stdout + done.stderr).strip()
+        assert done.returncode == 2, output
+        no_traceback(output)
+        lines = [line for line in output.splitlines() if line.strip()]
+        assert len(lines) == 1 and str(bad) in lines[0] and 'error' in lines[0], output
 
 
 @pytest.mark.graph

@@ -504,6 +504,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     """CLI: run one pair's graph to completion and print where the bag and logs are."""
     argv, extra = split_extra_ros_args(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    from uwoc_ros.nodes.base import check_params_files, one_line
+
     if args.print_parameter_tables or args.update_docs:
         from uwoc_ros.graph.docs import generated_docs, update_docs
 
@@ -516,13 +518,14 @@ def main(argv: Sequence[str] | None = None) -> None:
         if args.single_process and args.pin_loop:
             raise ValueError('--pin-loop pins separate processes; not with --single-process')
         for path in args.params:     # unknown keys stop the run before anything starts
+            check_params_files(['--params-file', path])     # readable YAML: one line if not
             check_params_file(path)
         pinning = loop_pinning(os.sched_getaffinity(0)) if args.pin_loop else None
         respawn = respawn_policies(args)
         if respawn and args.single_process:
             raise ValueError('--respawn restarts node processes; not with --single-process')
     except ValueError as error:
-        print(f'configuration error: {error}', file=sys.stderr)
+        print(f'configuration error: {one_line(error)}', file=sys.stderr)
         raise SystemExit(2) from None
     if args.single_process:
         raise SystemExit(run_single_process(args, extra))
