@@ -27,6 +27,7 @@ import pytest
 from uwoc_ros.bag.reader import bag_info
 from uwoc_ros.graph.args import START_ORDER
 from uwoc_ros.graph.runner import Graph
+from uwoc_ros.nodes.base import STOP_GRACE_S
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / 'scripts'
@@ -118,6 +119,24 @@ def test_malformed_params_file_is_one_line(tmp_path):
         assert len(lines) == 1 and str(bad) in lines[0] and 'error' in lines[0], output
 
 
+def test_a_node_hung_in_its_stop_ends_itself():
+    """The stop watchdog: a process still stopping STOP_GRACE_S + 2 ack_timeout_s after its
+    stop signal exits 1 with one line (so a hung node never outlives its graph)."""
+    code = ('import time, types\n'
+            'import uwoc_ros.nodes.base as base\n'
+            'base.STOP_GRACE_S = 0.2\n'
+            'value = types.SimpleNamespace(value=0.0)\n'
+            'base.stop_watchdog(types.SimpleNamespace(get_parameter=lambda name: value))\n'
+            'time.sleep(60)\n')
+    started = time.monotonic()
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120, cwd=ROOT)
+    assert done.returncode == 1, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        'error: still stopping 0 s after the stop signal: exiting'], done.stderr
+    assert time.monotonic() - started < 60
+
+
 @pytest.mark.graph
 def test_stop_during_start_gives_no_traceback(tmp_path):
     """The runner stops a pair whose nodes are still starting (importing rclpy): every node
@@ -193,13 +212,15 @@ def test_children_die_with_a_sigkilled_runner(tmp_path):
         assert len(nodes) == len(START_ORDER), nodes
         process.kill()
         process.wait(timeout=10)
-        # a node stops within its drain bound (ack_timeout_s = 5 s) plus its shutdown
-        deadline = time.monotonic() + 30.0
+        # a node stops cleanly within its drain bound (ack_timeout_s = 5 s) plus its shutdown;
+        # one hung in its shutdown ends itself STOP_GRACE_S + 2 ack_timeout_s after the signal
+        bound = STOP_GRACE_S + 2 * 5.0 + 15.0
+        deadline = time.monotonic() + bound
         while any(alive(pid) for pid in nodes) and time.monotonic() < deadline:
             time.sleep(0.1)
         survivors = {pid: Path(f'/proc/{pid}/cmdline').read_text().split('\0')[3]
                      for pid in nodes if alive(pid)}
-        gone_s = time.monotonic() - deadline + 30.0
+        gone_s = time.monotonic() - deadline + bound
     finally:
         for pid in nodes:
             if alive(pid):

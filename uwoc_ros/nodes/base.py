@@ -489,6 +489,33 @@ def check_params_files(argv: Iterable[str]) -> None:
                              f'({one_line(problem)})') from None
 
 
+#: A node still running this long after its stop signal (beyond twice its ``ack_timeout_s``)
+#: is hung in its shutdown: it exits with code 1 (so that it never outlives its graph).
+STOP_GRACE_S = 20.0
+
+
+def stop_watchdog(node: UwocNode | None) -> threading.Timer:
+    """Start a daemon timer that ends the process (exit 1, one line on stderr) if the clean
+    stop takes longer than :data:`STOP_GRACE_S` + 2 × ``ack_timeout_s``."""
+    ack_s = 5.0
+    if node is not None:
+        try:
+            ack_s = float(node.get_parameter('ack_timeout_s').value)
+        except Exception:  # noqa: BLE001 - a default bound is fine
+            pass
+    grace = STOP_GRACE_S + 2.0 * ack_s
+
+    def hung() -> None:
+        print(f'error: still stopping {grace:.0f} s after the stop signal: exiting',
+              file=sys.stderr, flush=True)
+        os._exit(1)
+
+    timer = threading.Timer(grace, hung)
+    timer.daemon = True
+    timer.start()
+    return timer
+
+
 def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
     """Standard main: init, spin until SIGINT/SIGTERM or the node finishes, drain, shut down.
 
@@ -507,8 +534,11 @@ def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
     from uwoc_ros.nodes.entry import early_stop_requested
 
     stop = threading.Event()
+    node = None
 
     def request_stop(signum, frame) -> None:  # noqa: ARG001
+        if not stop.is_set():
+            stop_watchdog(node)
         stop.set()
 
     signal.signal(signal.SIGINT, request_stop)
@@ -521,7 +551,6 @@ def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
     except (ValueError, RCLError) as error:
         print(f'configuration error: {one_line(error)}', file=sys.stderr)
         return 2
-    node = None
     executor = None
     code = 0
     try:
