@@ -343,6 +343,12 @@ def test_hand_started_node_waits_for_configure_and_activate(tmp_path):
             assert call(change, request).success
             assert state() == label
         assert spin_until(executor, subscribed, START_S)
+        # a transition not allowed in this state (a configure sent again) is refused, and
+        # the node lives on (rclpy alone raises in the service callback: the node would die)
+        request = ChangeState.Request()
+        request.transition.id = Transition.TRANSITION_CONFIGURE
+        assert not call(change, request).success
+        assert state() == 'active' and managed.poll() is None
     finally:
         managed.send_signal(signal.SIGINT)
         output, _ = managed.communicate(timeout=START_S)

@@ -20,7 +20,7 @@ DISCOVERY_VARIABLES = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_ST
                        'ROS_LOCALHOST_ONLY', 'FASTDDS_BUILTIN_TRANSPORTS',
                        'FASTRTPS_DEFAULT_PROFILES_FILE', 'RMW_IMPLEMENTATION')
 #: A lifecycle request without an answer after this long is sent again (by a new client).
-RETRY_S = 3.0
+RETRY_S = 5.0
 
 
 @contextlib.contextmanager

@@ -29,6 +29,7 @@ from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -142,6 +143,19 @@ class UwocNode(Node, LifecycleNodeMixin):
             self.get_logger().error(f'{label} failed: {error}')
             return TransitionCallbackReturn.FAILURE
         return TransitionCallbackReturn.SUCCESS
+
+    def _LifecycleNodeMixin__change_state(self, transition_id: int  # noqa: N802 - overrides
+                                          ) -> TransitionCallbackReturn:
+        """rclpy's transition, except that one not allowed from the current state (e.g. a
+        ``configure`` sent twice) fails with a warning instead of raising in the service
+        callback, which would end the node."""
+        try:
+            return LifecycleNodeMixin._LifecycleNodeMixin__change_state(self, transition_id)
+        except RCLError as error:
+            label = self._state_machine.current_state[1]
+            self.get_logger().warning(f'lifecycle transition {transition_id} refused in state '
+                                      f'{label}: {one_line(error)}')
+            return TransitionCallbackReturn.FAILURE
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """unconfigured → inactive: :meth:`configure`."""
@@ -529,8 +543,6 @@ def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
     int
         0 on a clean stop, 2 on a configuration error, 1 on any other error.
     """
-    from rclpy._rclpy_pybind11 import RCLError
-
     from uwoc_ros.nodes.entry import early_stop_requested
 
     stop = threading.Event()
