@@ -501,7 +501,17 @@ def run_processes(args: argparse.Namespace, extra: Sequence[str],
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """CLI: run one pair's graph to completion and print where the bag and logs are."""
+    """CLI: run one pair's graph to completion and print where the bag and logs are (a
+    Ctrl-C before the pair started: exit 130, no traceback)."""
+    try:
+        cli(argv)
+    except KeyboardInterrupt:
+        print('uwoc_graph: interrupted before the pair started', file=sys.stderr)
+        raise SystemExit(128 + signal.SIGINT) from None
+
+
+def cli(argv: Sequence[str] | None = None) -> None:
+    """:func:`main` (which turns an early Ctrl-C into exit 130)."""
     argv, extra = split_extra_ros_args(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     from uwoc_ros.nodes.base import check_params_files, one_line
