@@ -20,6 +20,7 @@
     robot: ''                     # frame_id prefix + hardware_id ('' = <ns>/receiver, or
                                   # <ns>/transmitter for the transmitter)
     diagnostics_period_s: 1.0     # /diagnostics updates (steady clock, also in lockstep)
+    autostart: true               # configure + activate at start (the graph runner: false)
     # transmitter
     motion:
       kind: none                  # none | step | ramp | sine (core/world/motion.py)

@@ -107,13 +107,15 @@ class Recorder(UwocNode):
         self.get_logger().info(f'recording namespaces {", ".join(self.namespaces)} and the '
                                f'/diagnostics statuses of {", ".join(sorted(self.robots))} '
                                f'into {self.bag_dir}{continued}')
-        self.subscribe_diagnostics()
-        self.discover()
+        self.when_active(self.subscribe_diagnostics)
+        self.when_active(self.discover)
         self.create_timer(self.get_parameter('discovery_period_s').value, self.discover,
                           clock=self.steady_clock)
 
     def discover(self) -> None:
-        """Subscribe to every new topic of the namespace that has a publisher."""
+        """Subscribe to every new topic of the namespace that has a publisher (once active)."""
+        if not self.lifecycle_active:
+            return
         for topic, types in self.get_topic_names_and_types():
             if topic in self.subscriptions_by_topic or topic == topics.DIAGNOSTICS.name \
                     or not in_namespaces(topic, self.namespaces):
