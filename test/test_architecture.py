@@ -178,7 +178,7 @@ def test_modules_and_functions_stay_small():
     (r"\('transmitter', 'channel', 'estimator', 'controller', 'recorder'\)",
      'uwoc_ros/contract/topics.py'),
     (r"\('mpc', 'lqr', 'pid', 'p'\)", 'uwoc_ros/core/schema.py'),
-    (r"\('lockstep', 'realtime'\)", 'uwoc_ros/params.py'),
+    (r"\('lockstep', 'realtime'\)", 'uwoc_ros/params/__init__.py'),
     (r"'horizon': 30", None),                    # the MPC's numbers live in config/paper.yaml
 ])
 def test_every_constant_once(pattern, home):

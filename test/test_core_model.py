@@ -206,7 +206,8 @@ def test_override_errors_name_the_override_not_paper_yaml():
 def test_given_parameters_are_the_final_values_in_order(tmp_path):
     """Files and ``-p`` in their order, the later winning; a ``-p`` value of another type
     than the file's is kept as given (rcl would keep the file's) and checked by its spec."""
-    from uwoc_ros.params import check_given, default_params_path, given_parameters
+    from uwoc_ros.params import default_params_path
+    from uwoc_ros.params.ros_args import check_given, given_parameters
 
     paper = str(default_params_path())
     given = given_parameters(['node', '--ros-args', '-r', '__ns:=/a', '--params-file', paper,
@@ -228,7 +229,7 @@ def test_given_parameters_are_the_final_values_in_order(tmp_path):
 def test_given_parameters_take_the_sections_rcl_applies(tmp_path):
     """Sections as rcl matches them: ``/**/channel`` under any namespace, a plain ``channel:``
     only in the root namespace, ``*`` one token; in the file's order."""
-    from uwoc_ros.params import given_parameters, section_matches
+    from uwoc_ros.params.ros_args import given_parameters, section_matches
 
     path = tmp_path / 'sections.yaml'
     path.write_text('/**:\n  ros__parameters:\n    steps: 10\n'

@@ -254,4 +254,4 @@ def test_graph_uses_the_final_value_of_a_parameter(tmp_path, ros_domain_id):
                            '--timeout', '240', '--', '-p', 'steps:=20.0'],
                           capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert 'steps: 20 in' in done.stdout, done.stdout
+    assert 'steps: 20 of 20 in' in done.stdout, done.stdout

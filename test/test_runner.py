@@ -160,13 +160,16 @@ def test_stop_during_start_gives_no_traceback(tmp_path):
 @pytest.mark.graph
 def test_failing_node_reason_on_the_terminal(tmp_path):
     """A node that fails at start: the runner prints its first error line (not only "logs
-    in"), exits non-zero, and no log holds a traceback."""
+    in"), exits non-zero, and no log holds a traceback. (A bad parameter value is caught by
+    the runner before any node starts, test_nodes_params; a bag directory below a regular
+    file passes that check and fails in the recorder.)"""
     logs = tmp_path / 'logs'
+    (tmp_path / 'a_file').write_text('')
     process = start_script(['--ns', f'/fail{SUFFIX}', '--log-dir', str(logs), '--bag',
-                            str(tmp_path / 'bag'), '--', '-p', 'chunk_size:=0'], private_env())
+                            str(tmp_path / 'a_file' / 'bag')], private_env())
     output, _ = process.communicate(timeout=3 * START_S)
     assert process.returncode != 0, output
-    assert "recorder: exit 2: configuration error: parameter 'chunk_size'" in output, output
+    assert 'recorder: exit 2: configuration error: bag_dir ' in output, output
     no_traceback(output)
     for node in START_ORDER:
         if (logs / f'{node}.log').is_file():

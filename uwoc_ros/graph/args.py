@@ -11,13 +11,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from uwoc_ros.core.schema import DELEGATED_PREFIXES, SCHEMA_BY_NAME, scenario_from_params
-from uwoc_ros.params import (
-    check_given,
-    default_params_path,
-    given_parameters,
-    graph_params_path,
-    packaged_defaults,
-)
+from uwoc_ros.params import default_params_path, graph_params_path, packaged_defaults
+from uwoc_ros.params.ros_args import check_given, given_parameters
 
 #: Start order of a pair's nodes (the recorder first, the channel, which starts the run, last).
 START_ORDER = ('recorder', 'transmitter', 'estimator', 'controller', 'channel')
@@ -48,8 +43,8 @@ def graph_ros_args(node: str, namespace: str = '/', params: Sequence[str | Path]
 
 def check_ros_args(node: str, namespace: str, ros_args: Sequence[str]) -> None:
     """Check the final parameters of ``node`` before it starts, as the node will: every params
-    file and ``-p`` in order (:func:`uwoc_ros.params.given_parameters`), every name known to
-    the whole schema, every value valid by its spec, the scenario valid as a whole.
+    file and ``-p`` in order (:func:`uwoc_ros.params.ros_args.given_parameters`), every name
+    known to the whole schema, every value valid by its spec, the scenario valid as a whole.
 
     Raises
     ------

@@ -33,7 +33,6 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -57,15 +56,15 @@ from uwoc_ros.core.schema import (
     scenario_from_params,
 )
 from uwoc_ros.nodes.affinity import apply_cpu_affinity
+from uwoc_ros.nodes.checkpoints import CheckpointFiles
 from uwoc_ros.nodes.health import FrequencyCheck, TimestampCheck
+from uwoc_ros.nodes.lifecycle import ManagedNode
 from uwoc_ros.nodes.qos import qos_profile
-from uwoc_ros.nodes.ros_params import NodeParameters, command_line, plain_value
+from uwoc_ros.nodes.ros_params import NodeParameters, command_line, one_line, plain_value
 from uwoc_ros.params import node_specs, packaged_defaults, scenario_specs
 
-_PAGE = 4096   # a checkpoint shorter than this is written with one pwrite (atomic)
 
-
-class UwocNode(Node, LifecycleNodeMixin):
+class UwocNode(Node, ManagedNode, CheckpointFiles):
     """Base of the graph's nodes: a managed (lifecycle) node.
 
     Constructed, a node has its parameters, publishers and state (lifecycle: unconfigured);
@@ -141,107 +140,7 @@ class UwocNode(Node, LifecycleNodeMixin):
             clock=self.steady_clock)
         self.lifecycle_active = False
         self._when_active: list[Callable[[], None]] = []
-        LifecycleNodeMixin.__init__(self, enable_communication_interface=self.lifecycle_services)
-
-    # ---- lifecycle -------------------------------------------------------------------------
-
-    def configure(self) -> None:
-        """Hook of the configure transition: check the configuration (default: the scenario
-        of the current parameters validates); raise ValueError with the reason."""
-        self.scenario()
-
-    def when_active(self, work: Callable[[], None]) -> None:
-        """Run ``work()`` once the node is active (now if it is)."""
-        if self.lifecycle_active:
-            work()
-        else:
-            self._when_active.append(work)
-
-    def _transition(self, label: str, work: Callable[[], None]) -> TransitionCallbackReturn:
-        """Run a transition's work; FAILURE (the reason logged) if it raises."""
-        try:
-            work()
-        except Exception as error:  # noqa: BLE001 - reported, the transition fails
-            self.get_logger().error(f'{label} failed: {error}')
-            return TransitionCallbackReturn.FAILURE
-        return TransitionCallbackReturn.SUCCESS
-
-    def _LifecycleNodeMixin__change_state(self, transition_id: int  # noqa: N802 - overrides
-                                          ) -> TransitionCallbackReturn:
-        """rclpy's transition, except that one not allowed from the current state (e.g. a
-        ``configure`` sent twice) fails with a warning instead of raising in the service
-        callback, which would end the node."""
-        try:
-            return LifecycleNodeMixin._LifecycleNodeMixin__change_state(self, transition_id)
-        except RCLError as error:
-            label = self._state_machine.current_state[1]
-            self.get_logger().warning(f'lifecycle transition {transition_id} refused in state '
-                                      f'{label}: {one_line(error)}')
-            return TransitionCallbackReturn.FAILURE
-
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """unconfigured → inactive: :meth:`configure`."""
-        result = self._transition('configure', self.configure)
-        if result == TransitionCallbackReturn.SUCCESS:
-            self.get_logger().info('lifecycle: inactive (configured)')
-        return result
-
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """inactive → active: the work registered with :meth:`when_active` starts."""
-        def activate() -> None:
-            self.lifecycle_active = True
-            pending, self._when_active = self._when_active, []
-            for work in pending:
-                work()
-
-        result = self._transition('activate', activate)
-        if result == TransitionCallbackReturn.SUCCESS:
-            self.get_logger().info('lifecycle: active')
-        return result
-
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Refused: a node of the loop cannot pause (stop it, or shut it down)."""
-        self.get_logger().warning('deactivate refused: a running node of the loop cannot '
-                                  'pause (shut it down instead)')
-        return TransitionCallbackReturn.FAILURE
-
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """inactive → unconfigured: nothing to release (configure allocates nothing)."""
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """→ finalized: the node stops as on SIGINT (drain, stats, exit 0)."""
-        self.finished = True
-        return TransitionCallbackReturn.SUCCESS
-
-    def autostart(self) -> None:
-        """With ``autostart`` (a node started by hand): configure and activate now.
-
-        Raises
-        ------
-        ValueError
-            If a transition failed (its reason is in the log).
-        """
-        if not self.get_parameter('autostart').value:
-            self.get_logger().info('lifecycle: unconfigured, waiting for configure '
-                                   '(autostart false)')
-            return
-        self.configure_and_activate()
-
-    def configure_and_activate(self) -> None:
-        """Drive configure, then activate, in this process (:meth:`autostart`, the
-        container).
-
-        Raises
-        ------
-        ValueError
-            If a transition failed (its reason is in the log).
-        """
-        for trigger, label in ((self.trigger_configure, 'configure'),
-                               (self.trigger_activate, 'activate')):
-            if trigger() != TransitionCallbackReturn.SUCCESS:
-                raise ValueError(f'lifecycle {label} of {self.get_fully_qualified_name()} '
-                                 'failed')
+        ManagedNode.__init__(self, enable_communication_interface=self.lifecycle_services)
 
     # ---- parameters ------------------------------------------------------------------------
 
@@ -391,69 +290,6 @@ class UwocNode(Node, LifecycleNodeMixin):
         for work in pending:
             work()
 
-    def checkpoint_path(self, parameter: str) -> Path | None:
-        """The checkpoint file of parameter ``parameter``: its value, or for ``''`` the
-        default ``$ROS_HOME/uwoc/checkpoints/<namespace>/<node>.json`` (ROS_HOME defaults to
-        ``~/.ros``), or None for ``off``."""
-        value = self.get_parameter(parameter).value
-        if value == 'off':
-            return None
-        if value:
-            return Path(value)
-        home = Path(os.environ.get('ROS_HOME') or Path.home() / '.ros')
-        label = self.get_namespace().strip('/').replace('/', '_') or 'root'
-        path = home / 'uwoc' / 'checkpoints' / label / f'{self.node_key}.json'
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            self.get_logger().warning(f'no checkpoint ({path.parent}: {error})')
-            return None
-        return path
-
-    def read_checkpoint(self, path: Path | None, stamp: int, dt_ns: int, max_gap_steps: int
-                        ) -> tuple[dict[str, Any], int] | None:
-        """A checkpoint of :meth:`write_checkpoint_file` that is 1 … ``max_gap_steps`` steps
-        older than ``stamp``: (its content, the gap in steps); None (logged why) otherwise."""
-        if path is None or not path.is_file():
-            return None
-        try:
-            saved = json.loads(path.read_text())
-            gap = int(round((stamp - int(saved['stamp_ns'])) / dt_ns))
-        except (OSError, ValueError, KeyError, TypeError) as error:
-            self.get_logger().warning(f'checkpoint {path} unusable: {error}')
-            return None
-        if not 0 < gap <= max_gap_steps:
-            self.get_logger().info(f'checkpoint {path} {gap} steps away (limit '
-                                   f'{max_gap_steps}): not used')
-            return None
-        return saved, gap
-
-    def write_checkpoint_file(self, path: Path, stamp: int, content: Mapping[str, Any]) -> None:
-        """``{'stamp_ns': stamp, **content}`` as JSON to ``path`` (a throttled warning if it
-        cannot be written).
-
-        Written in place with one ``pwrite`` at offset 0 into a file kept open, padded with
-        spaces to the file's length: a write of less than a page is never cut short by a
-        signal, so a killed node leaves the old or the new checkpoint, never half of one, at
-        ~10 µs instead of ~0.7 ms for a temporary file and a rename (measured on the loaded
-        2-core machine; it is done every step). Larger contents: temporary file and rename.
-        """
-        data = json.dumps({'stamp_ns': stamp, **content}).encode()
-        try:
-            if len(data) >= _PAGE:
-                tmp = path.with_name(path.name + '.tmp')
-                tmp.write_bytes(data)
-                os.replace(tmp, path)
-                return
-            fd = self._checkpoint_fds.get(path)
-            if fd is None:
-                fd = self._checkpoint_fds[path] = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-            size = os.fstat(fd).st_size
-            os.pwrite(fd, data.ljust(min(max(size, len(data)), _PAGE - 1)), 0)
-        except OSError as error:
-            self.get_logger().warn(f'checkpoint {path} not written: {error}',
-                                   throttle_duration_sec=5.0)
-
     def count_received(self, key: str) -> None:
         """Count one received message of ``key``."""
         self.received[key] = self.received.get(key, 0) + 1
@@ -590,12 +426,6 @@ def report_failure(error: Exception) -> int:
 
     traceback.print_exc()
     return 1
-
-
-def one_line(error: Exception | str) -> str:
-    """An error message on one line (rcl's and YAML's messages span several)."""
-    text = ' '.join(str(error).split())
-    return text.split(', at /')[0]         # rcl appends its C source locations
 
 
 def check_params_files(argv: Iterable[str]) -> None:

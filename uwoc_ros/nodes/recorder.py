@@ -92,9 +92,14 @@ class Recorder(UwocNode):
         self.bag_dir = Path(bag_dir) if bag_dir else default_bag_dir(self.get_namespace())
         self.namespaces = resolve_namespaces(self.get_namespace(),
                                              self.get_parameter('namespaces').value)
-        self.writer = BagWriter(self.bag_dir, chunk_size=self.get_parameter('chunk_size').value,
-                                flush_interval_s=self.get_parameter('flush_interval_s').value,
-                                append=True)
+        try:
+            self.writer = BagWriter(self.bag_dir,
+                                    chunk_size=self.get_parameter('chunk_size').value,
+                                    flush_interval_s=self.get_parameter('flush_interval_s').value,
+                                    append=True)
+        except OSError as error:   # a configuration error: one line, exit 2
+            raise ValueError(f'bag_dir {self.bag_dir}: cannot write the bag there '
+                             f'({error.strerror or error})') from None
         self.subscriptions_by_topic: dict[str, object] = {}
         ns = self.get_namespace()
         robots = self.get_parameter('robots').value

@@ -25,13 +25,8 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
 from uwoc_ros.core.schema import ParamSpec
-from uwoc_ros.params import (
-    ROS_PARAMETER_PREFIXES,
-    ROS_PARAMETERS,
-    check_given,
-    given_parameters,
-    unknown_parameters,
-)
+from uwoc_ros.params import ROS_PARAMETER_PREFIXES, ROS_PARAMETERS, unknown_parameters
+from uwoc_ros.params.ros_args import check_given, given_parameters
 
 _ROS_TYPES = {
     'double': ParameterType.PARAMETER_DOUBLE,
@@ -119,7 +114,7 @@ class NodeParameters:
         The packaged defaults of the node (:func:`uwoc_ros.params.packaged_defaults`).
     argv : sequence of str, optional
         The node's command line (its ``--ros-args``): the params files and ``-p`` in it
-        give the final values (:func:`uwoc_ros.params.given_parameters`), checked here.
+        give the final values (:func:`uwoc_ros.params.ros_args.given_parameters`), checked here.
 
     Raises
     ------
@@ -210,3 +205,9 @@ class NodeParameters:
     def values(self, names: Iterable[str]) -> dict[str, Any]:
         """Current values of declared parameters as plain values (arrays as tuples)."""
         return {name: plain_value(self.node.get_parameter(name).value) for name in names}
+
+
+def one_line(error: Exception | str) -> str:
+    """An error message on one line (rcl's and YAML's messages span several)."""
+    text = ' '.join(str(error).split())
+    return text.split(', at /')[0]         # rcl appends its C source locations
