@@ -112,7 +112,7 @@ class Recorder(UwocNode):
         self.get_logger().info(f'recording namespaces {", ".join(self.namespaces)} and the '
                                f'/diagnostics statuses of {", ".join(sorted(self.robots))} '
                                f'into {self.bag_dir}{continued}')
-        self.when_active(self.subscribe_diagnostics)
+        self.subscribe_diagnostics()   # at once: the nodes publish health once it is matched
         self.when_active(self.discover)
         self.create_timer(self.get_parameter('discovery_period_s').value, self.discover,
                           clock=self.steady_clock)
