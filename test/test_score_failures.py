@@ -23,7 +23,8 @@ from std_msgs.msg import Float64
 from uwoc_ros.analysis.score import bag_score, cli, table
 from uwoc_ros.bag.reader import BagReader
 from uwoc_ros.bag.writer import BagWriter
-from uwoc_ros.contract import messages as msgs, topics
+from uwoc_ros.contract import messages as msgs
+from uwoc_ros.contract import topics
 from uwoc_ros.core.sim import simulate
 from uwoc_ros.graph.sim_bag import write_simulation_bag
 from uwoc_ros.params import load_scenario
@@ -192,16 +193,19 @@ def test_nan_truth_spans_are_flagged(tmp_path, lqr_run, scenario):
 def test_only_in_run_steps_are_missing_and_foreign_stamps_apart(tmp_path, lqr_run, scenario):
     bag = write_simulation_bag(tmp_path / 'after', lqr_run, scenario)
     clean = bag_score.score_bag(bag, scenario=scenario)
+    dt = scenario.sample_period_s
+    assert topics.period_ns(dt) == DT
+    command_type, estimate_type = topics.COMMAND.type_name, topics.ESTIMATE.type_name
     extra = []
     for k in (STEPS + 3, STEPS + 9, STEPS + 20):            # safe commands after the run
-        extra.append(('/pair1/command', 'geometry_msgs/msg/AccelStamped',
-                      msgs.pack_command(T0 + k * DT, 0.0), 10 + k))
+        extra.append(('/pair1/command', command_type,
+                      msgs.pack_command(T0 + k * DT, 0.0, dt), 10 + k))
     for topic, type_name, msg in (
-            ('/pair1/command', 'geometry_msgs/msg/AccelStamped', msgs.pack_command(0, 0.0)),
-            ('/pair1/estimate', 'geometry_msgs/msg/PoseWithCovarianceStamped',
-             msgs.pack_estimate(0, [5.0, 0.0, 0.0], np.eye(3))),
-            ('/pair1/command', 'geometry_msgs/msg/AccelStamped',
-             msgs.pack_command(T0 + 50 * DT + DT // 2, 0.0))):   # between two samples
+            ('/pair1/command', command_type, msgs.pack_command(0, 0.0, dt)),
+            ('/pair1/estimate', estimate_type,
+             msgs.pack_estimate(0, [5.0, 0.0, 0.0], np.eye(3), dt)),
+            ('/pair1/command', command_type,
+             msgs.pack_command(T0 + 50 * DT + DT // 2, 0.0, dt))):   # between two samples
         extra.append((topic, type_name, msg, 5))
     _append(bag, extra)
     result = bag_score.score_bag(bag, scenario=scenario)
