@@ -25,7 +25,7 @@ from graph_helpers import run_pair  # test/graph_helpers.py
 import pytest
 
 from uwoc_ros.contract import messages as msgs
-from uwoc_ros.contract.topics import PHOTODIODE, SETPOINT, TOPICS
+from uwoc_ros.contract.topics import ESTIMATE, PHOTODIODE, SETPOINT, TOPICS, TRUTH
 from uwoc_ros.graph import foxglove_bridge as fb
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -191,7 +191,9 @@ def test_layout_names_only_real_topics_and_fields():
     # It plots what it is for: pointing error, Vd, the command, availability.
     ns = fb.LAYOUT_NAMESPACE
     values = plotted(layout)
-    assert f'{ns}/truth.position[1]' in values                   # x2 φ
+    angle = TRUTH.fields.index('gimbal_angle')                   # x2 φ
+    assert f'{ns}/truth.position[{angle}]' in values
+    assert f'{ns}/estimate.position[{ESTIMATE.fields.index("gimbal_angle")}]' in values
     assert f'{ns}/photodiode.position[{PHOTODIODE.fields.index("vd")}]' in values
     assert any(v.startswith(f'{ns}/command.') for v in values)
     assert any(v.endswith('.available') for v in values)
@@ -244,8 +246,8 @@ def test_layout_paths_read_numbers_from_a_recorded_bag(tmp_path):
     (lambda s: s.replace('/truth.position[1]', '/truth.position[7]'), 'named values'),
     (lambda s: s.replace('/truth.position[1]', '/trut.position[1]'), 'no topic'),
     (lambda s: s.replace('angular.z', 'angular.w'), 'no field'),
-    (lambda s: s.replace('"x2 φ', '"x3 φ'), "must start with 'x2'"),
-    (lambda s: s.replace('pose.position.y', 'pose.position'), 'not a number'),
+    (lambda s: s.replace('"gimbal_angle φ', '"gimbal_rate φ'), "must start with 'gimbal_angle'"),
+    (lambda s: s.replace('/estimate.position[1]', '/estimate.position'), 'not a number'),
     (lambda s: s.replace('const VD_INDEX = 0;', 'const VD_INDEX = 1;'), 'VD_INDEX'),
     (lambda s: s.replace(r'\"vmin_v\"', r'\"vmin\"'), 'VMIN_KEY'),      # in the script
     (lambda s: s.replace(r'/pair1/transmitter/link\"]', r'/pair1/transmitter/lnk\"]'), 'input'),
