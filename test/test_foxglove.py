@@ -403,6 +403,8 @@ def test_bridge_serves_a_running_pair(tmp_path, bridge_env):
     from websockets.exceptions import InvalidStatus
     from websockets.sync.client import connect
 
+    from uwoc_ros.params import load_scenario
+
     ns = f'/fox{os.getpid()}'
     steps = 30
     photodiode, setpoint = fb.topic_path(ns, 'photodiode'), fb.topic_path(ns, 'setpoint')
@@ -437,7 +439,8 @@ def test_bridge_serves_a_running_pair(tmp_path, bridge_env):
         assert got, ({topic: len(data) for topic, data in client.received.items()},
                      client.error, late_start, ''.join(lines))
         message_type = msgs.message_class(PHOTODIODE.type_name)
-        samples = [msgs.unpack_photodiode(deserialize_message(data, message_type))
+        dt = load_scenario().sample_period_s            # the pair runs the paper scenario's Δ
+        samples = [msgs.unpack_photodiode(deserialize_message(data, message_type), dt)
                    for data in client.received[photodiode]]
         stamps = [sample.stamp_ns for sample in samples]
         assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
@@ -447,7 +450,8 @@ def test_bridge_serves_a_running_pair(tmp_path, bridge_env):
         late = WsClient(port, [setpoint])
         assert late.wait(lambda: late.received[setpoint], 10), 'no latched set-point'
         entries = [msgs.unpack_setpoint(deserialize_message(
-            data, msgs.message_class(SETPOINT.type_name))) for data in late.received[setpoint]]
+            data, msgs.message_class(SETPOINT.type_name)), dt)
+            for data in late.received[setpoint]]
         assert entries and {e.index for e in entries} == set(range(entries[-1].count)), entries
 
         for offered in (['foxglove.websocket.v1'], None):    # the older protocol, or none
