@@ -16,11 +16,13 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 
 from uwoc_ros.bag.reader import BagReader
 from uwoc_ros.contract import messages as msgs
+from uwoc_ros.contract.topics import ESTIMATE
 from uwoc_ros.graph.runner import Graph
 from uwoc_ros.nodes.recorder import in_namespaces, resolve_namespaces
 
 SUFFIX = f'_{os.getpid()}'
 DISCOVERY_PERIOD_S = 0.1           # config/graph.yaml discovery_period_s
+SAMPLE_PERIOD_S = 0.1              # Δ of the paper scenario (the stamps step by 0.1 s)
 
 
 def test_namespace_matching_is_exact():
@@ -64,9 +66,9 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
     root namespace records /* and not the other pairs. The /nest recorder SIGKILLed and started
     again on its bag directory goes on in <bag>_1.mcap; rosbags reads the two files as one bag
     whose MCAP sequence numbers continue."""
-    from geometry_msgs.msg import PoseWithCovarianceStamped
     from sensor_msgs.msg import JointState
 
+    estimate_type = msgs.message_class(ESTIMATE.type_name)
     env = dict(os.environ, UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
     nest = f'/nest{SUFFIX}'
     extra = ['-p', 'expected_nodes:=[recorder]', '-p', 'start_timeout_s:=0.5']
@@ -77,12 +79,11 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
                             bag_dir=bags['root'], env=env, nodes=('recorder',), extra=extra)}
     context = ros_context(ros_domain_id)
     node, executor = probe_node(context, f'publisher{SUFFIX}')
-    wanted = {f'{nest}/estimate': PoseWithCovarianceStamped, '/estimate':
-              PoseWithCovarianceStamped, f'{nest}/controller/step': JointState,
-              '/controller/step': JointState}
-    unwanted = {f'{nest}/inner/estimate': PoseWithCovarianceStamped,
+    wanted = {f'{nest}/estimate': estimate_type, '/estimate': estimate_type,
+              f'{nest}/controller/step': JointState, '/controller/step': JointState}
+    unwanted = {f'{nest}/inner/estimate': estimate_type,
                 f'{nest}/inner/controller/step': JointState,
-                f'/other{SUFFIX}/estimate': PoseWithCovarianceStamped}
+                f'/other{SUFFIX}/estimate': estimate_type}
     publishers = {topic: node.create_publisher(kind, topic, 100)
                   for topic, kind in {**wanted, **unwanted}.items()}
     sent = {'count': 0}
@@ -90,12 +91,13 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
     def publish_batch(count: int) -> None:
         for _ in range(count):
             stamp = 1_000_000_000 + sent['count'] * 100_000_000
-            for publisher in publishers.values():
-                if publisher.msg_type is JointState:
-                    publisher.publish(msgs.joint_state(stamp, ['a'], [1.0]))
-                else:
+            for topic, publisher in publishers.items():
+                if topic.endswith('/estimate'):
                     publisher.publish(msgs.pack_estimate(stamp, [5.0, 0.0, 0.0],
-                                                         [[1, 0, 0], [0, 1, 0], [0, 0, 1]]))
+                                                         [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+                                                         SAMPLE_PERIOD_S))
+                else:
+                    publisher.publish(msgs.joint_state(stamp, ['a'], [1.0]))
             sent['count'] += 1
             spin_until(executor, lambda: False, 0.02)
 
@@ -181,7 +183,6 @@ def test_recorder_killed_at_random_instants_every_bag_recovered(tmp_path, ros_do
     one bag without error, and each file ends at most MAX_LOST_S before its kill."""
     import random
 
-    from geometry_msgs.msg import PoseWithCovarianceStamped
     import rclpy
 
     from uwoc_ros.bag.recover import recover_bag
@@ -193,7 +194,8 @@ def test_recorder_killed_at_random_instants_every_bag_recovered(tmp_path, ros_do
     rng = random.Random(12)
     context = ros_context(ros_domain_id)
     node, executor = probe_node(context, f'publisher{SUFFIX}')
-    publisher = node.create_publisher(PoseWithCovarianceStamped, f'{ns}/estimate', 1000)
+    publisher = node.create_publisher(msgs.message_class(ESTIMATE.type_name), f'{ns}/estimate',
+                                      1000)
     sent = {'count': 0}
 
     def publish_for(seconds: float) -> None:
@@ -201,7 +203,7 @@ def test_recorder_killed_at_random_instants_every_bag_recovered(tmp_path, ros_do
         while time.monotonic() < deadline:
             publisher.publish(msgs.pack_estimate(1_000_000_000 + sent['count'] * 10_000_000,
                                                  [5.0, 0.0, 0.0], [[1, 0, 0], [0, 1, 0],
-                                                                   [0, 0, 1]]))
+                                                                   [0, 0, 1]], SAMPLE_PERIOD_S))
             sent['count'] += 1
             executor.spin_once(timeout_sec=0.01)
 
