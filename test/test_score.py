@@ -325,21 +325,23 @@ def test_multi_bag_comparison_and_outputs(tmp_path, lqr_bag, scenario, capsys):
 def test_missing_dir_and_missing_topic(tmp_path, lqr_run, scenario, capsys):
     assert cli.main([str(tmp_path / 'nowhere')]) == 2
     assert 'nowhere' in capsys.readouterr().err
-    from geometry_msgs.msg import AccelStamped, PoseWithCovarianceStamped
     from rclpy.serialization import serialize_message
 
     from uwoc_ros.bag.writer import BagWriter
+    from uwoc_ros.contract import messages as msgs
+    from uwoc_ros.contract.topics import COMMAND, ESTIMATE
 
+    estimate = serialize_message(msgs.pack_estimate(1, (5.0, 0.0, 0.0), np.eye(3),
+                                                    scenario.sample_period_s))
     with BagWriter(tmp_path / 'partial') as writer:
-        writer.add_topic('/pair1/estimate', 'geometry_msgs/msg/PoseWithCovarianceStamped')
-        writer.write('/pair1/estimate', serialize_message(PoseWithCovarianceStamped()), 1)
+        writer.add_topic('/pair1/estimate', ESTIMATE.type_name)
+        writer.write('/pair1/estimate', estimate, 1)
     with pytest.raises(ValueError, match=r'no topic command \(looked for \.\.\./command'):
         bag_score.score_bag(tmp_path / 'partial', scenario=scenario)
     with BagWriter(tmp_path / 'empty') as writer:
-        writer.add_topic('/pair1/estimate', 'geometry_msgs/msg/PoseWithCovarianceStamped')
-        writer.add_topic('/pair1/command', 'geometry_msgs/msg/AccelStamped')
-        writer.write('/pair1/estimate', serialize_message(PoseWithCovarianceStamped()), 1)
-        del AccelStamped
+        writer.add_topic('/pair1/estimate', ESTIMATE.type_name)
+        writer.add_topic('/pair1/command', COMMAND.type_name)
+        writer.write('/pair1/estimate', estimate, 1)
     with pytest.raises(ValueError, match='topic /pair1/command has no message'):
         bag_score.score_bag(tmp_path / 'empty', scenario=scenario)
 
