@@ -60,6 +60,20 @@ def graph_param(name: str):
     return read_params_file(graph_params_path())[name]
 
 
+def sample_period() -> float:
+    """Δ (s) of the packaged scenario: the contract's unit conversions (SI on the topics)."""
+    return load_scenario().sample_period_s
+
+
+def truth_state(msg, dt: float) -> np.ndarray:
+    """x_k of a ``truth`` message in the paper's per-step units (x3 in rad/step)."""
+    from uwoc_ros.contract import messages as msgs
+    from uwoc_ros.contract.topics import TRUTH
+
+    values = msgs.unpack_step(msg, TRUTH, dt)
+    return np.array([values[name] for name in TRUTH.fields])
+
+
 def spin_while_running(graph: Graph, executor, node: str, timeout_s: float) -> None:
     """Spin ``executor`` until ``node`` of ``graph`` exited (or the timeout)."""
     deadline = time.monotonic() + timeout_s
@@ -85,8 +99,9 @@ def test_foreign_bad_commands_are_rejected_and_first_command_wins(tmp_path):
     from uwoc_ros.contract.topics import STREAM
     from uwoc_ros.nodes.qos import qos_profile
 
-    hard_limit = graph_param('actuator.hard_limit')
+    hard_limit = graph_param('actuator.hard_limit')      # rad/step², as u_max
     u_max = load_scenario().controller.u_max
+    dt = sample_period()
     assert hard_limit >= u_max
     bad = [math.nan] * 5 + [math.inf, -math.inf, 100.0, -100.0, hard_limit * 1.01]
     extra_valid = 5
@@ -106,14 +121,14 @@ def test_foreign_bad_commands_are_rejected_and_first_command_wins(tmp_path):
         pub = node.create_publisher(AccelStamped, f'{ns}/command', qos_profile(STREAM))
 
         def on_sample(msg) -> None:
-            stamp = msgs.unpack_photodiode(msg).stamp_ns
+            stamp = msgs.unpack_photodiode(msg, dt).stamp_ns
             step = step_of(msg)
             if not plan:   # the attack starts 20 samples after the first one seen
                 first = step + 20
                 plan.update({first + i: u for i, u in enumerate(bad)})
                 plan.update({first + 100 + i: 0.0 for i in range(extra_valid)})
             if step in plan and step not in sent:
-                pub.publish(msgs.pack_command(stamp, plan[step]))
+                pub.publish(msgs.pack_command(stamp, plan[step], dt))
                 sent[step] = plan[step]
 
         node.create_subscription(JointState, f'{ns}/photodiode', on_sample, qos_profile(STREAM))
@@ -125,9 +140,10 @@ def test_foreign_bad_commands_are_rejected_and_first_command_wins(tmp_path):
     assert result.ok, (result.exit_codes, graph.log('channel')[-2000:])
     assert len(sent) == len(bad) + extra_valid, (sorted(sent), graph.log('channel')[-1500:])
     series, diagnostics, _ = read_recording(tmp_path / 'bag', ns)
-    truth = np.array([series['truth'][k].position for k in range(steps + 1)])
+    truth = np.array([truth_state(series['truth'][k], dt) for k in range(steps + 1)])
     assert np.isfinite(truth).all()
-    applied = np.array([series['photodiode'][k].position[2] for k in range(1, steps + 1)])
+    applied = np.array([msgs.unpack_photodiode(series['photodiode'][k], dt).applied_command
+                        for k in range(1, steps + 1)])        # rad/step²
     assert np.isfinite(applied).all() and np.abs(applied).max() <= hard_limit
     # up to the valid second commands the run is the simulator's (nothing bad was applied)
     first_valid = min(k for k, u in sent.items() if u == 0.0)
@@ -137,7 +153,9 @@ def test_foreign_bad_commands_are_rejected_and_first_command_wins(tmp_path):
     assert channel['rejected_commands'] == {'nonfinite': 7, 'over_hard_limit': 3}, channel
     assert channel['duplicate_commands'] == extra_valid, channel
     assert channel['deadline_misses'] == 0 and channel['steps'] == steps
-    last = [values for name, _, values, _ in diagnostics if name.endswith('channel')][-1]
+    # the channel's last health status on /diagnostics (its final one: run complete)
+    last = [values for name, _, values, _ in diagnostics if name == f'{ns[1:]}/channel: loop'][-1]
+    assert int(last['step']) == steps
     assert int(last['rejected_commands.nonfinite']) == 7
     assert int(last['rejected_commands.over_hard_limit']) == 3
     assert int(last['duplicate_commands']) == extra_valid
@@ -161,7 +179,8 @@ def test_realtime_foreign_commands_never_override(tmp_path):
     from uwoc_ros.contract.topics import STREAM
     from uwoc_ros.nodes.qos import qos_profile
 
-    hard_limit = graph_param('actuator.hard_limit')
+    hard_limit = graph_param('actuator.hard_limit')      # rad/step²
+    dt = sample_period()
     bad = [math.nan, math.inf, -math.inf, 100.0, hard_limit * 1.01]
     extra_valid, steps = 5, 120
     ns = f'/rtattack{SUFFIX}'
@@ -178,12 +197,12 @@ def test_realtime_foreign_commands_never_override(tmp_path):
         pub = node.create_publisher(AccelStamped, f'{ns}/command', qos_profile(STREAM))
 
         def on_sample(msg) -> None:
-            stamp = msgs.unpack_photodiode(msg).stamp_ns
+            stamp = msgs.unpack_photodiode(msg, dt).stamp_ns
             seen.append(stamp)
             index = len(seen) - 1 - 10          # from the 11th sample seen on
             plan = bad + [math.nan] * 20 + [0.0] * extra_valid
             if 0 <= index < len(plan) and (index < len(bad) or index >= len(bad) + 20):
-                pub.publish(msgs.pack_command(stamp, plan[index]))
+                pub.publish(msgs.pack_command(stamp, plan[index], dt))
                 sent[stamp] = plan[index]
 
         node.create_subscription(JointState, f'{ns}/photodiode', on_sample, qos_profile(STREAM))
@@ -198,10 +217,12 @@ def test_realtime_foreign_commands_never_override(tmp_path):
     for topic, _, _, msg in read_bag(tmp_path / 'bag'):
         if topic == f'{ns}/truth':
             truth.append(msg.position)
-        elif topic == f'{ns}/photodiode' and math.isfinite(msg.position[2]):
-            applied.append(msg.position[2])
         elif topic == f'{ns}/photodiode':
-            assert msgs.unpack_photodiode(msg).stamp_ns == min(seen), 'only sample 0 has none'
+            sample = msgs.unpack_photodiode(msg, dt)            # u in rad/step²
+            if math.isfinite(sample.applied_command):
+                applied.append(sample.applied_command)
+            else:
+                assert sample.stamp_ns == min(seen), 'only sample 0 has none'
     assert len(truth) == steps + 1 and np.isfinite(np.array(truth)).all()
     assert len(applied) == steps and max(abs(u) for u in applied) <= hard_limit
     channel = result.stats['channel']
@@ -288,8 +309,8 @@ def test_estimator_restart_with_defaults_keeps_the_receiver(tmp_path):
     assert result.ok, (result.exit_codes, graph.log('channel')[-2000:])
     series, _, _ = read_recording(bag, ns)
     setpoint = simulate(load_scenario(overrides={'steps': steps}), 'lqr').setpoint_rad
-    error = {k: abs(m.position[1] - setpoint[min(k, steps - 1)]) for k, m in
-             series['truth'].items()}
+    x2 = {k: truth_state(m, sample_period())[1] for k, m in series['truth'].items()}
+    error = {k: abs(x - setpoint[min(k, steps - 1)]) for k, x in x2.items()}
     between = max(e for k, e in error.items() if kills[0] <= k < kills[1])
     assert between < 0.2, (between, kills)          # restarted from the default checkpoint
     assert existed == [True, True]
@@ -298,8 +319,8 @@ def test_estimator_restart_with_defaults_keeps_the_receiver(tmp_path):
     assert after < 4 * math.pi, (after, kills)      # no run-away (today: thousands of rad)
     # re-acquired: without a checkpoint the bearing is known modulo 2π only (Vd is periodic
     # in x2), so the receiver may settle a whole turn away, which is aligned all the same
-    end = max(abs(math.remainder(float(series['truth'][k].position[1]) - setpoint[k - 1],
-                                 2 * math.pi)) for k in range(steps - 100, steps + 1))
+    end = max(abs(math.remainder(float(x2[k]) - setpoint[k - 1], 2 * math.pi))
+              for k in range(steps - 100, steps + 1))
     assert end < 0.1, end
     assert 'no usable checkpoint' in graph.log('estimator')
     controller = result.stats['controller']
@@ -322,6 +343,7 @@ def test_channel_restart_continues_its_run(tmp_path):
     import rclpy
 
     from uwoc_ros.analysis.score.bag_score import score_bag
+    from uwoc_ros.contract import messages as msgs
     from uwoc_ros.core.sim import _noise
     from uwoc_ros.core.world.paper_plant import propagate
 
@@ -347,13 +369,14 @@ def test_channel_restart_continues_its_run(tmp_path):
     assert result.ok, (result.exit_codes, graph.log('channel')[-2000:])
     from uwoc_ros.bag.reader import read_bag
 
-    truth: dict[int, list] = {}
-    applied: dict[int, float] = {}
+    dt = sample_period()
+    truth: dict[int, list] = {}        # per-step units (x3 in rad/step)
+    applied: dict[int, float] = {}     # rad/step²
     for topic, _, _, msg in read_bag(bag):
         if topic == f'{ns}/truth':
-            truth.setdefault(step_of(msg), []).append(np.array(msg.position))
+            truth.setdefault(step_of(msg), []).append(truth_state(msg, dt))
         elif topic == f'{ns}/photodiode' and step_of(msg) > 0:
-            applied[step_of(msg) - 1] = msg.position[2]
+            applied[step_of(msg) - 1] = msgs.unpack_photodiode(msg, dt).applied_command
     assert sorted(truth) == list(range(steps + 1))
     repeated = {k: len(v) for k, v in truth.items() if len(v) > 1}
     assert len(repeated) <= 2 and all(k >= killed_at - 2 for k in repeated), repeated
@@ -386,15 +409,14 @@ STALLED_SUBSCRIBER = """
 import sys, time
 import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from geometry_msgs.msg import AccelStamped, PoseWithCovarianceStamped
-from sensor_msgs.msg import JointState
+from uwoc_ros.contract.messages import message_class
+from uwoc_ros.contract.topics import TOPICS_BY_NAME
 ns, sleep_s = sys.argv[1], float(sys.argv[2])
 rclpy.init()
 node = rclpy.create_node('stalled')
 qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-for name, kind in (('truth', JointState), ('photodiode', JointState),
-                   ('channel/step', JointState), ('estimate', PoseWithCovarianceStamped),
-                   ('command', AccelStamped)):
+for name in ('truth', 'photodiode', 'channel/step', 'estimate', 'command'):
+    kind = message_class(TOPICS_BY_NAME[name].type_name)   # the contract's types
     node.create_subscription(kind, f'{ns}/{name}', lambda m: time.sleep(sleep_s), qos)
 print('subscribed', flush=True)
 rclpy.spin(node)
