@@ -257,6 +257,15 @@ def restart_node(graph: Graph, node: str, ns: str, env, extra, logs: Path, tag: 
     log.close()
 
 
+def probe_lead(lead_s: float = 10.0) -> list[str]:
+    """``-p start_not_before_unix_s`` ``lead_s`` from now: step 0 waits that long after the
+    graph is ready, so the probe (:func:`watch`, created once the graph is ready: earlier it
+    would count among the matches the channel waits for) sees the run from its start; on an
+    idle machine a run of 800 steps takes 2 s and was over before the probe matched. A node
+    restarted later starts at once (its start is past)."""
+    return ['-p', f'start_not_before_unix_s:={time.time() + lead_s:.3f}']
+
+
 def watch(context, ns: str):
     """A probe recording the step of the latest ``truth`` sample; (executor, latest)."""
     from rclpy.qos import qos_profile_sensor_data
@@ -284,7 +293,7 @@ def test_estimator_restart_with_defaults_keeps_the_receiver(tmp_path):
     env = private_env(tmp_path)
     bag, logs = tmp_path / 'bag', tmp_path / 'logs'
     extra = ['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.3',
-             '-p', 'stale_estimate_timeout_s:=0.2']
+             '-p', 'stale_estimate_timeout_s:=0.2', *probe_lead()]
     graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
                   controller='lqr', extra=extra)
     context = ros_context(env['ROS_DOMAIN_ID'])
@@ -351,7 +360,7 @@ def test_channel_restart_continues_its_run(tmp_path):
     env = private_env(tmp_path)
     bag, logs = tmp_path / 'bag', tmp_path / 'logs'
     extra = ['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.3',
-             '-p', 'stale_estimate_timeout_s:=0.2']
+             '-p', 'stale_estimate_timeout_s:=0.2', *probe_lead()]
     graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
                   controller='lqr', extra=extra)
     context = ros_context(env['ROS_DOMAIN_ID'])
