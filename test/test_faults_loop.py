@@ -399,6 +399,15 @@ def test_channel_restart_continues_its_run(tmp_path):
     log = graph.log('channel')
     assert 'resumed the run at step' in log, log[-1500:]
     assert result.stats['channel']['steps'] == steps and result.stats['channel']['done']
+    # the resume is visible on /diagnostics: the channel's loop status says so right after
+    # it and carries resumed_from (as its stats do) in its values to the end of the run
+    resumed_from = result.stats['channel']['resumed_from']
+    assert resumed_from.startswith('checkpoint of step '), resumed_from
+    _, diagnostics, _ = read_recording(bag, ns)
+    loop = [(values, message) for name, _, values, message in diagnostics
+            if name == f'{ns[1:]}/channel: loop']
+    assert any('run resumed' in message for _, message in loop), [m for _, m in loop]
+    assert loop[-1][0].get('resumed_from') == resumed_from, loop[-1]
     estimator = result.stats['estimator']
     assert estimator['published']['estimate'] >= steps - 2     # never restarted: one filter
     score = score_bag(bag)

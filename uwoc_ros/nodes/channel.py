@@ -43,7 +43,9 @@ channel started while a checkpoint of the same run (steps, seed, mode, Δ, t_0 i
 did not end was written at most ``channel_checkpoint_max_age_s`` ago continues that run: once
 the graph is ready it publishes sample k again (the estimator drops it if it had it: a
 duplicate stamp) and waits for command k as usual, so the run keeps one time line, one truth
-and one noise sequence (``run resumed`` in its diagnostics, ``resumed_from`` in its stats).
+and one noise sequence: its ``loop`` status on ``/diagnostics`` says ``run resumed from a
+checkpoint of step k`` and carries ``resumed_from`` in its values (empty for a run that did
+not resume), as do its stats.
 
 Fault injection (``fault.*``, :class:`uwoc_ros.core.safety.FaultPlan`): NaN samples and a
 multiplicative fade window on the published Vd (the truth is untouched); the diagnostics count
@@ -472,7 +474,10 @@ class Channel(UwocNode):
         self.publish_sample(np.array([float(saved['vd'])]),
                             self.last_command if self.k > 0 else float('nan'))
         self.faults_injected.update(saved['faults'])   # sample k was counted already
-        self.publish_health(force=True)   # 'run resumed' in the loop status
+        # the restored counters were reported by the killed channel: not new (a WARN would
+        # hide the resume); the status says 'run resumed', its values carry resumed_from
+        self.reported = self.health_counters()
+        self.publish_health(force=True)
 
     def close(self) -> None:
         """A clean stop: the checkpoint is marked ``ended`` (a later start is a new run)."""
@@ -491,7 +496,8 @@ class Channel(UwocNode):
                   'timeout_commands': self.timeout_commands,
                   'rejected_commands': sum(self.rejected_commands.values()),
                   **{f'rejected_commands.{r}': n for r, n in self.rejected_commands.items()},
-                  'duplicate_commands': self.duplicate_commands}
+                  'duplicate_commands': self.duplicate_commands,
+                  'resumed_from': self.resumed_from}
         if self.faults.active:
             values.update({f'faults.{kind}': n for kind, n in self.faults_injected.items()})
             nan_steps, fade = self.faults.vd_nan_steps, self.faults
@@ -512,12 +518,17 @@ class Channel(UwocNode):
             return False, f'run complete: {self.steps} steps'
         return True, ''
 
+    def health_counters(self) -> tuple[int, int, int, int]:
+        """Deadline misses, late commands, actuator timeouts, refused (rejected or duplicate)
+        commands so far: a status WARNs (ERROR) for those new since the last update."""
+        return (self.deadline_misses, self.late_commands, self.timeout_commands,
+                sum(self.rejected_commands.values()) + self.duplicate_commands)
+
     def node_status(self) -> list[msgs.Status]:
         """``<node>: loop``: ERROR while the actuator timeout policy acts, WARN for deadline
         misses or late commands since the last update, else OK."""
         rejected = sum(self.rejected_commands.values())
-        now = (self.deadline_misses, self.late_commands, self.timeout_commands,
-               rejected + self.duplicate_commands)
+        now = self.health_counters()
         new_misses, new_late, new_timeouts, new_refused = (
             a - b for a, b in zip(now, self.reported))
         self.reported = now
