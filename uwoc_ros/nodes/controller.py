@@ -35,10 +35,12 @@ was trusted (P33 ≤ ``covariance_gate.max_rate_variance``, P22 ≤
 ``covariance_gate.max_bearing_variance``, x̂1 > 0), an estimate that fails the gate (an
 estimator restarted from the prior P0 = 1000 I says it knows nothing) is not acted on: the
 command for it is the safe command on the last trusted estimate propagated with the safe
-commands sent since (status ``untrusted_estimate``, WARN, counted as ``gated_estimates``),
-until an estimate passes again. The paper's cold start from P0 at step 0 is not gated (no
-estimate was trusted yet), so it stays exactly as it is; a controller restarted mid-run in
-lockstep (first estimate after step 0) gates from its first estimate on.
+commands sent since (its ``controller/step`` status ``untrusted_estimate``; the ``control``
+health status WARN, counting them as ``gated_estimates`` in its values and in the stats),
+until an estimate passes again. The gate reads P in per-step units (``unpack_covariance``).
+The paper's cold start from P0 at step 0 is not gated (no estimate was trusted yet), so it
+stays exactly as it is; a controller restarted mid-run in lockstep (first estimate after step
+0) gates from its first estimate on.
 """
 
 from __future__ import annotations

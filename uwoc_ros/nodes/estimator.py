@@ -18,8 +18,10 @@ Restart: the last (x̂, P) is written at every step (after the estimate went out
 (``off``: none), and marked ``ended`` when the node stops cleanly. A restarted estimator whose
 first sample is 1 … ``checkpoint_max_gap_steps`` steps newer than a checkpoint that did not end
 starts from it (predicted over the gap, :func:`uwoc_ros.core.safety.restart_prior`), else from
-the prior. The run's cold start (lockstep: the sample stamped t_0) always starts from the
-prior, as in the paper.
+the prior (mid-run in lockstep: with x̂3 = 0, :func:`uwoc_ros.core.safety.blind_restart_prior`).
+The run's cold start (lockstep: the sample stamped t_0) always starts from the prior, as in the
+paper. An estimate with x̂1 < 0 is taken on its positive mirror branch. The ``samples`` health
+status carries where the filter started (``started_from``) and ``mirror_flips`` in its values.
 """
 
 from __future__ import annotations
@@ -186,7 +188,7 @@ class Estimator(UwocNode):
                                   f'from the prior with x̂3 = 0, P33 {P[2, 2]:g}')
 
     def write_checkpoint(self, stamp: int, x, P, ended: bool = False) -> None:
-        """(x̂, P) of the last step, replaced atomically."""
+        """(x̂, P) of the last step (one write: the old or the new content, never half)."""
         self.write_checkpoint_file(self.checkpoint, stamp, {
             'x': [float(v) for v in x], 'P': [[float(v) for v in row] for row in P],
             'ended': ended})
