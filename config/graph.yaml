@@ -15,7 +15,7 @@
     executor: events              # single | events (rclpy.experimental.EventsExecutor)
     expected_nodes: [transmitter, channel, estimator, controller, recorder]
     start_timeout_s: 30.0         # wait for the expected matches before going on
-    deferred_publish_s: 0.005     # truth and per-step controller diagnostics go out this late
+    deferred_publish_s: 0.005     # truth and the */step figures go out this late
     cpu_affinity: ''              # CPUs of the node's process ('1', '0,2-3'); '' = unchanged
     robot: ''                     # frame_id prefix + hardware_id ('' = <ns>/receiver, or
                                   # <ns>/transmitter for the transmitter)

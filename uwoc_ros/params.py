@@ -257,7 +257,7 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('start_time_s', 'double', 'time t_0 of sample 0 in lockstep (sim time); '
               't_k = t_0 + k Δ', 's', min_value=0.0, exclusive_min=True),
     ParamSpec('deferred_publish_s', 'double', 'what a node publishes only for the record '
-              "(the channel's truth, the per-step figures and diagnostics) goes out this long "
+              "(the channel's truth, the per-step figures on <node>/step) goes out this long "
               'after it was produced, so that the loop does not wait for it', 's', min_value=0.0),
     # transmitter
     ParamSpec('motion.kind', 'string', 'transmitter bearing schedule (core/world/motion.py)',
