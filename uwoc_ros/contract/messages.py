@@ -48,8 +48,8 @@ from uwoc_ros.core.units import PER_S, PER_S2, covariance_kind, from_si, to_si
 #: Status levels by name, in the order of their values (``diagnostic_msgs/DiagnosticStatus``
 #: OK = 0, WARN = 1, ERROR = 2, STALE = 3).
 LEVELS = ('ok', 'warn', 'error', 'stale')
-#: Keys of ``transmitter/link`` (and of the channel's ``run started`` status) that other
-#: parts read: t_0 and Δ in nanoseconds, Vmin of the BER target in volts.
+#: Keys of ``transmitter/link`` that other parts read (the scorer): t_0 and Δ in nanoseconds,
+#: Vmin of the BER target in volts; the channel's ``loop`` health status carries t_0 too.
 START_TIME_KEY = 'start_time_ns'
 SAMPLE_PERIOD_KEY = 'sample_period_ns'
 VMIN_KEY = 'vmin_v'
