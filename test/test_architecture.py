@@ -40,12 +40,7 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
     'analysis': ROS,
 }
 #: Modules and functions past the size limits, with the reason.
-LONG_MODULES: dict[str, str] = {
-    'uwoc_ros/params.py': 'the parallel branches (cli: given parameters; loop: the restart '
-                          'and actuator parameters) each stayed below 600 lines, merged it is '
-                          '~610; its command-line section (ros_argument_tokens … check_given) '
-                          'moves to a module of its own once those branches stop editing it',
-}
+LONG_MODULES: dict[str, str] = {}
 LONG_FUNCTIONS: dict[str, str] = {}
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 80
