@@ -1,7 +1,7 @@
 """Columns of numbers from a topic of fixed-layout messages, in one numpy view.
 
-A per-step topic of the graph (``JointState`` with constant names,
-``PoseWithCovarianceStamped``, ``AccelStamped``) has the same byte layout in every message:
+A per-step topic of the graph (``JointState`` with constant names, ``AccelStamped``) has the
+same byte layout in every message:
 same length, the same non-padding bytes between the stamp and the values. Then the whole topic
 is read as one ``(messages, bytes)`` array and the stamps and values are views into it, which
 is what lets a 1-hour bag score in a few seconds (decoding 250 000 messages one by one with
@@ -30,7 +30,6 @@ _STAMP_END = 12      # the header's stamp (int32 sec, uint32 nanosec) follows th
 #: The values read per type: (first double after the header, count; None: a JointState's
 #: position array).
 _DOUBLES = {
-    'geometry_msgs/msg/PoseWithCovarianceStamped': (0, 3),      # pose.pose.position.{x,y,z}
     'geometry_msgs/msg/AccelStamped': (5, 1),                   # accel.angular.z
     'sensor_msgs/msg/JointState': None,                         # position[]
 }
