@@ -56,7 +56,8 @@ def test_scanning_agent_reads_its_hardware_from_the_scenario():
     field = scanning_agent_config(field_config(FIELD), 0)
     assert field.signal_offset_v > 0.0          # ambient and dark current through the TIA
     assert field.ekf.relative_noise_std > 0.0 and field.measured_offset_weight == 0.5
-    assert field.ekf.sample_period_s == 0.1
+    assert field.ekf.sample_period_s == 0.1 and field.delayed_update
+    assert not tan.delayed_update
     with pytest.raises(ValueError, match='field.led.pattern'):
         scanning_agent_config(field_config(FIELD, **{'field.led.pattern': 'lambertian'}), 0)
     with pytest.raises(ValueError, match='field.messages.slots'):
@@ -104,6 +105,23 @@ def test_scanning_agent_acquires_in_the_tan_world():
     assert np.all(record.time_s[first] <= scoring.lock_deadline_s), record.time_s[first]
     final = int(round((1 - scoring.final_fraction) * steps))
     assert np.all(record.pointing_error_rad[final:].mean(axis=0) < scoring.error_threshold_rad)
+
+
+def test_scanning_agent_locks_in_the_noise_free_field_world():
+    """field.yaml with robot B static and no fading or bubbles, 3 deg on both robots: the
+    scan centre ends near the LOS (median of the last 20 % under 0.3 deg) and most runs lock.
+    Defect before ``delayed_update``: the filter took the other's commanded scan, which its
+    servo does not fly within a sample, and settled 0.8 deg off while its std said 0.03 deg."""
+    config = field_config(**{'field.robot_b.motion.kind': 'static',
+                             'field.fading.enabled': False, 'field.bubbles.enabled': False,
+                             'field.gimbal.initial_error_rad': math.radians(3.0)})
+    steps, runs = 100, 12
+    record = run_field(config, make_field_agents('scanning', config), range(runs),
+                       steps=steps)
+    final = int(round((1 - config.scoring.final_fraction) * steps))
+    centre = np.degrees(record.scan_centre_error_rad[final:].mean(axis=0))     # (2, R)
+    assert np.median(centre) < 0.3, np.median(centre)
+    assert np.mean(acquisition_samples(record, config.scoring) >= 1) >= 0.75
 
 
 def test_uwoc_sim_runs_ours_beside_the_anchor(capsys):

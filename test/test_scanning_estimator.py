@@ -149,6 +149,21 @@ def test_adaptive_radius_follows_uncertainty_and_link_margin():
         adaptive_scan_radius(std, gain, SIGMA, WR, **{**kw, 'min_rad': 0.1})
 
 
+def test_adaptive_radius_drops_to_its_floor_once_locked():
+    """lock_std_rad: a large scan (std_factor 20) until the std falls under it, then the
+    smallest; 0 keeps the plain rule."""
+    kw = dict(std_factor=20.0, min_rad=0.002, max_rad=0.07, resolution_rad=0.026,
+              required_signal_v=0.0)
+    std = np.array([0.01, 0.006, 0.004])
+    gain = np.full(3, 0.5)
+    plain = adaptive_scan_radius(std, gain, SIGMA, WR, **kw)
+    np.testing.assert_allclose(plain, [0.07, 0.07, 0.07])          # 20 std > max
+    locked = adaptive_scan_radius(std, gain, SIGMA, WR, lock_std_rad=0.005, **kw)
+    np.testing.assert_allclose(locked, [0.07, 0.07, 0.002])
+    with pytest.raises(ValueError, match='lock_std_rad'):
+        adaptive_scan_radius(std, gain, SIGMA, WR, lock_std_rad=-1.0, **kw)
+
+
 def test_spiral_search_stays_within_limits_and_widens():
     steps = np.arange(400)
     pts = spiral_search_offset(steps, 0.14, 0.07, 0.7)

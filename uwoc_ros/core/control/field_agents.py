@@ -25,7 +25,10 @@ How ``scanning`` reads the scenario (docs/field.md, "Our estimator and the ancho
 * the gimbal: the largest centre step is what the position servo reaches from rest within
   the part of the sample before Vd is read (:func:`servo_reach_rad`), at most 10°; where Vd
   is averaged over the whole sample (the servo moving), the filter takes the offset the
-  encoders measured (mean of both ends of the sample) instead of the commanded one.
+  encoders measured (mean of both ends of the sample) instead of the commanded one, and
+  each robot sends the scan it measured and uses its own sample one sample late, with the
+  other's measured scan (``ScanningAgentConfig.delayed_update``): the servo does not fly the
+  commanded scan within a sample, so the commanded one biases the other's model.
 """
 
 from __future__ import annotations
@@ -53,6 +56,13 @@ FIELD_AGENT_NAMES = ('oracle', 'frozen', 'anchor', 'scanning')
 DEFAULT_FIELD_AGENTS = ('oracle', 'frozen')
 #: Our agent's largest centre step per sample whatever the gimbal (ScanningAgentConfig's).
 SCANNING_MAX_STEP_RAD = ScanningAgentConfig().max_step_rad
+#: Where Vd averages the whole sample while the servo moves (field.yaml): a 16-point circle
+#: (half the chord per sample of the 8-point one, nearer what the servo flies) and control
+#: from the first sample (the 13 % fading noise keeps the angle std over the 1 deg gate for
+#: tens of seconds); measured on 100 runs from 10 deg: 26 % locked in 60 s against 0 %
+#: (docs/estimator.md, "Measured limits").
+MOVING_SERVO_SCAN_POINTS = 16
+MOVING_SERVO_CONTROL_MAX_STD_RAD = math.radians(20.0)
 
 
 def window_mean_relative_std(scintillation_index: float, coherence_time_s: float,
@@ -131,8 +141,13 @@ def scanning_agent_config(config: FieldConfig, robot: int) -> ScanningAgentConfi
                             moving_s)
     # Vd averaged while the servo moves: take where the encoders say it pointed
     measured = 0.5 if window_s >= config.sample_period_s else None
-    return ScanningAgentConfig(scan_slot=robot, signal_offset_v=offset_v,
+    moving = {} if measured is None else {
+        'scan_points': MOVING_SERVO_SCAN_POINTS,
+        'control_max_std_rad': MOVING_SERVO_CONTROL_MAX_STD_RAD}
+    return ScanningAgentConfig(**moving,
+                               scan_slot=robot, signal_offset_v=offset_v,
                                measured_offset_weight=measured,
+                               delayed_update=measured is not None,
                                required_signal_v=required_v,
                                max_step_rad=min(SCANNING_MAX_STEP_RAD, max(reach, 1e-6)),
                                ekf=ekf)

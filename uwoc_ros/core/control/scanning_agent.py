@@ -74,11 +74,18 @@ class ScanningAgentConfig:
         0 or 1; the two robots must differ (their circles are then orthogonal).
     scan_points : int
         Points of one scan period.
+    slot_harmonics, slot_periods : (int, int)
+        Slot m scans harmonic ``slot_harmonics[m]`` of a circle of ``scan_points x
+        slot_periods[m]`` points (P1): (1, 3) and (1, 1), the default, are orthogonal circles
+        of one period; (1, 1) and (1, 2) are the same slow circle at one and half the speed,
+        orthogonal over two periods, for a servo that cannot fly harmonic 3.
     radius_std_factor, radius_min_rad, radius_max_rad, radius_resolution_rad : float
         The radius rule (P2).
     required_signal_v : float
         Signal the BER target needs (V); the scan never takes an aligned link under it (0: no
         target).
+    lock_std_rad : float
+        Angle std under which the scan drops to ``radius_min_rad`` (P2; 0: never).
     proportional_gain : float
         G of u = G e_hat.
     control_max_std_rad : float
@@ -109,16 +116,23 @@ class ScanningAgentConfig:
         Part of Vd that is not the other's LED (ambient light and dark current through the
         front end, V; a calibration of the photodiode), subtracted before the filter; 0 in the
         tan model.
+    delayed_update : bool
+        Use the own sample one sample late, with the scan the other robot measured during it
+        (sent in its message instead of its next commanded offset): for a servo that does not
+        fly the commanded scan within a sample (docs/estimator.md).
     ekf : ScanningEkfConfig
     """
 
     scan_slot: int = 0
     scan_points: int = 8
+    slot_harmonics: tuple[int, int] = SLOT_HARMONICS
+    slot_periods: tuple[int, int] = (1, 1)
     radius_std_factor: float = 1.0
     radius_min_rad: float = math.radians(0.25)
     radius_max_rad: float = math.radians(3.0)
     radius_resolution_rad: float = math.radians(1.5)
     required_signal_v: float = 0.0
+    lock_std_rad: float = 0.0
     proportional_gain: float = 1.0
     control_max_std_rad: float = math.radians(1.0)
     max_step_rad: float = math.radians(10.0)
@@ -133,6 +147,7 @@ class ScanningAgentConfig:
     fuse_other_sample: bool = True
     measured_offset_weight: float | None = None
     signal_offset_v: float = 0.0
+    delayed_update: bool = False
     ekf: ScanningEkfConfig = field(default_factory=ScanningEkfConfig)
 
     def __post_init__(self) -> None:
@@ -149,12 +164,15 @@ class ScanningAgentConfig:
             raise ValueError('ScanningAgentConfig: need 0 < lost_snr <= acquire_snr, got '
                              f'{self.lost_snr!r}, {self.acquire_snr!r}')
         # the pattern and the radius rule validate the rest on first use
-        circular_scan_offset(0, np.zeros(1), self.scan_points, SLOT_HARMONICS[self.scan_slot])
+        for slot in (0, 1):
+            circular_scan_offset(0, np.zeros(1), self.scan_points * self.slot_periods[slot],
+                                 self.slot_harmonics[slot])
         adaptive_scan_radius(np.zeros(1), np.ones(1), self.ekf.noise_std_v,
                              self.ekf.receiver_width_rad, std_factor=self.radius_std_factor,
                              min_rad=self.radius_min_rad, max_rad=self.radius_max_rad,
                              resolution_rad=self.radius_resolution_rad,
-                             required_signal_v=self.required_signal_v)
+                             required_signal_v=self.required_signal_v,
+                             lock_std_rad=self.lock_std_rad)
         if self.measured_offset_weight is not None and not 0 <= self.measured_offset_weight <= 1:
             raise ValueError('ScanningAgentConfig.measured_offset_weight: None or in [0, 1], '
                              f'got {self.measured_offset_weight!r}')
@@ -192,8 +210,11 @@ class ScanningAgent:
         self.message_slots = int(message_slots)
         self.config = config or ScanningAgentConfig()
         self.ekf = ScanningEkf(self.config.ekf)
-        self.harmonic = SLOT_HARMONICS[self.config.scan_slot]
-        self.other_harmonic = SLOT_HARMONICS[1 - self.config.scan_slot]
+        slot, cfg = self.config.scan_slot, self.config
+        self.harmonic = cfg.slot_harmonics[slot]
+        self.other_harmonic = cfg.slot_harmonics[1 - slot]
+        self.points = cfg.scan_points * cfg.slot_periods[slot]
+        self.other_points = cfg.scan_points * cfg.slot_periods[1 - slot]
         self.runs = 0
 
     def reset(self, runs: int, seed: np.random.SeedSequence | None = None) -> None:
@@ -229,7 +250,7 @@ class ScanningAgent:
         valid &= np.isfinite(message[:, :MESSAGE_WIDTH]).all(axis=1)
         # link down: the other scans at the link-down radius by convention
         radius = np.full(self.runs, self.config.radius_link_down_rad)
-        guess = circular_scan_offset(step, radius, self.config.scan_points, self.other_harmonic)
+        guess = circular_scan_offset(step, radius, self.other_points, self.other_harmonic)
         if step == 0:                    # both start where they were pointed, without a scan
             guess[:] = 0.0
         scan = np.where(valid[:, None], message[:, 0:2], guess)
@@ -246,32 +267,11 @@ class ScanningAgent:
             raise ValueError(f'ScanningAgent.step: vd_v of shape ({self.runs},) expected, got '
                              f'{y.shape}')
         k = self.iteration
-        other_scan, other_step, valid = self._other_inputs(observation, k)
+        other_scan, other_step, valid = self._other_inputs(
+            observation, k - 1 if cfg.delayed_update else k)
         self.link_down = ~valid              # at the first sample too: nothing heard yet
-        encoder = np.asarray(observation.encoder_rad, dtype=float)
-        own_scan = self.offset_rad
-        if k == 0:
-            self.centre_rad = encoder.copy()
-            self.ekf.reset(y)
-        else:
-            if cfg.fuse_other_sample:         # its sample of k - 1, before predicting (X6)
-                self.ekf.update_other(self.other_sample_v, self.prev_other_scan_rad,
-                                      self.prev_own_scan_rad)
-            # link down: the other moved its centre only in its own blocks (own clock)
-            other_quiet = not self._may_move(k - 1, 1 - cfg.scan_slot)
-            if not other_quiet:           # it moved by about G f_hat once f_hat is certain
-                other_step = np.where(valid[:, None], other_step, self._expected_other_step())
-            self.ekf.predict(self.step_rad, other_step, valid | other_quiet)
-            if cfg.measured_offset_weight is not None:      # where it really pointed
-                w = cfg.measured_offset_weight
-                pointing = w * self.prev_encoder_rad + (1.0 - w) * encoder
-                own_scan = centre_frame_angles(self.centre_rad, boresight(pointing))
-        self.prev_encoder_rad = encoder
-        rows = self.ekf.update(y, own_scan, other_scan)
-        self.prev_other_scan_rad = other_scan
-        self.prev_own_scan_rad = own_scan
-        self._rows[:, k % cfg.observability_window] = rows
-        self.observability = observability_condition(self._rows)
+        own_scan = self._estimate(y, np.asarray(observation.encoder_rad, dtype=float),
+                                  other_scan, other_step, valid)
         self._lost_link(y)
         searching = self.mode == SEARCHING
         estimate = self.ekf.x[:, ANGLES]
@@ -296,16 +296,58 @@ class ScanningAgent:
             cfg.ekf.receiver_width_rad, std_factor=cfg.radius_std_factor,
             min_rad=cfg.radius_min_rad, max_rad=cfg.radius_max_rad,
             resolution_rad=cfg.radius_resolution_rad,
-            required_signal_v=cfg.required_signal_v)))
+            required_signal_v=cfg.required_signal_v, lock_std_rad=cfg.lock_std_rad)))
         self.iteration = k + 1
-        self.offset_rad = circular_scan_offset(k + 1, self.scan_radius_rad, cfg.scan_points,
+        self.offset_rad = circular_scan_offset(k + 1, self.scan_radius_rad, self.points,
                                                self.harmonic)
         command = offset_angles(self.centre_rad, self.offset_rad)
         tx = np.zeros((self.runs, self.message_slots))
-        tx[:, :MESSAGE_WIDTH] = np.concatenate((self.offset_rad, self.step_rad, y[:, None]),
-                                               axis=1)
+        sent_scan = own_scan if cfg.delayed_update else self.offset_rad
+        tx[:, :MESSAGE_WIDTH] = np.concatenate((sent_scan, self.step_rad, y[:, None]), axis=1)
         return RobotAction(gimbal_command=command, tx_message=tx,
                            scan_offset_rad=command - self.centre_rad)
+
+    def _estimate(self, y: np.ndarray, encoder: np.ndarray, other_scan: np.ndarray,
+                  other_step: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        """Steps 1 of the class docstring for sample k; returns this robot's scan offset of
+        sample k (commanded, or measured by the encoders).
+
+        With ``delayed_update`` the own sample y_k waits one sample: it is used at k + 1,
+        with the other's sample y'_k and the scan the other *measured* during sample k (its
+        message), before the prediction to k + 1; without it, y_k is used at once with the
+        other's commanded scan s'_k.
+        """
+        cfg = self.config
+        k = self.iteration
+        own_scan = self.offset_rad
+        rows = np.zeros((self.runs, 5))
+        if k == 0:
+            self.centre_rad = encoder.copy()
+            self.ekf.reset(y)
+        else:
+            if cfg.measured_offset_weight is not None:      # where it really pointed
+                w = cfg.measured_offset_weight
+                pointing = w * self.prev_encoder_rad + (1.0 - w) * encoder
+                own_scan = centre_frame_angles(self.centre_rad, boresight(pointing))
+            if cfg.fuse_other_sample:         # its sample of k - 1, before predicting (X6)
+                self.ekf.update_other(self.other_sample_v, other_scan if cfg.delayed_update
+                                      else self.prev_other_scan_rad, self.prev_own_scan_rad)
+            if cfg.delayed_update:
+                rows = self.ekf.update(self.prev_y, self.prev_own_scan_rad, other_scan)
+            # link down: the other moved its centre only in its own blocks (own clock)
+            other_quiet = not self._may_move(k - 1, 1 - cfg.scan_slot)
+            if not other_quiet:           # it moved by about G f_hat once f_hat is certain
+                other_step = np.where(valid[:, None], other_step, self._expected_other_step())
+            self.ekf.predict(self.step_rad, other_step, valid | other_quiet)
+        self.prev_encoder_rad = encoder
+        if not cfg.delayed_update:
+            rows = self.ekf.update(y, own_scan, other_scan)
+        self.prev_y = y
+        self.prev_other_scan_rad = other_scan
+        self.prev_own_scan_rad = own_scan
+        self._rows[:, k % cfg.observability_window] = rows
+        self.observability = observability_condition(self._rows)
+        return own_scan
 
     def _expected_other_step(self) -> np.ndarray:
         """The other robot's step as this robot expects it without its message: G f_hat,

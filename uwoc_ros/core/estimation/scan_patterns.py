@@ -54,7 +54,7 @@ def circular_scan_offset(step: int, radius_rad: np.ndarray, points: int = 8,
 def adaptive_scan_radius(angle_std_rad: np.ndarray, gain_v: np.ndarray, noise_std_v: float,
                          receiver_width_rad: float, *, std_factor: float, min_rad: float,
                          max_rad: float, resolution_rad: float,
-                         required_signal_v: float) -> np.ndarray:
+                         required_signal_v: float, lock_std_rad: float = 0.0) -> np.ndarray:
     """Scan radius (P2) from the estimate's uncertainty and the link margin.
 
     r = min(clip(max(std_factor * sigma_e, r_noise), min_rad, max_rad), r_link), where
@@ -65,7 +65,11 @@ def adaptive_scan_radius(angle_std_rad: np.ndarray, gain_v: np.ndarray, noise_st
       ln y = ln K - |e - s|^2 / w^2: d ln y / d e = 2 r / w^2 per unit of error along s), so the
       scan grows as the link margin K / sigma_v shrinks;
     * r_link = w sqrt(ln(K / required_signal_v)) is the largest scan that keeps the signal of
-      an aligned link at the level the BER target needs; it overrides ``min_rad``.
+      an aligned link at the level the BER target needs; it overrides ``min_rad``;
+    * locked: where sigma_e < ``lock_std_rad`` (0: never) the radius is ``min_rad`` whatever
+      the rule above: with a multiplicative noise (fading) a small scan learns next to
+      nothing, so the scan stays large until the estimate is good enough to stop it (the
+      error counts the scan).
 
     Parameters
     ----------
@@ -79,6 +83,8 @@ def adaptive_scan_radius(angle_std_rad: np.ndarray, gain_v: np.ndarray, noise_st
         w of the receiver profile exp(-(psi / w)^2) (rad).
     std_factor, min_rad, max_rad, resolution_rad, required_signal_v : float
         The bounds (dimensionless, rad, rad, rad, V).
+    lock_std_rad : float
+        The angle std under which the scan drops to ``min_rad`` (rad; 0: never).
 
     Returns
     -------
@@ -86,18 +92,20 @@ def adaptive_scan_radius(angle_std_rad: np.ndarray, gain_v: np.ndarray, noise_st
         Radius (rad).
     """
     if not (0.0 < min_rad <= max_rad) or std_factor < 0 or resolution_rad <= 0 \
-            or noise_std_v <= 0 or required_signal_v < 0:
+            or noise_std_v <= 0 or required_signal_v < 0 or lock_std_rad < 0:
         raise ValueError('adaptive_scan_radius: need 0 < min_rad <= max_rad, std_factor >= 0, '
-                         'resolution_rad > 0, noise_std_v > 0, required_signal_v >= 0; got '
+                         'resolution_rad > 0, noise_std_v > 0, required_signal_v >= 0, '
+                         'lock_std_rad >= 0; got '
                          f'{min_rad!r}, {max_rad!r}, {std_factor!r}, {resolution_rad!r}, '
-                         f'{noise_std_v!r}, {required_signal_v!r}')
+                         f'{noise_std_v!r}, {required_signal_v!r}, {lock_std_rad!r}')
     gain = np.maximum(np.asarray(gain_v, dtype=float), 1e-300)
     w2 = receiver_width_rad ** 2
     r_noise = w2 * noise_std_v / (2.0 * resolution_rad * gain)
     ratio = np.maximum(gain / max(required_signal_v, 1e-300), 1.0)
     r_link = receiver_width_rad * np.sqrt(np.log(ratio))
-    radius = np.clip(np.maximum(std_factor * np.asarray(angle_std_rad, dtype=float), r_noise),
-                     min_rad, max_rad)
+    std = np.asarray(angle_std_rad, dtype=float)
+    radius = np.clip(np.maximum(std_factor * std, r_noise), min_rad, max_rad)
+    radius = np.where(std < lock_std_rad, min_rad, radius)
     return np.minimum(radius, r_link)
 
 
