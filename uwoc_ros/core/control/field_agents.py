@@ -56,13 +56,26 @@ FIELD_AGENT_NAMES = ('oracle', 'frozen', 'anchor', 'scanning')
 DEFAULT_FIELD_AGENTS = ('oracle', 'frozen')
 #: Our agent's largest centre step per sample whatever the gimbal (ScanningAgentConfig's).
 SCANNING_MAX_STEP_RAD = ScanningAgentConfig().max_step_rad
-#: Where Vd averages the whole sample while the servo moves (field.yaml): a 16-point circle
-#: (half the chord per sample of the 8-point one, nearer what the servo flies) and control
-#: from the first sample (the 13 % fading noise keeps the angle std over the 1 deg gate for
-#: tens of seconds); measured on 100 runs from 10 deg: 26 % locked in 60 s against 0 %
-#: (docs/estimator.md, "Measured limits").
-MOVING_SERVO_SCAN_POINTS = 16
-MOVING_SERVO_CONTROL_MAX_STD_RAD = math.radians(20.0)
+#: Where Vd averages the whole sample while the servo moves (field.yaml; docs/estimator.md,
+#: "Measured limits", 100-run probes from 10 and 30 deg): both robots on one slow 8-point
+#: circle, robot 1 at half the speed (orthogonal over 16 samples; harmonic 3 is not flown by
+#: this servo) and control from the first sample.
+MOVING_SERVO = {
+    'scan_points': 8,
+    'slot_harmonics': (1, 1),
+    'slot_periods': (1, 2),
+    'control_max_std_rad': math.radians(20.0),
+}
+#: With a multiplicative noise (fading: a scan of radius r learns ~ r^2 through it): a 4 deg
+#: scan with the link down, 8 std (at most 6 deg) until the std is under the lock value,
+#: then the floor (the error counts the scan).
+FADING_SCAN = {
+    'radius_link_down_rad': math.radians(4.0),
+    'radius_std_factor': 8.0,
+    'radius_max_rad': math.radians(6.0),
+    'lock_std_rad': math.radians(0.4),
+    'radius_min_rad': math.radians(0.3),
+}
 
 
 def window_mean_relative_std(scintillation_index: float, coherence_time_s: float,
@@ -141,9 +154,8 @@ def scanning_agent_config(config: FieldConfig, robot: int) -> ScanningAgentConfi
                             moving_s)
     # Vd averaged while the servo moves: take where the encoders say it pointed
     measured = 0.5 if window_s >= config.sample_period_s else None
-    moving = {} if measured is None else {
-        'scan_points': MOVING_SERVO_SCAN_POINTS,
-        'control_max_std_rad': MOVING_SERVO_CONTROL_MAX_STD_RAD}
+    moving = {} if measured is None else dict(MOVING_SERVO, **(FADING_SCAN if relative > 0
+                                                               else {}))
     return ScanningAgentConfig(**moving,
                                scan_slot=robot, signal_offset_v=offset_v,
                                measured_offset_weight=measured,

@@ -27,6 +27,11 @@ other's scan and when the other may move; in the other's blocks its step is expe
 G f_hat (once f_hat is certain) with covariance ``other_step_uncertainty_factor`` x P_f, and
 theta, theta' and f get the matching process noise (``ScanningEkfConfig``). This needs
 the two clocks to agree to within a sample (a common start, as in the tan model).
+
+**Delayed update** (``delayed_update``, for a servo that is still moving while Vd is
+averaged, as in field.yaml): the message carries the scan offset this robot *measured* during
+sample k (encoders) instead of its next commanded one, and each robot updates with its own
+y_k at k + 1, with the other's measured scan of sample k, before predicting to k + 1.
 """
 
 from __future__ import annotations
