@@ -15,7 +15,7 @@ Two experiments, every agent through the field agent registry
   ``oracle`` ceiling on the same runs.
 
 Usage: ``python benchmarks/ours_in_world.py [--runs 1000] [--only tan|acquisition]
-[--figure PATH]``; prints progress, the tables and the load average.
+[--figure PATH] [--acquisition-figure PATH]``; prints progress, the tables and the load average.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from anchor_reference import initial_pointing, save_figure  # noqa: E402
 from uwoc_ros.analysis.field_sim import ProgressBar  # noqa: E402
 from uwoc_ros.core.control.field_agents import make_field_agents  # noqa: E402
 from uwoc_ros.core.field_loop import run_field  # noqa: E402
-from uwoc_ros.core.field_scoring import score_field  # noqa: E402
+from uwoc_ros.core.field_scoring import acquisition_samples, score_field  # noqa: E402
 from uwoc_ros.core.world.field_schema import field_config_from_params  # noqa: E402
 from uwoc_ros.params import load_params  # noqa: E402
 
@@ -107,6 +107,9 @@ def acquisition(runs: int) -> list[dict]:
                 'acquisition_median_s', 'acquisition_p99_s', 'locked_fraction',
                 'availability_both_after_lock', 'error_a_mean_deg', 'centre_error_a_mean_deg')}
             row[name]['robot_steps_per_s'] = 2 * runs * config.steps / record.elapsed_s
+            first = acquisition_samples(record, config.scoring)
+            row[name]['times_s'] = np.where(first >= 1, record.time_s[np.maximum(first, 0)],
+                                            np.inf)
         rows.append(row)
     return rows
 
@@ -181,11 +184,39 @@ def plot(rows: list[dict], path: Path) -> None:
     save_figure(fig, [path])
 
 
+def plot_acquisition(rows: list[dict], path: Path) -> None:
+    """Fraction of runs locked against time, per start error and agent."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, axis = plt.subplots(figsize=(7, 4.5))
+    for row, style in zip(rows, ('-', '--')):
+        for name, colour in zip(ACQ_AGENTS, ('tab:blue', 'tab:green')):
+            times = np.sort(row[name]['times_s'])
+            locked = np.arange(1, times.size + 1) / times.size
+            finite = np.isfinite(times)
+            axis.step(times[finite], locked[finite], style, color=colour, where='post',
+                      label=f'{name} from {row["offset_deg"]:.0f}°')
+    for target in (ACQ_MEDIAN_10_S, ACQ_P99_10_S, ACQ_MEDIAN_30_S):
+        axis.axvline(target, color='grey', lw=0.8, alpha=0.5)
+    axis.set_xscale('log')
+    axis.set_xlabel('acquisition time [s]')
+    axis.set_ylabel('fraction of runs locked')
+    axis.set_title('field.yaml, robot B static: acquisition (targets: grey)')
+    axis.grid(alpha=0.3, which='both')
+    axis.legend(fontsize=8)
+    save_figure(fig, [path])
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=1000)
     parser.add_argument('--only', choices=('tan', 'acquisition'))
     parser.add_argument('--figure', type=Path, help='PNG of the tan sweep')
+    parser.add_argument('--acquisition-figure', type=Path,
+                        help='PNG of the acquisition times (fraction locked against time)')
     args = parser.parse_args(argv)
     if args.runs < 2:
         print('ours_in_world: --runs must be >= 2', file=sys.stderr)
@@ -199,7 +230,11 @@ def main(argv: list[str] | None = None) -> int:
             plot(rows, args.figure)
             print(f'wrote {args.figure}')
     if args.only in (None, 'acquisition'):
-        verdicts += print_acquisition(acquisition(args.runs))
+        acq = acquisition(args.runs)
+        verdicts += print_acquisition(acq)
+        if args.acquisition_figure is not None:
+            plot_acquisition(acq, args.acquisition_figure)
+            print(f'wrote {args.acquisition_figure}')
     print('\n| issue-15 target | met |\n|---|---|')
     for text, met in verdicts:
         print(f'| {text} | {"yes" if met else "NO"} |')

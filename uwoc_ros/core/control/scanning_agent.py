@@ -363,8 +363,8 @@ class ScanningAgent:
         norm = np.hypot(step[:, 0], step[:, 1])
         step *= np.minimum(1.0, cfg.max_step_rad / np.maximum(norm, 1e-300))[:, None]
         p = self.ekf.P
-        std = np.sqrt(np.maximum(p[:, OTHER.start, OTHER.start], p[:, OTHER.stop - 1,
-                                                                  OTHER.stop - 1]))
+        std = np.sqrt(np.maximum(np.maximum(p[:, OTHER.start, OTHER.start],
+                                            p[:, OTHER.stop - 1, OTHER.stop - 1]), 0.0))
         return np.where((std <= cfg.control_max_std_rad)[:, None], step, 0.0)
 
     def _may_move(self, step: int, slot: int) -> bool:
