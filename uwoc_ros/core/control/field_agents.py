@@ -59,9 +59,11 @@ SCANNING_MAX_STEP_RAD = ScanningAgentConfig().max_step_rad
 #: Where Vd averages the whole sample while the servo moves (field.yaml; docs/estimator.md,
 #: "Measured limits", 100-run probes from 10 and 30 deg): both robots on one slow 8-point
 #: circle, robot 1 at half the speed (orthogonal over 16 samples; harmonic 3 is not flown by
-#: this servo) and control from the first sample.
+#: this servo), control from the first sample and, with the link down, alternate blocks of 4
+#: samples (not one scan period) for the two centres' moves.
 MOVING_SERVO = {
     'scan_points': 8,
+    'link_down_block': 4,
     'slot_harmonics': (1, 1),
     'slot_periods': (1, 2),
     'control_max_std_rad': math.radians(20.0),

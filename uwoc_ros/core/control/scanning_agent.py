@@ -109,6 +109,8 @@ class ScanningAgentConfig:
     radius_link_down_rad : float
         Scan radius while no message arrives (a convention both robots know, so each can
         predict the other's scan on its own clock).
+    link_down_block : int
+        Samples of one link-down block (the robots move in alternate blocks; 0: ``scan_points``).
     fuse_other_sample : bool
         Also update with the other robot's sample, received over the link (X6): it carries
         this robot's error through the other's sharper LED profile.
@@ -149,6 +151,7 @@ class ScanningAgentConfig:
     search_max_rad: float = math.radians(40.0)
     observability_window: int = 8
     radius_link_down_rad: float = math.radians(0.5)
+    link_down_block: int = 0
     fuse_other_sample: bool = True
     measured_offset_weight: float | None = None
     signal_offset_v: float = 0.0
@@ -370,7 +373,8 @@ class ScanningAgent:
     def _may_move(self, step: int, slot: int) -> bool:
         """Whether robot ``slot`` may move its centre after sample ``step`` with the link down:
         alternate blocks of ``scan_points`` samples on each robot's own clock."""
-        return (step // self.config.scan_points) % 2 == slot
+        block = self.config.link_down_block or self.config.scan_points
+        return (step // block) % 2 == slot
 
     def _lost_link(self, y: np.ndarray) -> None:
         """Count weak samples; start a search after ``lost_samples``, end it on a strong one."""
