@@ -25,7 +25,10 @@ How ``scanning`` reads the scenario (docs/field.md, "Our estimator and the ancho
 * the gimbal: the largest centre step is what the position servo reaches from rest within
   the part of the sample before Vd is read (:func:`servo_reach_rad`), at most 10°; where Vd
   is averaged over the whole sample (the servo moving), the filter takes the offset the
-  encoders measured (mean of both ends of the sample) instead of the commanded one.
+  encoders measured (mean of both ends of the sample) instead of the commanded one, and
+  each robot sends the scan it measured and uses its own sample one sample late, with the
+  other's measured scan (``ScanningAgentConfig.delayed_update``): the servo does not fly the
+  commanded scan within a sample, so the commanded one biases the other's model.
 """
 
 from __future__ import annotations
@@ -53,6 +56,28 @@ FIELD_AGENT_NAMES = ('oracle', 'frozen', 'anchor', 'scanning')
 DEFAULT_FIELD_AGENTS = ('oracle', 'frozen')
 #: Our agent's largest centre step per sample whatever the gimbal (ScanningAgentConfig's).
 SCANNING_MAX_STEP_RAD = ScanningAgentConfig().max_step_rad
+#: Where Vd averages the whole sample while the servo moves (field.yaml; docs/estimator.md,
+#: "Measured limits", 100-run probes from 10 and 30 deg): both robots on one slow 8-point
+#: circle, robot 1 at half the speed (orthogonal over 16 samples; harmonic 3 is not flown by
+#: this servo), control from the first sample and, with the link down, alternate blocks of 4
+#: samples (not one scan period) for the two centres' moves.
+MOVING_SERVO = {
+    'scan_points': 8,
+    'link_down_block': 4,
+    'slot_harmonics': (1, 1),
+    'slot_periods': (1, 2),
+    'control_max_std_rad': math.radians(20.0),
+}
+#: With a multiplicative noise (fading: a scan of radius r learns ~ r^2 through it): a 4 deg
+#: scan with the link down, 8 std (at most 6 deg) until the std is under the lock value,
+#: then the floor (the error counts the scan).
+FADING_SCAN = {
+    'radius_link_down_rad': math.radians(4.0),
+    'radius_std_factor': 8.0,
+    'radius_max_rad': math.radians(6.0),
+    'lock_std_rad': math.radians(0.4),
+    'radius_min_rad': math.radians(0.3),
+}
 
 
 def window_mean_relative_std(scintillation_index: float, coherence_time_s: float,
@@ -131,8 +156,12 @@ def scanning_agent_config(config: FieldConfig, robot: int) -> ScanningAgentConfi
                             moving_s)
     # Vd averaged while the servo moves: take where the encoders say it pointed
     measured = 0.5 if window_s >= config.sample_period_s else None
-    return ScanningAgentConfig(scan_slot=robot, signal_offset_v=offset_v,
+    moving = {} if measured is None else dict(MOVING_SERVO, **(FADING_SCAN if relative > 0
+                                                               else {}))
+    return ScanningAgentConfig(**moving,
+                               scan_slot=robot, signal_offset_v=offset_v,
                                measured_offset_weight=measured,
+                               delayed_update=measured is not None,
                                required_signal_v=required_v,
                                max_step_rad=min(SCANNING_MAX_STEP_RAD, max(reach, 1e-6)),
                                ekf=ekf)
