@@ -468,24 +468,11 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if report['passed'] else 1
 
 
-def _report(args, scales, distance, speed, load_before, load_after) -> dict:
-    n_d = len(scales)
-    n_s = len(PUBLISHED_SPEEDS_CM_S)
-    ekf = _per_point(distance['anchor EKF'].net_angle_deg, n_d)
-    centre = _per_point(distance['anchor EKF'].centre_error_deg, n_d)
-    es = _per_point(distance['extremum seeking'].net_angle_deg, n_d)
-    es_centre = _per_point(distance['extremum seeking'].centre_error_deg, n_d)
-    sp = _per_point(speed['anchor EKF'].net_angle_deg, n_s)
-    sp_es = _per_point(speed['extremum seeking'].net_angle_deg, n_s)
-    distances = [round(2.3 * s, 2) for s in scales]
-    lines = [f'# The anchor re-implemented, in their simulation ({args.draws} initial draws)', '',
-             f'Distance sweep: {args.runs} runs per distance, 300 iterations of 0.5 s, 10 deg '
-             f'offsets; speed sweep: {args.speed_runs} runs per speed at 2.3 m, 200 '
-             'iterations, 8 deg. Error = mean net_angle over the last 20 % and both robots '
-             '(degrees); +-: standard error of our mean over runs.', '',
-             '| distance (m) | published EKF | ours | ours / published | check | scan-centre '
-             '(ours) | published ES | ours ES |',
-             '|---|---|---|---|---|---|---|---|']
+def _distance_rows(distances: list[float], ekf: np.ndarray, centre: np.ndarray,
+                   es: np.ndarray) -> tuple[list[str], bool]:
+    """The distance table's rows (ours against the published EKF and ES); whether every
+    checked distance passes."""
+    lines = []
     passed = True
     for j, d in enumerate(distances):
         mean = ekf[j].mean()
@@ -497,13 +484,21 @@ def _report(args, scales, distance, speed, load_before, load_after) -> dict:
         lines.append(f'| {d:.2f} | {PUBLISHED_EKF_DEG[j]:.3f} | {mean:.3f} +- {se:.3f} | '
                      f'{mean / PUBLISHED_EKF_DEG[j]:.3f} | {check} | {centre[j].mean():.3f} | '
                      f'{PUBLISHED_ES_DEG[j]:.2f} | {es[j].mean():.2f} |')
+    return lines, passed
+
+
+def _speed_rows(sp: np.ndarray, sp_es: np.ndarray,
+               seed: int) -> tuple[list[str], list[dict], bool, bool, bool]:
+    """The speed table (header and rows) with the 100-run-means comparison; returns the
+    lines, the per-speed rows for the JSON, and whether the checks pass (no FAIL), the
+    published figures lie in the 95 % ranges, and every checked speed passes strictly."""
     # Their speed curve is one draw of 100 runs (starting angles shared by all speeds): the
     # distribution of such 100-run means under our runs, by resampling 100 runs at a time.
-    subsets = _their_sized_means(sp, PUBLISHED_SPEED_RUNS, args.seed)
-    lines += ['', '| speed (cm/s) | published EKF (100 runs) | ours | ours / published | check '
-              '| ours, 100-run means: 95 % range | published at percentile | within +-10 % of '
-              'published | published ES | ours ES |', '|---|---|---|---|---|---|---|---|---|---|']
-    statistical = strict = True
+    subsets = _their_sized_means(sp, PUBLISHED_SPEED_RUNS, seed)
+    lines = ['', '| speed (cm/s) | published EKF (100 runs) | ours | ours / published | check '
+             '| ours, 100-run means: 95 % range | published at percentile | within +-10 % of '
+             'published | published ES | ours ES |', '|---|---|---|---|---|---|---|---|---|---|']
+    statistical = strict = passed = True
     speed_rows = []
     for j, v in enumerate(PUBLISHED_SPEEDS_CM_S):
         mean = sp[j].mean()
@@ -527,6 +522,32 @@ def _report(args, scales, distance, speed, load_before, load_after) -> dict:
                      f'{mean / published:.3f} | {check} | {low:.2f}-{high:.2f} | '
                      f'{percentile:.0f} % | {within:.0f} % | {PUBLISHED_SPEED_ES_DEG[j]:.2f} | '
                      f'{sp_es[j].mean():.2f} |')
+    return lines, speed_rows, passed, statistical, strict
+
+
+def _report(args, scales, distance, speed, load_before, load_after) -> dict:
+    n_d = len(scales)
+    n_s = len(PUBLISHED_SPEEDS_CM_S)
+    ekf = _per_point(distance['anchor EKF'].net_angle_deg, n_d)
+    centre = _per_point(distance['anchor EKF'].centre_error_deg, n_d)
+    es = _per_point(distance['extremum seeking'].net_angle_deg, n_d)
+    es_centre = _per_point(distance['extremum seeking'].centre_error_deg, n_d)
+    sp = _per_point(speed['anchor EKF'].net_angle_deg, n_s)
+    sp_es = _per_point(speed['extremum seeking'].net_angle_deg, n_s)
+    distances = [round(2.3 * s, 2) for s in scales]
+    lines = [f'# The anchor re-implemented, in their simulation ({args.draws} initial draws)', '',
+             f'Distance sweep: {args.runs} runs per distance, 300 iterations of 0.5 s, 10 deg '
+             f'offsets; speed sweep: {args.speed_runs} runs per speed at 2.3 m, 200 '
+             'iterations, 8 deg. Error = mean net_angle over the last 20 % and both robots '
+             '(degrees); +-: standard error of our mean over runs.', '',
+             '| distance (m) | published EKF | ours | ours / published | check | scan-centre '
+             '(ours) | published ES | ours ES |',
+             '|---|---|---|---|---|---|---|---|']
+    rows, passed = _distance_rows(distances, ekf, centre, es)
+    lines += rows
+    rows, speed_rows, speed_passed, statistical, strict = _speed_rows(sp, sp_es, args.seed)
+    lines += rows
+    passed &= speed_passed
     lines += ['', '| scan-centre error (deg) | ours | independent re-implementation |',
               '|---|---|---|']
     for d, (lo, hi) in QUOTED_CENTRE_DEG.items():

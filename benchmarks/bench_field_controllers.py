@@ -208,6 +208,49 @@ def print_table(rows: dict) -> None:
                   f'{row["true_rate_max_excess_deg_per_s"]:.3f} °/s (the estimate\'s noise)')
 
 
+def print_solve_paths(run: dict, mpc: dict) -> None:
+    """Print the MPC's per-step times by solve path (shortcut, active set, OSQP); adds
+    each path's summary to the ``mpc`` row as ``<path>_steps``."""
+    kind = run['kind']
+    for code, label in ((0, 'shortcut'), (1, 'active-set'), (2, 'OSQP')):
+        chosen = kind == code
+        if chosen.any():
+            part = summary(run['wall'][chosen], run['cpu'][chosen])
+            mpc[f'{label}_steps'] = part
+            extra = ''
+            if code == 2:
+                its = run['iterations'][chosen]
+                extra = (f'; ADMM iterations median {np.median(its):.0f}, max {its.max()}; '
+                         f'at steps {np.flatnonzero(chosen).tolist()}')
+            print(f'  {label:10s} steps {part["steps"]:5d}: median {part["median_us"]:8.1f} µs, '
+                  f'p99 {part["p99_us"]:8.1f} µs, max {part["max_us"]:8.1f} µs (cpu median '
+                  f'{part["cpu_median_us"]:.1f} µs){extra}')
+
+
+def check_targets(mpc: dict, load: float) -> list[dict]:
+    """The issue 16/17 targets against the ``mpc`` row, printed as a table; returns the
+    checks (target, limit, measured, pass)."""
+    checks = [
+        {'target': 'mpc median per step', 'limit_us': TARGET_MEDIAN_US,
+         'measured_us': mpc['median_us'], 'pass': mpc['median_us'] <= TARGET_MEDIAN_US},
+        {'target': 'mpc p99 per step', 'limit_us': TARGET_P99_US,
+         'measured_us': mpc['p99_us'], 'pass': mpc['p99_us'] <= TARGET_P99_US},
+        {'target': 'mpc p99 per step (cpu)', 'limit_us': TARGET_P99_US,
+         'measured_us': mpc['cpu_p99_us'], 'pass': mpc['cpu_p99_us'] <= TARGET_P99_US},
+        {'target': 'mpc limit violations (est.)', 'limit_us': 0,
+         'measured_us': mpc['rate_violations'] + mpc['accel_violations'],
+         'pass': mpc['rate_violations'] + mpc['accel_violations'] == 0},
+    ]
+    print('\n# targets (issue 16 / 17)')
+    print(f'{"target":28s} {"target":>10s} {"measured":>10s}  result  load')
+    for check in checks:
+        unit = '' if 'violations' in check['target'] else ' µs'
+        print(f'{check["target"]:28s} {"≤ " + format(check["limit_us"], "g") + unit:>10s} '
+              f'{format(check["measured_us"], ".1f") + unit:>10s}  '
+              f'{"pass" if check["pass"] else "FAIL":6s}  {load:.2f}')
+    return checks
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--steps', type=int, default=1200, help='closed-loop steps per run')
@@ -247,39 +290,9 @@ def main(argv=None) -> int:
           f'{mpc["active_set_steps"]} steps solved on the last active set (verified), '
           f'{mpc["osqp_solves"]} OSQP solves ({mpc["refines"]} refined after polishing), '
           f'{mpc["fallbacks"]} fallbacks; status {mpc["status"]}')
-    kind = runs['mpc']['kind']
-    for code, label in ((0, 'shortcut'), (1, 'active-set'), (2, 'OSQP')):
-        chosen = kind == code
-        if chosen.any():
-            part = summary(runs['mpc']['wall'][chosen], runs['mpc']['cpu'][chosen])
-            mpc[f'{label}_steps'] = part
-            extra = ''
-            if code == 2:
-                its = runs['mpc']['iterations'][chosen]
-                extra = (f'; ADMM iterations median {np.median(its):.0f}, max {its.max()}; '
-                         f'at steps {np.flatnonzero(chosen).tolist()}')
-            print(f'  {label:10s} steps {part["steps"]:5d}: median {part["median_us"]:8.1f} µs, '
-                  f'p99 {part["p99_us"]:8.1f} µs, max {part["max_us"]:8.1f} µs (cpu median '
-                  f'{part["cpu_median_us"]:.1f} µs){extra}')
+    print_solve_paths(runs['mpc'], mpc)
     load = max(load_before, load_after)
-    checks = [
-        {'target': 'mpc median per step', 'limit_us': TARGET_MEDIAN_US,
-         'measured_us': mpc['median_us'], 'pass': mpc['median_us'] <= TARGET_MEDIAN_US},
-        {'target': 'mpc p99 per step', 'limit_us': TARGET_P99_US,
-         'measured_us': mpc['p99_us'], 'pass': mpc['p99_us'] <= TARGET_P99_US},
-        {'target': 'mpc p99 per step (cpu)', 'limit_us': TARGET_P99_US,
-         'measured_us': mpc['cpu_p99_us'], 'pass': mpc['cpu_p99_us'] <= TARGET_P99_US},
-        {'target': 'mpc limit violations (est.)', 'limit_us': 0,
-         'measured_us': mpc['rate_violations'] + mpc['accel_violations'],
-         'pass': mpc['rate_violations'] + mpc['accel_violations'] == 0},
-    ]
-    print('\n# targets (issue 16 / 17)')
-    print(f'{"target":28s} {"target":>10s} {"measured":>10s}  result  load')
-    for check in checks:
-        unit = '' if 'violations' in check['target'] else ' µs'
-        print(f'{check["target"]:28s} {"≤ " + format(check["limit_us"], "g") + unit:>10s} '
-              f'{format(check["measured_us"], ".1f") + unit:>10s}  '
-              f'{"pass" if check["pass"] else "FAIL":6s}  {load:.2f}')
+    checks = check_targets(mpc, load)
     load_end = os.getloadavg()[0]
     print(f'\nload average: {load_before:.2f} before, {load_after:.2f} after the runs, '
           f'{load_end:.2f} at the end ({os.cpu_count()} CPUs)')

@@ -58,7 +58,12 @@ pytestmark = pytest.mark.graph
 def test_estimator_rejects_bad_samples(tmp_path):
     """NaN/±Inf/negative/huge Vd, missing/wrong ψ, out-of-order and duplicated stamps: each is
     rejected and counted by reason, the filter does predict-only steps (covariance grows), the
-    log is throttled, and every published estimate is finite."""
+    log is throttled, and every published estimate is finite.
+
+    One function: one scenario end to end, the steps depend on each other (the bad samples go
+    in order into one running estimator, and each check reads the counters the earlier samples
+    left).
+    """
     from diagnostic_msgs.msg import DiagnosticArray
     import rclpy
     from sensor_msgs.msg import JointState
@@ -343,7 +348,11 @@ def test_stale_estimate_safe_command_and_recovery(tmp_path):
     """A standalone controller fed estimates by an in-test node (named ``channel``, so the
     controller knows a channel waits): when estimates stop it sends u = −clip(x̂3, ±u_max) on the
     propagated last estimate, stamped for the next samples, with WARN diagnostics and a counter;
-    the next estimate ends it. Run-time parameter changes are validated with a reason."""
+    the next estimate ends it. Run-time parameter changes are validated with a reason.
+
+    One function: one scenario end to end, the steps depend on each other (the estimates stop
+    and resume on one running controller; the parameter checks use the same node).
+    """
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import AccelStamped
     import rclpy

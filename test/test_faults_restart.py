@@ -55,7 +55,11 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
     recorder records throughout, the controller sent safe commands while the estimator was
     away, the estimator restarted from its checkpoint, the scorer reports both gaps and the
     re-acquisition, both restarted from their checkpoints; finally a SIGKILLed recorder leaves
-    a bag that is still scoreable."""
+    a bag that is still scoreable.
+
+    One function: one scenario end to end, the steps depend on each other (each kill and
+    restart acts on the same running pair, and the checks read its one recording).
+    """
     import signal
     import subprocess
 
@@ -172,7 +176,11 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
 def test_realtime_estimator_sigkill_safe_command_every_sample(tmp_path):
     """Real time: the estimator is SIGKILLed and restarted by its script while the channel's
     timer keeps stepping; after the stale timeout the controller sends one safe command per
-    sample, which the channel applies; the run completes and the alignment is re-acquired."""
+    sample, which the channel applies; the run completes and the alignment is re-acquired.
+
+    One function: one scenario end to end, the steps depend on each other (the kill, the safe
+    commands and the recovery happen in one real-time run and are checked on its recording).
+    """
     import signal
     import subprocess
 

@@ -234,7 +234,12 @@ def test_diagnostics_follow_the_ros_rules(lockstep_run):
 
 
 def test_controller_swap_bad_parameters_and_truth_isolation(tmp_path, graph_env):
-    """Swap lqr → pid mid-run through the parameter service; bad values are rejected."""
+    """Swap lqr → pid mid-run through the parameter service; bad values are rejected.
+
+    One function: one scenario end to end, the steps depend on each other (the probe, the
+    rejected values, the switch and the schedule change act on one running graph, and the
+    checks after the run read its one recording).
+    """
     from geometry_msgs.msg import AccelStamped
     import rclpy
     from rclpy.qos import qos_profile_sensor_data

@@ -65,7 +65,11 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
     """A recorder in /nest records /nest/* and /nest/<node>/*, not /nest/inner/*; one in the
     root namespace records /* and not the other pairs. The /nest recorder SIGKILLed and started
     again on its bag directory goes on in <bag>_1.mcap; rosbags reads the two files as one bag
-    whose MCAP sequence numbers continue."""
+    whose MCAP sequence numbers continue.
+
+    One function: one scenario end to end, the steps depend on each other (the restarted
+    recorder is checked against the file written before the kill).
+    """
     from sensor_msgs.msg import JointState
 
     estimate_type = msgs.message_class(ESTIMATE.type_name)
