@@ -40,8 +40,26 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
     'analysis': ROS,
 }
 #: Modules and functions past the size limits, with the reason.
-LONG_MODULES: dict[str, str] = {}
-LONG_FUNCTIONS: dict[str, str] = {}
+LONG_MODULES: dict[str, str] = {
+    'benchmarks/anchor_reference.py':
+        'their simulation driver, imported by file path by test_anchor and test_field_world and '
+        'by its sibling benchmarks (save_figure, initial_pointing): a split would need '
+        'benchmarks/ on sys.path for those imports',
+}
+#: Long test functions: one scenario end to end (their docstrings say so).
+_ONE_SCENARIO = 'one scenario end to end on one running graph: the steps depend on each other'
+LONG_FUNCTIONS: dict[str, str] = {
+    f'test/{name}': _ONE_SCENARIO for name in (
+        'test_faults.py:test_estimator_rejects_bad_samples',
+        'test_faults.py:test_stale_estimate_safe_command_and_recovery',
+        'test_faults_restart.py:test_sigkill_and_restart_estimator_and_controller',
+        'test_faults_restart.py:test_realtime_estimator_sigkill_safe_command_every_sample',
+        'test_graph.py:test_controller_swap_bad_parameters_and_truth_isolation',
+        'test_recorder.py:'
+        'test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart')
+}
+#: Where the size rule applies: the package, its tests and its benchmarks.
+SIZED_DIRS = (PACKAGE, ROOT / 'test', ROOT / 'benchmarks')
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 80
 
@@ -158,19 +176,26 @@ def test_no_import_circles():
 
 
 def test_modules_and_functions_stay_small():
-    """A module past 600 lines or a function past 80 is split (or says why it is not)."""
-    long_modules, long_functions = [], []
-    for path in modules().values():
+    """A module past 600 lines or a function past 80 is split (or says why it is not), in
+    the package, test/ and benchmarks/; every exemption still applies to something."""
+    long_modules, long_functions, seen = [], [], set()
+    for path in sorted(p for folder in SIZED_DIRS for p in folder.rglob('*.py')):
         name = path.relative_to(ROOT).as_posix()
         lines = len(path.read_text().splitlines())
-        if lines > MAX_MODULE_LINES and name not in LONG_MODULES:
-            long_modules.append(f'{name}: {lines}')
+        if lines > MAX_MODULE_LINES:
+            seen.add(name)
+            if name not in LONG_MODULES:
+                long_modules.append(f'{name}: {lines}')
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 length = node.end_lineno - node.lineno + 1
-                if length > MAX_FUNCTION_LINES and f'{name}:{node.name}' not in LONG_FUNCTIONS:
-                    long_functions.append(f'{name}:{node.name}: {length}')
+                if length > MAX_FUNCTION_LINES:
+                    seen.add(f'{name}:{node.name}')
+                    if f'{name}:{node.name}' not in LONG_FUNCTIONS:
+                        long_functions.append(f'{name}:{node.name}: {length}')
     assert not long_modules and not long_functions, (long_modules, long_functions)
+    stale = sorted((set(LONG_MODULES) | set(LONG_FUNCTIONS)) - seen)
+    assert not stale, f'exemptions no longer needed: {stale}'
 
 
 @pytest.mark.parametrize('pattern, home', [
