@@ -40,12 +40,7 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
     'analysis': ROS,
 }
 #: Modules and functions past the size limits, with the reason.
-LONG_MODULES: dict[str, str] = {
-    'benchmarks/anchor_reference.py':
-        'their simulation driver, imported by file path by test_anchor and test_field_world and '
-        'by its sibling benchmarks (save_figure, initial_pointing): a split would need '
-        'benchmarks/ on sys.path for those imports',
-}
+LONG_MODULES: dict[str, str] = {}
 #: Long test functions: one scenario end to end (their docstrings say so).
 _ONE_SCENARIO = 'one scenario end to end on one running graph: the steps depend on each other'
 LONG_FUNCTIONS: dict[str, str] = {
