@@ -341,7 +341,15 @@ def test_graph_across_two_hosts(netns_ok, tmp_path, loss, profile):
     assert channel['steps'] == load_scenario().steps, summary
     assert math.isfinite(fig['convergence_steps_x2']), summary
     assert fig['convergence_steps_x2'] < 200, summary
-    assert fig['missing_messages'] == 0, summary
+    # the loop's topics are all there; the transmitter's motion report crosses the lossy link
+    # and, with the defaults, may lose messages (reported, as the docstring says): it counts in
+    # missing_messages since the scorer reports motion gaps (issue 12 item 14)
+    loop_missing = sum(gaps['missing'] for topic, gaps in score.topic_gaps.items()
+                       if not topic.endswith('/transmitter/motion'))
+    summary.update(loop_missing=loop_missing)
+    assert loop_missing == 0, summary
+    if profile:
+        assert fig['missing_messages'] == 0, summary
     if loss:
         assert result['dropped_packets'] > 0, 'the nftables rule dropped nothing'
     assert result['motion_sent'] > 0

@@ -118,6 +118,13 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
         # on disk before the kill (flushed every flush_interval_s): what a SIGKILL keeps
         assert spin_until(executor, lambda: _on_disk(bags['nest'], f'{nest}/estimate') >= 20,
                           60.0, period_s=0.1)
+        # the killed recorder's subscriptions stay in the graph until their lease ends: the
+        # restarted one is known by a subscription GID of its own
+        def recorder_gids() -> set:
+            return {bytes(info.endpoint_gid) for topic in wanted if topic.startswith(nest)
+                    for info in node.get_subscriptions_info_by_topic(topic)}
+
+        old_gids = recorder_gids()
         graphs['nest'].send('recorder', signal.SIGKILL)
         assert graphs['nest'].wait_for('recorder', 10.0) == -signal.SIGKILL
         restarted = Graph(namespace=nest, log_dir=tmp_path / 'nest_logs2', bag_dir=bags['nest'],
@@ -128,6 +135,8 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
             assert restarted.poll()['recorder'] is None, restarted.log('recorder')
             assert time.monotonic() < deadline, restarted.log('recorder')
             spin_until(executor, lambda: False, 0.1)
+        assert spin_until(executor, lambda: len(recorder_gids() - old_gids) >= 2, 60.0), \
+            restarted.log('recorder')
         spin_until(executor, lambda: False, 0.5)
         publish_batch(20)
         spin_until(executor, lambda: False, 1.0)

@@ -35,17 +35,15 @@ transmitter's latched link message, which carries the motion profile, has arrive
 ``steps`` steps it publishes a final ``/diagnostics`` status ``run complete`` and, with
 ``exit_when_done``, exits after its subscribers acknowledged everything.
 
-Restart (issue 12 item 3): after every published sample the channel writes its run to
-``channel_checkpoint_path`` (default ``$ROS_HOME/uwoc/checkpoints/<namespace>/channel.json``,
-``off``: none): step k, t_0, the true state x_k, the generator's state, Vd_k, the last applied
-command and the counters; marked ``ended`` at the end of the run and on a clean stop. A
-channel started while a checkpoint of the same run (steps, seed, mode, Δ, t_0 in lockstep) that
-did not end was written at most ``channel_checkpoint_max_age_s`` ago continues that run: once
-the graph is ready it publishes sample k again (the estimator drops it if it had it: a
-duplicate stamp) and waits for command k as usual, so the run keeps one time line, one truth
-and one noise sequence: its ``loop`` status on ``/diagnostics`` says ``run resumed from a
-checkpoint of step k`` and carries ``resumed_from`` in its values (empty for a run that did
-not resume), as do its stats.
+Restart (issue 12 item 3): after each sample's deferred messages the channel writes its run
+to ``channel_checkpoint_path`` (default ``$ROS_HOME/uwoc/checkpoints/<ns>/channel.json``,
+``off``: none): step k, t_0, x_k, the generator's state, Vd_k, the last command, the counters;
+``ended`` at the end of the run and on a clean stop. A channel started while an unended
+checkpoint of the same run (steps, seed, mode, Δ, t_0) is at most
+``channel_checkpoint_max_age_s`` old continues it: it publishes sample k again (the estimator
+drops a duplicate stamp) and waits for command k, so the run keeps one time line, one truth and
+one noise sequence; its ``loop`` status says ``run resumed from a checkpoint of step k`` and
+carries ``resumed_from`` (as its stats do).
 
 Fault injection (``fault.*``, :class:`uwoc_ros.core.safety.FaultPlan`): NaN samples and a
 multiplicative fade window on the published Vd (the truth is untouched); the diagnostics count
@@ -302,8 +300,8 @@ class Channel(UwocNode):
         step = self.step_figures()
         self.publish_deferred('step', lambda: msgs.pack_step(
             topics.CHANNEL_STEP, stamp, step, self.dt, self.frame(topics.CHANNEL_STEP)))
-        if self.checkpoint is not None:   # while the estimator works on the sample
-            self.write_run_checkpoint()
+        if self.checkpoint is not None:   # after the sample's deferred messages
+            self.defer_run_checkpoint()
 
     def step_figures(self) -> dict[str, float]:
         """The ``channel/step`` figures of sample ``self.k``."""
@@ -427,9 +425,9 @@ class Channel(UwocNode):
         return {'steps': self.steps, 'seed': self.scn.seed, 'mode': self.mode,
                 'dt_ns': self.dt_ns, 't0_ns': self.t0_ns if self.mode == 'lockstep' else None}
 
-    def write_run_checkpoint(self, ended: bool = False) -> None:
-        """The run as of sample ``self.k`` (atomic replace)."""
-        self.write_checkpoint_file(self.checkpoint, self.stamp(self.k), {
+    def run_checkpoint(self, ended: bool = False) -> tuple[int, dict]:
+        """The run as of sample ``self.k``: (its stamp, the checkpoint's content), a snapshot."""
+        return self.stamp(self.k), {
             'identity': self.run_identity(), 'ended': ended, 'written_unix_s': time.time(),
             'k': self.k, 't0_ns': self.t0_ns, 'truth': [float(v) for v in self.truth[0]],
             'rng': self.rng.bit_generator.state, 'vd': self.raw_vd,
@@ -439,7 +437,13 @@ class Channel(UwocNode):
                          'late_commands': self.late_commands,
                          'commands_received': self.commands_received,
                          'duplicate_commands': self.duplicate_commands},
-            'rejected_commands': self.rejected_commands, 'faults': self.faults_injected})
+            'rejected_commands': dict(self.rejected_commands),
+            'faults': dict(self.faults_injected)}
+
+    def defer_run_checkpoint(self) -> None:
+        """Checkpoint of ``self.k``, written after its deferred messages (a kill loses none)."""
+        stamp, content = self.run_checkpoint()
+        self.defer(lambda: self.write_checkpoint_file(self.checkpoint, stamp, content))
 
     def find_resume(self) -> dict | None:
         """The checkpoint of this run to continue, or None (a new run; logged why)."""
@@ -486,7 +490,7 @@ class Channel(UwocNode):
     def close(self) -> None:
         """A clean stop: the checkpoint is marked ``ended`` (a later start is a new run)."""
         if self.checkpoint is not None and self.started:
-            self.write_run_checkpoint(ended=True)
+            self.write_checkpoint_file(self.checkpoint, *self.run_checkpoint(ended=True))
         super().close()
 
     # ---- reporting -------------------------------------------------------------------------
@@ -567,7 +571,7 @@ class Channel(UwocNode):
             f'{self.deadline_misses} deadline misses, {self.late_commands} late commands')
         self.publish_health(force=True)    # the final status: run complete
         if self.checkpoint is not None:
-            self.write_run_checkpoint(ended=True)
+            self.write_checkpoint_file(self.checkpoint, *self.run_checkpoint(ended=True))
         if self.exit_when_done:
             self.finished = True
 
