@@ -137,6 +137,15 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
             spin_until(executor, lambda: False, 0.1)
         assert spin_until(executor, lambda: len(recorder_gids() - old_gids) >= 2, 60.0), \
             restarted.log('recorder')
+
+        def publishers_matched() -> bool:
+            # each publisher's own matches: the new subscription (plus the killed one's while
+            # its lease lasts)
+            stale = recorder_gids() & old_gids
+            return all(publishers[t].get_subscription_count() >= 1 + bool(stale)
+                       for t in wanted if t.startswith(nest))
+
+        assert spin_until(executor, publishers_matched, 60.0), restarted.log('recorder')
         spin_until(executor, lambda: False, 0.5)
         publish_batch(20)
         spin_until(executor, lambda: False, 1.0)
