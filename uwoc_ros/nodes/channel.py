@@ -36,14 +36,12 @@ transmitter's latched link message, which carries the motion profile, has arrive
 ``exit_when_done``, exits after its subscribers acknowledged everything.
 
 Restart (issue 12 item 3): after each sample's deferred messages the channel writes its run
-to ``channel_checkpoint_path`` (default ``$ROS_HOME/uwoc/checkpoints/<ns>/channel.json``,
-``off``: none): step k, t_0, x_k, the generator's state, Vd_k, the last command, the counters;
-``ended`` at the end of the run and on a clean stop. A channel started while an unended
-checkpoint of the same run (steps, seed, mode, Δ, t_0) is at most
-``channel_checkpoint_max_age_s`` old continues it: it publishes sample k again (the estimator
-drops a duplicate stamp) and waits for command k, so the run keeps one time line, one truth and
-one noise sequence; its ``loop`` status says ``run resumed from a checkpoint of step k`` and
-carries ``resumed_from`` (as its stats do).
+(step k, t_0, x_k, generator state, Vd_k, last command, counters) to ``channel_checkpoint_path``
+(default ``$ROS_HOME/uwoc/checkpoints/<ns>/channel.json``; ``off``: none), ``ended`` at the end
+and on a clean stop. A channel started within ``channel_checkpoint_max_age_s`` of an unended
+checkpoint of the same run (steps, seed, mode, Δ, t_0) publishes sample k again (the estimator
+drops a duplicate stamp) and goes on: one time line, truth and noise sequence; its ``loop``
+status says ``run resumed from a checkpoint of step k`` (``resumed_from``, also in its stats).
 
 Fault injection (``fault.*``, :class:`uwoc_ros.core.safety.FaultPlan`): NaN samples and a
 multiplicative fade window on the published Vd (the truth is untouched); the diagnostics count
@@ -490,6 +488,7 @@ class Channel(UwocNode):
     def close(self) -> None:
         """A clean stop: the checkpoint is marked ``ended`` (a later start is a new run)."""
         if self.checkpoint is not None and self.started:
+            self.flush_deferred()     # a pending checkpoint must not overwrite this one
             self.write_checkpoint_file(self.checkpoint, *self.run_checkpoint(ended=True))
         super().close()
 
@@ -570,7 +569,8 @@ class Channel(UwocNode):
             f'({self.steps / max(self.run_wall_s, 1e-9):.0f} steps/s), '
             f'{self.deadline_misses} deadline misses, {self.late_commands} late commands')
         self.publish_health(force=True)    # the final status: run complete
-        if self.checkpoint is not None:
+        if self.checkpoint is not None:   # after the pending one of the last sample
+            self.flush_deferred()
             self.write_checkpoint_file(self.checkpoint, *self.run_checkpoint(ended=True))
         if self.exit_when_done:
             self.finished = True
