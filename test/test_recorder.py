@@ -12,6 +12,7 @@ import time
 from graph_helpers import probe_node, ros_context, spin_until
 from mcap.reader import make_reader
 import pytest
+from rclpy.event_handler import PublisherEventCallbacks
 from rosbags.rosbag2 import Reader as RosbagsReader
 
 from uwoc_ros.bag.reader import BagReader
@@ -88,7 +89,18 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
     unwanted = {f'{nest}/inner/estimate': estimate_type,
                 f'{nest}/inner/controller/step': JointState,
                 f'/other{SUFFIX}/estimate': estimate_type}
-    publishers = {topic: node.create_publisher(kind, topic, 100)
+    # every match a publisher ever had (the publication-matched event's total_count): a
+    # restarted recorder is known by a new match, not by a count that a killed recorder's
+    # subscription (alive until its lease ends) can still make up
+    total_matches = {topic: 0 for topic in {**wanted, **unwanted}}
+
+    def on_matched(topic: str):
+        def callback(info) -> None:
+            total_matches[topic] = max(total_matches[topic], info.total_count)
+        return PublisherEventCallbacks(matched=callback)
+
+    publishers = {topic: node.create_publisher(kind, topic, 100,
+                                               event_callbacks=on_matched(topic))
                   for topic, kind in {**wanted, **unwanted}.items()}
     sent = {'count': 0}
 
@@ -118,13 +130,11 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
         # on disk before the kill (flushed every flush_interval_s): what a SIGKILL keeps
         assert spin_until(executor, lambda: _on_disk(bags['nest'], f'{nest}/estimate') >= 20,
                           60.0, period_s=0.1)
-        # the killed recorder's subscriptions stay in the graph until their lease ends: the
-        # restarted one is known by a subscription GID of its own
-        def recorder_gids() -> set:
-            return {bytes(info.endpoint_gid) for topic in wanted if topic.startswith(nest)
-                    for info in node.get_subscriptions_info_by_topic(topic)}
-
-        old_gids = recorder_gids()
+        # the killed recorder's subscriptions stay matched until their lease ends: the
+        # restarted one is known by one more match on each of its topics
+        nest_wanted = [t for t in wanted if t.startswith(nest)]
+        matches_before_kill = {t: total_matches[t] for t in nest_wanted}
+        assert all(matches_before_kill.values()), matches_before_kill
         graphs['nest'].send('recorder', signal.SIGKILL)
         assert graphs['nest'].wait_for('recorder', 10.0) == -signal.SIGKILL
         restarted = Graph(namespace=nest, log_dir=tmp_path / 'nest_logs2', bag_dir=bags['nest'],
@@ -135,17 +145,12 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
             assert restarted.poll()['recorder'] is None, restarted.log('recorder')
             assert time.monotonic() < deadline, restarted.log('recorder')
             spin_until(executor, lambda: False, 0.1)
-        assert spin_until(executor, lambda: len(recorder_gids() - old_gids) >= 2, 60.0), \
-            restarted.log('recorder')
 
-        def publishers_matched() -> bool:
-            # each publisher's own matches: the new subscription (plus the killed one's while
-            # its lease lasts)
-            stale = recorder_gids() & old_gids
-            return all(publishers[t].get_subscription_count() >= 1 + bool(stale)
-                       for t in wanted if t.startswith(nest))
+        def restarted_matched() -> bool:
+            return all(total_matches[t] > matches_before_kill[t] for t in nest_wanted)
 
-        assert spin_until(executor, publishers_matched, 60.0), restarted.log('recorder')
+        assert spin_until(executor, restarted_matched, 60.0), \
+            (total_matches, restarted.log('recorder'))
         spin_until(executor, lambda: False, 0.5)
         publish_batch(20)
         spin_until(executor, lambda: False, 1.0)
