@@ -1,6 +1,6 @@
-"""Helpers shared by the fault tests (test_faults, test_faults_restart): a private
-ROS_DOMAIN_ID environment, namespaces unique to the pytest process, per-step figures of
-estimates and controller steps.
+"""Helpers shared by the fault tests (test_faults, test_faults_restart, test_faults_loop): a
+private ROS_DOMAIN_ID environment, namespaces unique to the pytest process, per-step figures
+of estimates and controller steps.
 
 Not a test module (pytest collects ``test_*.py`` only); imported as ``fault_helpers``.
 """
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 import os
+from pathlib import Path
 
 from graph_helpers import DT_NS, step_of  # test/graph_helpers.py
 import numpy as np
@@ -24,12 +25,15 @@ _counter = itertools.count()
 SUFFIX = f'_{os.getpid()}'
 
 
-def private_env(**extra) -> dict[str, str]:
+def private_env(ros_home: Path | None = None, **extra) -> dict[str, str]:
     """Environment with a private ROS_DOMAIN_ID in 102–120, localhost discovery, UDP only (no
-    shared-memory files left behind by SIGKILLed nodes)."""
+    shared-memory files left behind by SIGKILLed nodes) and, given ``ros_home``, a private
+    ROS_HOME (where the nodes' default checkpoints live)."""
     domain = 102 + (os.getpid() * 5 + next(_counter)) % 19
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4', PYTHONUNBUFFERED='1')
+    if ros_home is not None:
+        env['ROS_HOME'] = str(ros_home)
     env.update(extra)
     return env
 

@@ -13,7 +13,6 @@ and a private ROS_HOME (default checkpoints live there):
 
 from __future__ import annotations
 
-import itertools
 import math
 import os
 from pathlib import Path
@@ -22,6 +21,7 @@ import subprocess
 import sys
 import time
 
+from fault_helpers import private_env  # test/fault_helpers.py
 from graph_helpers import (  # test/graph_helpers.py
     probe_node,
     read_recording,
@@ -41,18 +41,6 @@ pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
 SUFFIX = f'_{os.getpid()}'
-_counter = itertools.count()
-
-
-def private_env(tmp_path: Path, **extra) -> dict[str, str]:
-    """Environment with a private ROS_DOMAIN_ID in 102–120, localhost discovery, UDP only and a
-    private ROS_HOME (``tmp_path/ros``: the nodes' default checkpoints)."""
-    domain = 102 + (os.getpid() * 7 + 3 + next(_counter)) % 19
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4', PYTHONUNBUFFERED='1',
-               ROS_HOME=str(tmp_path / 'ros'), PYTHONPATH=str(ROOT))
-    env.update(extra)
-    return env
 
 
 def graph_param(name: str):
@@ -107,7 +95,7 @@ def test_foreign_bad_commands_are_rejected_and_first_command_wins(tmp_path):
     extra_valid = 5
     steps = 400
     ns = f'/cmdattack{SUFFIX}'
-    env = private_env(tmp_path)
+    env = private_env(tmp_path / 'ros', PYTHONPATH=str(ROOT))
     # step 0 a few seconds after the start: the outside publisher is matched by then
     graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', bag_dir=tmp_path / 'bag', env=env,
                   mode='lockstep', controller='lqr',
@@ -184,7 +172,7 @@ def test_realtime_foreign_commands_never_override(tmp_path):
     bad = [math.nan, math.inf, -math.inf, 100.0, hard_limit * 1.01]
     extra_valid, steps = 5, 120
     ns = f'/rtattack{SUFFIX}'
-    env = private_env(tmp_path)
+    env = private_env(tmp_path / 'ros', PYTHONPATH=str(ROOT))
     graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', bag_dir=tmp_path / 'bag', env=env,
                   mode='realtime', controller='lqr',
                   extra=['-p', f'steps:={steps}',
@@ -213,7 +201,8 @@ def test_realtime_foreign_commands_never_override(tmp_path):
         graph.stop()
     assert result.ok, (result.exit_codes, graph.log('channel')[-2000:])
     assert len(sent) == len(bad) + extra_valid, (len(sent), len(seen))
-    truth, applied = [], []
+    truth, applied, unapplied = [], [], []
+    first_stamp_ns = math.inf
     for topic, _, _, msg in read_bag(tmp_path / 'bag'):
         if topic == f'{ns}/truth':
             truth.append(msg.position)
@@ -222,7 +211,11 @@ def test_realtime_foreign_commands_never_override(tmp_path):
             if math.isfinite(sample.applied_command):
                 applied.append(sample.applied_command)
             else:
-                assert sample.stamp_ns == min(seen), 'only sample 0 has none'
+                unapplied.append(sample.stamp_ns)
+            first_stamp_ns = min(first_stamp_ns, sample.stamp_ns)
+    # only sample 0 has no applied command (the run's first sample in the bag: the attacker may
+    # have matched the channel a few samples after the start on a loaded machine)
+    assert unapplied == [first_stamp_ns], (unapplied, first_stamp_ns)
     assert len(truth) == steps + 1 and np.isfinite(np.array(truth)).all()
     assert len(applied) == steps and max(abs(u) for u in applied) <= hard_limit
     channel = result.stats['channel']
@@ -290,7 +283,7 @@ def test_estimator_restart_with_defaults_keeps_the_receiver(tmp_path):
     from uwoc_ros.analysis.score.bag_score import score_bag
 
     ns, steps = f'/estdef{SUFFIX}', 1500
-    env = private_env(tmp_path)
+    env = private_env(tmp_path / 'ros', PYTHONPATH=str(ROOT))
     bag, logs = tmp_path / 'bag', tmp_path / 'logs'
     extra = ['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.3',
              '-p', 'stale_estimate_timeout_s:=0.2', *probe_lead()]
@@ -357,7 +350,7 @@ def test_channel_restart_continues_its_run(tmp_path):
     from uwoc_ros.core.world.paper_plant import propagate
 
     ns, steps = f'/chdef{SUFFIX}', 800
-    env = private_env(tmp_path)
+    env = private_env(tmp_path / 'ros', PYTHONPATH=str(ROOT))
     bag, logs = tmp_path / 'bag', tmp_path / 'logs'
     extra = ['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.3',
              '-p', 'stale_estimate_timeout_s:=0.2', *probe_lead()]
@@ -475,7 +468,7 @@ def test_stalled_outside_subscriber_neither_stalls_nor_grows_the_loop(tmp_path):
     assert STREAM.history == 'keep_last' and STREAM.depth == STREAM_DEPTH
     steps = 5000 + 2 * STREAM_DEPTH    # beyond Fast DDS's default 5000 samples of history
     ns = f'/stalled{SUFFIX}'
-    env = private_env(tmp_path)
+    env = private_env(tmp_path / 'ros', PYTHONPATH=str(ROOT))
     (tmp_path / 'lease.xml').write_text(LONG_LEASE)
     subscriber = subprocess.Popen(
         [sys.executable, '-c', STALLED_SUBSCRIBER, ns, '0.5'],
