@@ -1,0 +1,176 @@
+"""The two-robot field graph (issue 14 item 8): one world node, per robot (/robot_a, /robot_b)
+its estimator, controller and LED driver, and the recorder, in one process (graph/field_graph.py).
+
+* lockstep graph = the in-process loop (core/field_loop.py) to 1e-9 (relative), sample by
+  sample, on field.yaml with a truth-fed agent that also talks to the other robot, and on
+  tan.yaml with our scanning agent (its messages carry its scan schedule);
+* what a robot receives is the other robot's LED frame of the sample before, only in samples
+  whose link delivered (counted BER under the FEC limit), nothing otherwise;
+* the bag opens in rosbags and the scorer's field table from it equals the in-process one;
+* realtime: one sample per Δ of the wall clock, every sample recorded.
+
+Each test runs its graph on its own ROS_DOMAIN_ID (the ``ros_domain_id`` fixture), discovery
+on localhost. The agents are registered in this process, which is the graph's process.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from uwoc_ros.analysis.field_bag import record_from_bag
+from uwoc_ros.contract import field_messages as fm
+from uwoc_ros.contract import field_topics as ft
+from uwoc_ros.core.control.agent_pairs import AGENT_PAIRS, AgentPair, make_agent_pair, register
+from uwoc_ros.core.control.reference_agents import OracleAgent
+from uwoc_ros.core.field_loop import run_field
+from uwoc_ros.core.field_scoring import score_field
+from uwoc_ros.core.world.field_schema import field_config_from_params
+from uwoc_ros.params import config_dir, load_params
+
+pytestmark = pytest.mark.graph
+
+FIELD = str(config_dir() / 'field.yaml')
+TAN = str(config_dir() / 'tan.yaml')
+COUNTING = 'test_counting_oracle'
+RECORD_ARRAYS = ('pointing_error_rad', 'scan_centre_error_rad', 'vd_v', 'gimbal_angle_rad',
+                 'gimbal_accel_rad_per_s2', 'gimbal_limited', 'bit_errors', 'window_ber',
+                 'delivered', 'mean_power_w', 'snr_db')
+
+
+class CountingOracle(OracleAgent):
+    """The oracle that tells the other robot its step and robot, and echoes what it got."""
+
+    def __init__(self, robot: int, *args) -> None:
+        super().__init__(*args)
+        self.robot = robot
+
+    def step(self, observation):
+        action = super().step(observation)
+        message = np.zeros_like(action.tx_message)
+        message[:, 0] = observation.step + 1
+        message[:, 1] = self.robot + 1
+        message[:, 2] = observation.rx_message[:, 0]
+        action.tx_message = message
+        return action
+
+
+def _counting_pair(config):
+    return tuple(CountingOracle(i, config.sample_period_s, robot.gimbal.rate_limit_rad_per_s,
+                                robot.gimbal.accel_limit_rad_per_s2, config.message_slots)
+                 for i, robot in enumerate(config.robots))
+
+
+if COUNTING not in AGENT_PAIRS:
+    register(AgentPair(COUNTING, 'test: the oracle, sending its step', _counting_pair))
+
+
+def _config(path: str):
+    return field_config_from_params(load_params([path]), path)
+
+
+def _run_graph(tmp_path, domain, path, agent, steps, run_index=0, mode='lockstep'):
+    from uwoc_ros.graph.field_graph import run_field_graph
+
+    bag = tmp_path / 'bag'
+    result = run_field_graph([path], agent, steps, run_index, mode, bag, timeout_s=300.0,
+                             domain_id=domain)
+    assert result.complete, (result.stats, result.missing)
+    return result, bag
+
+
+def _relative_difference(graph, reference) -> float:
+    """Largest |graph − reference| / max(|reference|, tiny) over every recorded array."""
+    worst = 0.0
+    for name in RECORD_ARRAYS:
+        a = np.asarray(getattr(graph, name), dtype=float)
+        b = np.asarray(getattr(reference, name), dtype=float)
+        assert a.shape == b.shape, name
+        same = (a == b)
+        scale = np.maximum(np.abs(b), np.finfo(float).tiny)
+        diff = np.where(same, 0.0, np.abs(a - b) / scale)
+        worst = max(worst, float(np.max(diff)))
+    return worst
+
+
+def _assert_equal_to_in_process(bag, path, agent, steps, run_index):
+    config = _config(path)
+    graph = record_from_bag(bag, config, agent)
+    reference = run_field(config, make_agent_pair(agent, config), [run_index], steps)
+    worst = _relative_difference(graph, reference)
+    print(f'{agent} on {path}: largest relative difference graph vs in-process {worst:.3g}')
+    assert worst <= 1e-9
+    return config, graph, reference
+
+
+def _frames(bag, topics):
+    from uwoc_ros.bag.reader import read_bag
+
+    series = {name: {} for name in topics}
+    for topic, _, _, msg in read_bag(bag, list(topics)):
+        series[topic][msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg
+    return {name: [series[name][s] for s in sorted(series[name])] for name in topics}
+
+
+def test_lockstep_field_graph_equals_in_process_and_messages_travel_only_by_the_link(
+        tmp_path, ros_domain_id):
+    """field.yaml, 40 samples (the link is down in the first samples: the oracle starts 10°
+    off), run 3: every recorded figure equals the in-process loop's; robot i receives the
+    other's LED frame of sample k − 1 at sample k exactly when that direction delivered."""
+    steps, run_index = 40, 3
+    _, bag = _run_graph(tmp_path, ros_domain_id, FIELD, COUNTING, steps, run_index)
+    config, graph, reference = _assert_equal_to_in_process(bag, FIELD, COUNTING, steps,
+                                                           run_index)
+    assert score_field(graph, config.scoring) == score_field(reference, config.scoring)
+    topics = [*ft.PHOTODIODE.full_names(), *ft.LED.full_names()]
+    frames = _frames(bag, topics)
+    delivered = graph.delivered[:, :, 0]                                  # (N+1, direction)
+    assert not delivered.all() and delivered.any()      # both cases occur in this run
+    for i in (0, 1):
+        photodiode, led = frames[topics[i]], frames[topics[2 + (1 - i)]]
+        assert len(photodiode) == steps + 1 and len(led) == steps + 1
+        for k in range(steps + 1):
+            _, valid, slots = fm.unpack_photodiode(photodiode[k])
+            incoming = delivered[k, 1 - i] and k > 0
+            assert valid == incoming, (i, k)
+            sent = fm.values_of(led[k - 1]) if k > 0 else np.zeros_like(slots)
+            np.testing.assert_array_equal(slots, sent if incoming else np.zeros_like(slots))
+            if incoming:
+                assert slots[0] == k and slots[1] == 2 - i      # the other's step k − 1 + 1
+
+
+def test_lockstep_scanning_agent_on_tan_equals_in_process_and_bag_opens_in_rosbags(
+        tmp_path, ros_domain_id):
+    """tan.yaml with our scanning agent (messages of 5 numbers, position mode), 30 samples:
+    equal to the in-process loop; the bag is a rosbag2 bag that rosbags' AnyReader reads."""
+    from rosbags.highlevel import AnyReader
+
+    steps = 30
+    result, bag = _run_graph(tmp_path, ros_domain_id, TAN, 'scanning', steps)
+    _assert_equal_to_in_process(bag, TAN, 'scanning', steps, 0)
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: 0 for c in reader.connections}
+        for connection, _, raw in reader.messages():
+            counts[connection.topic] += 1
+            reader.deserialize(raw, connection.msgtype)
+    expected = {name: steps + 1 for name, _ in ft.recorded_topics()}
+    assert counts == expected
+    assert result.recorded == sum(expected.values())
+
+
+def test_realtime_field_graph_one_sample_per_period(tmp_path, ros_domain_id):
+    """realtime: N samples take at least N Δ of the wall clock; every sample of every topic
+    is in the bag and the scorer reads it."""
+    steps = 20
+    result, bag = _run_graph(tmp_path, ros_domain_id, FIELD, 'oracle', steps, mode='realtime')
+    config = _config(FIELD)
+    world = result.stats['world']
+    assert world['steps'] == steps
+    assert world['run_wall_s'] >= 0.9 * steps * config.sample_period_s
+    record = record_from_bag(bag, config, 'oracle')
+    assert record.samples == steps + 1
+    scores = score_field(record, config.scoring)
+    assert 0.0 <= scores['availability_both'] <= 1.0
+    assert not math.isnan(scores['error_a_mean_deg'])

@@ -1,0 +1,111 @@
+"""What the field graph's nodes share: their parameters, the scenario, stamps, QoS.
+
+Every field node (:mod:`uwoc_ros.nodes.world`, :mod:`uwoc_ros.nodes.field_robot`,
+:mod:`uwoc_ros.nodes.field_recorder`) is a plain rclpy node with these parameters:
+
+* ``params_files`` (string array): the scenario's params files (``config/field.yaml``), read
+  over ``config/paper.yaml`` as ``uwoc_sim`` reads them;
+* ``agent`` (string): the agent pair (``core/control/agent_pairs.py``: ``oracle``, ...);
+* ``steps`` (int, −1: the scenario's), ``run_index`` (int: the run's random streams);
+* ``mode`` (``lockstep``: the world waits for both robots' answers; ``realtime``: it steps
+  on a wall-clock timer of Δ with the latest answers);
+* ``start_time_s`` (t_0 of the stamps), ``start_timeout_s`` (longest wait for the graph);
+* ``record`` (bool): a recorder subscribes every topic (each publisher waits for it too).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from rclpy.node import Node
+
+from uwoc_ros.contract.field_topics import FieldTopic
+from uwoc_ros.contract.messages import message_class
+from uwoc_ros.core.control.agent_pairs import make_agent_pair
+from uwoc_ros.core.world.field_schema import FieldConfig, field_config_from_params
+from uwoc_ros.nodes.qos import qos_profile
+from uwoc_ros.params import MODES, load_params
+
+#: Parameter → default of every field node.
+FIELD_PARAMETERS = {
+    'params_files': [''],
+    'agent': 'oracle',
+    'steps': -1,
+    'run_index': 0,
+    'mode': 'lockstep',
+    'start_time_s': 1.0,
+    'start_timeout_s': 60.0,
+    'record': True,
+}
+
+
+def load_field_scenario(files: Sequence[str]) -> FieldConfig:
+    """The validated field scenario of params files (``config/paper.yaml`` first).
+
+    Raises
+    ------
+    ValueError
+        Naming the file and key at fault, or a scenario the graph cannot run (waypoints).
+    """
+    files = [f for f in files if f]
+    config = field_config_from_params(load_params(files), ', '.join(files))
+    if any(robot.motion.kind == 'waypoints' for robot in config.robots):
+        raise ValueError('the field graph does not read waypoint files yet: use uwoc_sim for '
+                         'field.robot_*.motion.kind waypoints')
+    return config
+
+
+class FieldNode(Node):
+    """A field graph node: the shared parameters, the scenario and the agent pair."""
+
+    def __init__(self, name: str, namespace: str = '', **kwargs) -> None:
+        super().__init__(name, namespace=namespace, **kwargs)
+        for key, default in FIELD_PARAMETERS.items():
+            self.declare_parameter(key, default)
+        files = self.get_parameter('params_files').value or []
+        self.config = load_field_scenario(list(files))
+        self.mode = self.get_parameter('mode').value
+        if self.mode not in MODES:
+            raise ValueError(f'{self.get_fully_qualified_name()}: mode must be one of '
+                             f'{", ".join(MODES)}, got {self.mode!r}')
+        self.agent_name = self.get_parameter('agent').value
+        self.agents = make_agent_pair(self.agent_name, self.config)
+        steps = self.get_parameter('steps').value
+        self.steps = self.config.steps if steps < 0 else int(steps)
+        self.run_index = int(self.get_parameter('run_index').value)
+        self.period_ns = int(round(self.config.sample_period_s * 1e9))
+        self.start_ns = int(round(self.get_parameter('start_time_s').value * 1e9))
+        self.finished = False
+        self.record = 1 if self.get_parameter('record').value else 0
+        #: (publisher, subscribers it waits for) of every output.
+        self.outputs: list[tuple[object, int]] = []
+
+    def stamp(self, k: int) -> int:
+        """t_k in nanoseconds."""
+        return self.start_ns + k * self.period_ns
+
+    def step_of(self, stamp_ns: int) -> int:
+        """k of a stamp t_k."""
+        return round((stamp_ns - self.start_ns) / self.period_ns)
+
+    def publisher(self, topic: FieldTopic, name: str | None = None, wanted: int = 1):
+        """A publisher of a contract topic (its type and QoS) that waits for ``wanted``
+        subscribers (and the recorder's) before the run starts (:meth:`missing`)."""
+        publisher = self.create_publisher(message_class(topic.type_name), name or topic.name,
+                                          qos_profile(topic.qos))
+        self.outputs.append((publisher, wanted + self.record))
+        return publisher
+
+    def missing(self) -> list[str]:
+        """Outputs with fewer matched subscribers than they wait for."""
+        return [f'{pub.topic_name} ({pub.get_subscription_count()}/{wanted})'
+                for pub, wanted in self.outputs if pub.get_subscription_count() < wanted]
+
+    def subscription(self, topic: FieldTopic, callback, name: str | None = None):
+        """A subscription to a contract topic (its type and QoS)."""
+        return self.create_subscription(message_class(topic.type_name), name or topic.name,
+                                        callback, qos_profile(topic.qos))
+
+    def stats(self) -> dict:
+        """What the node did (override)."""
+        return {'node': self.get_fully_qualified_name()}
