@@ -124,6 +124,9 @@ def test_lockstep_field_graph_equals_in_process_and_messages_travel_only_by_the_
     config, graph, reference = _assert_equal_to_in_process(bag, FIELD, COUNTING, steps,
                                                            run_index)
     assert score_field(graph, config.scoring) == score_field(reference, config.scoring)
+    from uwoc_ros.analysis.field_bag import main as score_main
+
+    assert score_main([str(bag), '--params', TAN]) == 2    # another Δ: refused, not scored
     topics = [*ft.PHOTODIODE.full_names(), *ft.LED.full_names()]
     frames = _frames(bag, topics)
     delivered = graph.delivered[:, :, 0]                                  # (N+1, direction)
@@ -174,3 +177,18 @@ def test_realtime_field_graph_one_sample_per_period(tmp_path, ros_domain_id):
     scores = score_field(record, config.scoring)
     assert 0.0 <= scores['availability_both'] <= 1.0
     assert not math.isnan(scores['error_a_mean_deg'])
+
+
+@pytest.mark.parametrize('argv, says', [
+    (['--agent', 'nope'], "unknown agent 'nope'"),
+    (['--agent', 'anchor'], "agent 'anchor' does not apply"),
+    (['--mode', 'lockstep', '--params', '/no/such/file.yaml'], '/no/such/file.yaml'),
+], ids=['unknown-agent', 'agent-not-for-scenario', 'missing-params-file'])
+def test_field_graph_bad_input_one_line_exit_2(tmp_path, ros_domain_id, capsys, argv, says):
+    """A bad agent or scenario: one line naming it, exit 2, no bag left behind."""
+    from uwoc_ros.graph.field_graph import main
+
+    assert main([*argv, '--bag', str(tmp_path / 'bag')]) == 2
+    err = capsys.readouterr().err
+    assert says in err and err.count('\n') == 1, err
+    assert not (tmp_path / 'bag').exists()

@@ -40,7 +40,11 @@ def _series(bag: Path, start_ns: int | None, period_ns: int) -> tuple[dict, int]
         start_ns = min(stamps)
     series: dict[str, dict[int, object]] = {name: {} for name in names}
     for topic, msg in messages:
-        series[topic][round((fm.stamp_of(msg) - start_ns) / period_ns)] = msg
+        k, rest = divmod(fm.stamp_of(msg) - start_ns, period_ns)
+        if rest or k in series[topic]:
+            raise ValueError(f"{bag}: {topic} stamps are not t_0 + k Δ with the scenario's Δ = "
+                             f'{period_ns / 1e9:g} s (a bag of another scenario?)')
+        series[topic][k] = msg
     return series, start_ns
 
 

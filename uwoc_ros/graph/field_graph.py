@@ -7,12 +7,13 @@
 One world node (``/world/world``: :mod:`uwoc_ros.nodes.world`), per robot under ``/robot_a``
 and ``/robot_b`` its estimator, controller and transmitter (:mod:`uwoc_ros.nodes.field_robot`)
 and the recorder of all three namespaces (:mod:`uwoc_ros.nodes.field_recorder`), all in this
-process on one executor, like a component container. Sample 0 goes out once every node's
-outputs are matched; the run ends after sample N (lockstep: as fast as the nodes answer;
-realtime: one sample per Δ of the wall clock), the recorder then takes what is still on its
-way and closes the bag, and the field table of the bag is printed
-(:mod:`uwoc_ros.analysis.field_bag`). Exit code 0 for a complete run, 2 for a configuration
-error (one line), 1 otherwise. Honours ROS_DOMAIN_ID (discovery: the environment's range).
+process on one executor, like a component container. Sample 0 goes out once the world's
+outputs are matched (each robot node listens only once its own outputs are heard); the run
+ends after sample N (lockstep: as fast as the nodes answer; realtime: one sample per Δ of the
+wall clock), the recorder then takes what is still on its way and closes the bag, and the
+field table of the bag is printed (:mod:`uwoc_ros.analysis.field_bag`). Exit code 0 for a
+complete run, 2 for a configuration error (one line), 1 otherwise. Honours ROS_DOMAIN_ID
+(discovery: the environment's range).
 """
 
 from __future__ import annotations
@@ -74,10 +75,7 @@ def build_nodes(context, overrides: list, bag_dir: Path | None) -> dict[str, Any
         nodes[f'{label}/transmitter'] = FieldTransmitter(ns, **kwargs)
         nodes[f'{label}/controller'] = FieldController(ns, **kwargs)
         nodes[f'{label}/estimator'] = FieldEstimator(ns, **kwargs)
-    world = WorldNode(**kwargs)
-    nodes['world'] = world
-    others = [node for name, node in nodes.items() if name != 'world']
-    world.graph_ready = lambda: [item for node in others for item in node.missing()]
+    nodes['world'] = WorldNode(**kwargs)
     return nodes
 
 

@@ -16,6 +16,7 @@ Every field node (:mod:`uwoc_ros.nodes.world`, :mod:`uwoc_ros.nodes.field_robot`
 from __future__ import annotations
 
 from collections.abc import Sequence
+import time
 
 from rclpy.node import Node
 
@@ -100,6 +101,30 @@ class FieldNode(Node):
         """Outputs with fewer matched subscribers than they wait for."""
         return [f'{pub.topic_name} ({pub.get_subscription_count()}/{wanted})'
                 for pub, wanted in self.outputs if pub.get_subscription_count() < wanted]
+
+    def when_outputs_matched(self, on_ready) -> None:
+        """Call ``on_ready`` (which subscribes the node's inputs) once every output is
+        matched (:meth:`missing`), or after ``start_timeout_s`` with a warning. A node
+        subscribes its inputs only when what it publishes is heard, so the world's sample 0
+        (sent once the world's own outputs are matched) finds the whole chain listening, in
+        one process or many."""
+        from rclpy.clock import Clock, ClockType
+
+        started = time.monotonic()
+        timeout = self.get_parameter('start_timeout_s').value
+        timer = None
+
+        def check() -> None:
+            missing = self.missing()
+            if missing and time.monotonic() - started < timeout:
+                return
+            if missing:
+                self.get_logger().warning(f'going on without {", ".join(missing)}')
+            timer.cancel()
+            self.destroy_timer(timer)
+            on_ready()
+
+        timer = self.create_timer(0.02, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def subscription(self, topic: FieldTopic, callback, name: str | None = None):
         """A subscription to a contract topic (its type and QoS)."""

@@ -63,10 +63,14 @@ class FieldEstimator(RobotNode):
         self.inputs = {'photodiode': {}, 'joint_states': {}, 'imu': {}}
         if self.oracle:
             self.inputs['truth'] = {}
+        self.estimate_pub = self.publisher(ft.ESTIMATE)
+        self.when_outputs_matched(self.subscribe_inputs)
+
+    def subscribe_inputs(self) -> None:
+        """The robot's sensors (and the oracle's truth)."""
         for topic in (ft.PHOTODIODE, ft.JOINT_STATES, ft.IMU, ft.TRUTH):
             if topic.name in self.inputs:
                 self.subscription(topic, lambda msg, name=topic.name: self.on_input(name, msg))
-        self.estimate_pub = self.publisher(ft.ESTIMATE)
 
     def on_input(self, name: str, msg) -> None:
         """Keep an input of sample k; answer once all of sample k arrived."""
@@ -112,7 +116,7 @@ class FieldController(RobotNode):
                                                    spawn_key=(self.index, AGENT_SPAWN_KEY)))
         self.command_pub = self.publisher(ft.COMMAND)
         self.message_pub = self.publisher(ft.TX_MESSAGE)
-        self.subscription(ft.ESTIMATE, self.on_estimate)
+        self.when_outputs_matched(lambda: self.subscription(ft.ESTIMATE, self.on_estimate))
 
     def observation(self, k: int, values: np.ndarray) -> RobotObservation:
         """The agent's observation of the sensed part of an estimate."""
@@ -147,7 +151,7 @@ class FieldTransmitter(RobotNode):
     def __init__(self, namespace: str, **kwargs) -> None:
         super().__init__('transmitter', namespace, **kwargs)
         self.led_pub = self.publisher(ft.LED)
-        self.subscription(ft.TX_MESSAGE, self.on_message)
+        self.when_outputs_matched(lambda: self.subscription(ft.TX_MESSAGE, self.on_message))
 
     def on_message(self, msg) -> None:
         """The frame the LED sends in the next sample."""

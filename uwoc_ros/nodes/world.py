@@ -35,8 +35,9 @@ ROBOTS = ft.ROBOT_NAMESPACES
 class WorldNode(FieldNode):
     """The field world as a node (see the module docstring).
 
-    ``graph_ready`` (set by the container): a callable that lists what the rest of the graph
-    still misses (every node's outputs matched); sample 0 waits for it too.
+    Sample 0 waits until every output is matched; each robot node subscribes its inputs only
+    once its own outputs are matched (:meth:`FieldNode.when_outputs_matched`), so a matched
+    world output means the robot's whole chain listens.
     """
 
     def __init__(self, **kwargs) -> None:
@@ -45,7 +46,6 @@ class WorldNode(FieldNode):
         self.world = FieldWorld(self.config, [self.run_index], command_modes=modes,
                                 horizon_steps=self.steps)
         self.oracle = [hasattr(agent, 'see_truth') for agent in self.agents]
-        self.graph_ready = lambda: []
         self.pubs: list[dict[str, object]] = []
         for i, ns in enumerate(ROBOTS):
             pubs = {}
@@ -76,7 +76,7 @@ class WorldNode(FieldNode):
 
     def try_start(self) -> None:
         """Publish sample 0 once the graph is matched (or after ``start_timeout_s``)."""
-        missing = self.missing() + list(self.graph_ready())
+        missing = self.missing()
         waited = time.monotonic() - self._created
         if missing and waited < self.get_parameter('start_timeout_s').value:
             return
