@@ -117,7 +117,7 @@ IMU = FieldTopic(
 TRUTH = FieldTopic(
     'truth', JOINT_STATE,
     'what is true for the robot at t_k and what its gimbal did over the sample: scoring, '
-    "and the oracle's estimator only", 'world', ('estimator',),
+    "and the oracle's estimator only", 'world', ('estimator (oracle)',),
     ('pointing_error [rad]', 'scan_centre_error [rad]', 'los_pan [rad]', 'los_tilt [rad]',
      'los_pan_rate [rad/s]', 'los_tilt_rate [rad/s]', 'gimbal_pan [rad]',
      'gimbal_tilt [rad]', 'gimbal_pan_rate [rad/s]', 'gimbal_tilt_rate [rad/s]',

@@ -99,7 +99,18 @@ def generated_docs() -> str:
     """The generated part of docs/graph.md (between :data:`DOCS_BEGIN` and :data:`DOCS_END`)."""
     return ('## Topics (generated from uwoc_ros/contract/topics.py)\n\n' + topic_table_markdown()
             + '\n## Parameters (generated from the specs and config/*.yaml)\n\n'
-            + parameter_tables_markdown())
+            + parameter_tables_markdown() + field_graph_markdown())
+
+
+def field_graph_markdown() -> str:
+    """The two-robot field graph's topic and parameter tables (issue 14 item 8)."""
+    from uwoc_ros.contract.field_topics import topic_table_markdown as field_topics
+    from uwoc_ros.nodes.field_common import parameter_table_markdown as field_parameters
+
+    return ('\n## Two-robot field graph: topics (generated from '
+            'uwoc_ros/contract/field_topics.py)\n\n' + field_topics()
+            + '\n### Two-robot field graph: node parameters (uwoc_ros/nodes/field_common.py)'
+            '\n\n' + field_parameters())
 
 
 def update_docs(path: str | Path) -> bool:

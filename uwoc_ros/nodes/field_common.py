@@ -20,6 +20,7 @@ import time
 
 from rclpy.node import Node
 
+from uwoc_ros.contract import field_topics as ft
 from uwoc_ros.contract.field_topics import FieldTopic
 from uwoc_ros.contract.messages import message_class
 from uwoc_ros.core.control.agent_pairs import make_agent_pair
@@ -27,17 +28,33 @@ from uwoc_ros.core.world.field_schema import FieldConfig, field_config_from_para
 from uwoc_ros.nodes.qos import qos_profile
 from uwoc_ros.params import MODES, load_params
 
-#: Parameter → default of every field node.
+#: Parameter → (default, description) of every field node.
 FIELD_PARAMETERS = {
-    'params_files': [''],
-    'agent': 'oracle',
-    'steps': -1,
-    'run_index': 0,
-    'mode': 'lockstep',
-    'start_time_s': 1.0,
-    'start_timeout_s': 60.0,
-    'record': True,
+    'params_files': ([''], "the scenario's params files, read over config/paper.yaml "
+                     '(uwoc_field_graph: config/field.yaml)'),
+    'agent': ('oracle', 'the agent pair (core/control/agent_pairs.py)'),
+    'steps': (-1, "samples N of the run (−1: the scenario's `steps`)"),
+    'run_index': (0, "the run's random streams (run r of uwoc_sim)"),
+    'mode': ('lockstep', 'lockstep or realtime'),
+    'start_time_s': (1.0, 't_0 of the stamps [s]'),
+    'start_timeout_s': (60.0, 'longest wait for the outputs to be matched [s]'),
+    'record': (True, 'a recorder subscribes every topic (each output waits for it)'),
 }
+#: The recorder's own parameters (default, description).
+RECORDER_PARAMETERS = {
+    'bag_dir': ('', 'the bag directory (required; new or empty)'),
+    'namespaces': ([ft.WORLD_NAMESPACE, *ft.ROBOT_NAMESPACES],
+                   'the namespaces recorded (and /clock)'),
+}
+
+
+def parameter_table_markdown() -> str:
+    """docs/graph.md's table of the field nodes' parameters."""
+    lines = ['| parameter | default | nodes | description |', '|---|---|---|---|']
+    for table, nodes in ((FIELD_PARAMETERS, 'all'), (RECORDER_PARAMETERS, 'recorder')):
+        for name, (default, description) in table.items():
+            lines.append(f'| `{name}` | `{default!r}` | {nodes} | {description} |')
+    return '\n'.join(lines) + '\n'
 
 
 def load_field_scenario(files: Sequence[str]) -> FieldConfig:
@@ -61,7 +78,7 @@ class FieldNode(Node):
 
     def __init__(self, name: str, namespace: str = '', **kwargs) -> None:
         super().__init__(name, namespace=namespace, **kwargs)
-        for key, default in FIELD_PARAMETERS.items():
+        for key, (default, _) in FIELD_PARAMETERS.items():
             self.declare_parameter(key, default)
         files = self.get_parameter('params_files').value or []
         self.config = load_field_scenario(list(files))

@@ -17,7 +17,7 @@ import time
 from uwoc_ros.bag.writer import BagWriter
 from uwoc_ros.contract import field_topics as ft
 from uwoc_ros.contract.messages import message_class
-from uwoc_ros.nodes.field_common import FieldNode
+from uwoc_ros.nodes.field_common import RECORDER_PARAMETERS, FieldNode
 from uwoc_ros.nodes.qos import qos_profile
 
 
@@ -32,8 +32,8 @@ class FieldRecorder(FieldNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('recorder', namespace=ft.WORLD_NAMESPACE, **kwargs)
-        self.declare_parameter('bag_dir', '')
-        self.declare_parameter('namespaces', [ft.WORLD_NAMESPACE, *ft.ROBOT_NAMESPACES])
+        for key, (default, _) in RECORDER_PARAMETERS.items():
+            self.declare_parameter(key, default)
         bag_dir = self.get_parameter('bag_dir').value
         if not bag_dir:
             raise ValueError(f'{self.get_fully_qualified_name()}: bag_dir is required')
