@@ -71,12 +71,14 @@ def _config(path: str):
     return field_config_from_params(load_params([path]), path)
 
 
-def _run_graph(tmp_path, domain, path, agent, steps, run_index=0, mode='lockstep'):
+def _run_graph(tmp_path, domain, path, agent, steps, run_index=0, mode='lockstep',
+               processes=False):
     from uwoc_ros.graph.field_graph import run_field_graph
 
     bag = tmp_path / 'bag'
     result = run_field_graph([path], agent, steps, run_index, mode, bag, timeout_s=300.0,
-                             domain_id=domain)
+                             domain_id=domain, processes=processes,
+                             log_dir=tmp_path / 'logs')
     assert result.complete, (result.stats, result.missing)
     return result, bag
 
@@ -161,6 +163,19 @@ def test_lockstep_scanning_agent_on_tan_equals_in_process_and_bag_opens_in_rosba
     expected = {name: steps + 1 for name, _ in ft.recorded_topics()}
     assert counts == expected
     assert result.recorded == sum(expected.values())
+
+
+@pytest.mark.slow
+def test_lockstep_field_graph_as_processes_equals_in_process(tmp_path, ros_domain_id):
+    """--processes (every node its own process, on this test's ROS_DOMAIN_ID): the oracle on
+    field.yaml, run 1, equals the in-process loop; every node exits 0 and every message of
+    every topic is in the bag."""
+    steps = 20
+    result, bag = _run_graph(tmp_path, ros_domain_id, FIELD, 'oracle', steps, run_index=1,
+                             processes=True)
+    _assert_equal_to_in_process(bag, FIELD, 'oracle', steps, 1)
+    assert result.recorded == (steps + 1) * len(ft.recorded_topics())
+    assert result.stats['robot_b/transmitter']['frames'] == steps + 1
 
 
 def test_realtime_field_graph_one_sample_per_period(tmp_path, ros_domain_id):

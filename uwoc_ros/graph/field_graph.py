@@ -7,7 +7,8 @@
 One world node (``/world/world``: :mod:`uwoc_ros.nodes.world`), per robot under ``/robot_a``
 and ``/robot_b`` its estimator, controller and transmitter (:mod:`uwoc_ros.nodes.field_robot`)
 and the recorder of all three namespaces (:mod:`uwoc_ros.nodes.field_recorder`), all in this
-process on one executor, like a component container. Sample 0 goes out once the world's
+process on one executor, like a component container (``--processes``: each node in its own
+process, :mod:`uwoc_ros.graph.field_processes`). Sample 0 goes out once the world's
 outputs are matched (each robot node listens only once its own outputs are heard); the run
 ends after sample N (lockstep: as fast as the nodes answer; realtime: one sample per Δ of the
 wall clock), the recorder then takes what is still on its way and closes the bag, and the
@@ -99,16 +100,19 @@ def _settle(executor, nodes: dict[str, Any], quiet_s: float = 0.5,
 def run_field_graph(params_files: Sequence[str] = (), agent: str = 'oracle',
                     steps: int | None = None, run_index: int = 0, mode: str = 'lockstep',
                     bag_dir: str | Path | None = None, timeout_s: float = 600.0,
-                    domain_id: int | None = None) -> FieldGraphResult:
-    """Run the field graph in this process on its own rclpy context; its result.
+                    domain_id: int | None = None, processes: bool = False,
+                    log_dir: str | Path | None = None) -> FieldGraphResult:
+    """Run the field graph in this process on its own rclpy context (``processes``: every
+    node in its own process, :mod:`uwoc_ros.graph.field_processes`, on the environment's
+    ROS_DOMAIN_ID); its result.
 
     Raises
     ------
     ValueError
         For a bad scenario, agent or mode (before anything runs).
     """
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from uwoc_ros.core.control.agent_pairs import make_agent_pair
+    from uwoc_ros.nodes.field_common import load_field_scenario
 
     if mode not in MODES:
         raise ValueError(f'--mode must be one of {", ".join(MODES)}, got {mode!r}')
@@ -116,6 +120,39 @@ def run_field_graph(params_files: Sequence[str] = (), agent: str = 'oracle',
     if bag is not None and bag.is_dir() and any(bag.iterdir()):
         raise ValueError(f'--bag {bag} is not empty: a new run needs a new bag directory')
     files = list(params_files) or [str(config_dir() / 'field.yaml')]
+    make_agent_pair(agent, load_field_scenario(files))     # a bad input stops here
+    if processes:
+        return _run_processes(files, agent, steps, run_index, mode, bag, timeout_s, log_dir)
+    return _run_in_process(files, agent, steps, run_index, mode, bag, timeout_s, domain_id)
+
+
+def _run_processes(files, agent, steps, run_index, mode, bag, timeout_s, log_dir
+                   ) -> FieldGraphResult:
+    from uwoc_ros.graph.field_processes import ros_arguments, run_processes
+
+    stop = {'signal': False}
+    previous = {sig: signal.signal(sig, lambda *_: stop.update(signal=True))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    started = time.monotonic()
+    try:
+        codes, stats, logs, failures = run_processes(
+            ros_arguments(files, agent, steps, run_index, mode, bag is not None), bag,
+            timeout_s, log_dir, lambda: stop['signal'])
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    recorded = sum(stats.get('recorder', {}).get('received', {}).values())
+    complete = bool(stats.get('world', {}).get('done')) and not failures
+    return FieldGraphResult(complete, stats, bag, time.monotonic() - started, recorded,
+                            stop['signal'], [f'{label}: {line}' for label, line in
+                                             failures.items()] + [f'logs in {logs}'])
+
+
+def _run_in_process(files, agent, steps, run_index, mode, bag, timeout_s, domain_id
+                    ) -> FieldGraphResult:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
     context = rclpy.Context()
     init = {} if domain_id is None else {'domain_id': int(domain_id)}
     rclpy.init(context=context, **init)
@@ -163,6 +200,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--bag', help='bag directory (default $ROS_HOME/bags/field_<date>)')
     parser.add_argument('--timeout', type=float, default=3600.0)
     parser.add_argument('--no-score', action='store_true', help='do not print the field table')
+    parser.add_argument('--processes', action='store_true',
+                        help='every node in its own process (default: one process)')
+    parser.add_argument('--log-dir', help='--processes: node logs (default '
+                        '$ROS_HOME/graph_logs/field_<date>)')
     return parser
 
 
@@ -175,12 +216,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     files = args.params or [str(config_dir() / 'field.yaml')]
     try:
         result = run_field_graph(files, args.agent, args.steps, args.run_index, args.mode,
-                                 bag, args.timeout)
+                                 bag, args.timeout, processes=args.processes,
+                                 log_dir=args.log_dir)
     except ValueError as error:
         print(f'configuration error: {error}', file=sys.stderr)
         return 2
     world = result.stats.get('world', {})
-    print(f'field graph ({args.mode}, agent {args.agent}): {world.get("steps")} of '
+    where = 'processes' if args.processes else 'one process'
+    print(f'field graph ({args.mode}, {where}, agent {args.agent}): {world.get("steps")} of '
           f'{world.get("run_steps")} samples in {world.get("run_wall_s", 0.0):.2f} s; late '
           f'samples {world.get("late_samples")}; {result.recorded} messages recorded')
     print(f'bag: {result.bag_dir}')
