@@ -207,3 +207,19 @@ def test_field_graph_bad_input_one_line_exit_2(tmp_path, ros_domain_id, capsys, 
     err = capsys.readouterr().err
     assert says in err and err.count('\n') == 1, err
     assert not (tmp_path / 'bag').exists()
+
+
+def test_field_recorder_namespaces_match_exactly():
+    """The recorder's topics: /clock and <ns>/<name> of its namespaces, nothing deeper or
+    of another namespace."""
+    from uwoc_ros.nodes.field_recorder import in_namespaces
+
+    given = ['/robot_a', '/world/']
+    assert in_namespaces('/clock', given)
+    assert in_namespaces('/robot_a/photodiode', given)
+    assert in_namespaces('/world/link', given)
+    assert not in_namespaces('/robot_b/photodiode', given)
+    assert not in_namespaces('/robot_a/inner/photodiode', given)
+    assert not in_namespaces('/robot_ab/photodiode', given)
+    recorded = [name for name, _ in ft.recorded_topics() if in_namespaces(name, given)]
+    assert len(recorded) == 1 + len(ft.FIELD_TOPICS) - 2 + 1   # clock, robot_a's, world/link
