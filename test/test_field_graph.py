@@ -209,6 +209,26 @@ def test_field_graph_bad_input_one_line_exit_2(tmp_path, ros_domain_id, capsys, 
     assert not (tmp_path / 'bag').exists()
 
 
+def test_graph_script_world_field_prints_the_field_table_from_the_bag(tmp_path, ros_domain_id):
+    """``scripts/graph.sh --world field`` (the DoD's one script): the graph runs, its bag is
+    complete, and the field table scored from the bag is printed (exit 0)."""
+    import os
+    from pathlib import Path
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    bag = tmp_path / 'bag'
+    env = dict(os.environ, UWOC_SKIP_SETUP='1')
+    done = subprocess.run(['bash', str(root / 'scripts' / 'graph.sh'), '--world', 'field',
+                           '--steps', '10', '--bag', str(bag)], env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    out = done.stdout
+    assert 'field graph (lockstep, one process, agent oracle): 10 of 10 samples' in out, out
+    assert f'bag: {bag}' in out and 'availability both, after lock' in out, out
+    assert f'{(10 + 1) * len(ft.recorded_topics())} messages recorded' in out, out
+
+
 def test_field_recorder_namespaces_match_exactly():
     """The recorder's topics: /clock and <ns>/<name> of its namespaces, nothing deeper or
     of another namespace."""
