@@ -6,7 +6,8 @@ same parameters the one-process graph gives it, in one process group, with SIGTE
 parent-death signal (:func:`uwoc_ros.graph.processes.die_with_parent`), its output in
 ``<log_dir>/<label>.log``. Start order: recorder, per robot transmitter, controller,
 estimator, then the world (which sends sample 0 once its outputs are matched, the robots'
-chains listening). The run ends when the world exits after sample N; then each robot's
+chains listening). The run ends when the world exits after sample N (or any other node
+exits before it: the run is incomplete); then each robot's
 estimator, controller and transmitter are stopped in this order (each first takes what is
 still on its way: the answers to the last sample), the recorder last.
 """
@@ -83,8 +84,8 @@ def run_processes(ros_args: list[str], bag_dir: Path | None, timeout_s: float,
     deadline = time.monotonic() + timeout_s
     world = processes['world']
     while world.poll() is None and time.monotonic() < deadline and not stop():
-        if any(p.poll() not in (None, 0) for p in processes.values()):
-            break
+        if any(p.poll() is not None for p in processes.values()):
+            break       # a robot node or the recorder ended before the world: the run cannot go on
         time.sleep(0.1)
     order = [label for label in processes if label not in ('world', 'recorder')]
     order = sorted(order, key=lambda label: ('estimator', 'controller', 'transmitter').index(
