@@ -67,6 +67,13 @@ if COUNTING not in AGENT_PAIRS:
     register(AgentPair(COUNTING, 'test: the oracle, sending its step', _counting_pair))
 
 
+def _expected_counts(steps: int) -> dict[str, int]:
+    """Messages per recorded topic of a lockstep run of ``steps`` samples: one per sample, the
+    latched gimbal limits once."""
+    once = set(ft.GIMBAL_LIMITS.full_names())
+    return {name: 1 if name in once else steps + 1 for name, _ in ft.recorded_topics()}
+
+
 def _config(path: str):
     return field_config_from_params(load_params([path]), path)
 
@@ -152,6 +159,8 @@ def test_lockstep_scanning_agent_on_tan_equals_in_process_and_bag_opens_in_rosba
     equal to the in-process loop; the bag is a rosbag2 bag that rosbags' AnyReader reads."""
     from rosbags.highlevel import AnyReader
 
+    from uwoc_ros.bag.reader import read_bag
+
     steps = 30
     result, bag = _run_graph(tmp_path, ros_domain_id, TAN, 'scanning', steps)
     _assert_equal_to_in_process(bag, TAN, 'scanning', steps, 0)
@@ -160,8 +169,12 @@ def test_lockstep_scanning_agent_on_tan_equals_in_process_and_bag_opens_in_rosba
         for connection, _, raw in reader.messages():
             counts[connection.topic] += 1
             reader.deserialize(raw, connection.msgtype)
-    expected = {name: steps + 1 for name, _ in ft.recorded_topics()}
+    expected = _expected_counts(steps)
     assert counts == expected
+    limits = [fm.values_of(msg)
+              for _, _, _, msg in read_bag(bag, [ft.GIMBAL_LIMITS.full_names()[0]])]
+    gimbal = _config(TAN).robots[0].gimbal
+    assert len(limits) == 1 and list(limits[0][4:6]) == list(gimbal.rate_limit_rad_per_s)
     assert result.recorded == sum(expected.values())
 
 
@@ -174,7 +187,7 @@ def test_lockstep_field_graph_as_processes_equals_in_process(tmp_path, ros_domai
     result, bag = _run_graph(tmp_path, ros_domain_id, FIELD, 'oracle', steps, run_index=1,
                              processes=True)
     _assert_equal_to_in_process(bag, FIELD, 'oracle', steps, 1)
-    assert result.recorded == (steps + 1) * len(ft.recorded_topics())
+    assert result.recorded == sum(_expected_counts(steps).values())
     assert result.stats['robot_b/transmitter']['frames'] == steps + 1
 
 
@@ -226,7 +239,7 @@ def test_graph_script_world_field_prints_the_field_table_from_the_bag(tmp_path, 
     out = done.stdout
     assert 'field graph (lockstep, one process, agent oracle): 10 of 10 samples' in out, out
     assert f'bag: {bag}' in out and 'availability both, after lock' in out, out
-    assert f'{(10 + 1) * len(ft.recorded_topics())} messages recorded' in out, out
+    assert f'{sum(_expected_counts(10).values())} messages recorded' in out, out
 
 
 def test_field_recorder_namespaces_match_exactly():
@@ -242,4 +255,6 @@ def test_field_recorder_namespaces_match_exactly():
     assert not in_namespaces('/robot_a/inner/photodiode', given)
     assert not in_namespaces('/robot_ab/photodiode', given)
     recorded = [name for name, _ in ft.recorded_topics() if in_namespaces(name, given)]
-    assert len(recorded) == 1 + len(ft.FIELD_TOPICS) - 2 + 1   # clock, robot_a's, world/link
+    per_robot = [topic for topic in ft.FIELD_TOPICS if topic.per_robot and topic.name[0] != '/']
+    assert sorted(recorded) == sorted(['/clock', '/world/link',
+                                       *(f'/robot_a/{topic.name}' for topic in per_robot)])

@@ -15,6 +15,7 @@ import numpy as np
 
 from uwoc_ros.contract.field_topics import (
     GIMBAL_JOINTS,
+    GIMBAL_LIMIT_NAMES,
     LINK_FIGURES,
     ORACLE_ESTIMATE_NAMES,
     TRUTH_NAMES,
@@ -78,6 +79,14 @@ def unpack_photodiode(msg: Any) -> tuple[float, bool, np.ndarray]:
 def pack_joint_states(ns: int, encoder_rad: Sequence[float], frame_id: str = ''):
     """``joint_states``: the encoder angles of pan and tilt."""
     return named(ns, GIMBAL_JOINTS, encoder_rad, frame_id)
+
+
+def pack_gimbal_limits(ns: int, gimbal, frame_id: str = ''):
+    """``gimbal_limits`` of a :class:`~uwoc_ros.core.world.gimbal.GimbalConfig`."""
+    lower, upper = gimbal.joint_lower_rad, gimbal.joint_upper_rad
+    return named(ns, GIMBAL_LIMIT_NAMES, [lower[0], upper[0], lower[1], upper[1],
+                                          *gimbal.rate_limit_rad_per_s,
+                                          *gimbal.accel_limit_rad_per_s2], frame_id)
 
 
 def pack_imu(ns: int, gyro_rad_per_s: Sequence[float], frame_id: str = ''):

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from uwoc_ros.contract.topics import STREAM, Qos
+from uwoc_ros.contract.topics import LATCHED, STREAM, Qos
 
 #: The robots' namespaces (robot A, robot B), in the world's robot order.
 ROBOT_NAMESPACES = ('/robot_a', '/robot_b')
@@ -106,8 +106,15 @@ PHOTODIODE = FieldTopic(
     ('vd [V]', 'rx_valid [0/1]', '... slot_i [-] (field.messages.slots)'))
 JOINT_STATES = FieldTopic(
     'joint_states', JOINT_STATE,
-    'the gimbal encoders at t_k (noise and quantisation included); name pan, tilt',
+    'the gimbal encoders at t_k (noise and quantisation included); name pan, tilt (their '
+    'limits: gimbal_limits)',
     'world', ('estimator',), ('pan [rad]', 'tilt [rad]'))
+GIMBAL_LIMITS = FieldTopic(
+    'gimbal_limits', JOINT_STATE,
+    "the gimbal's joint limits (what a URDF would say; latched, published once at start, "
+    'stamped t_0): the angle range, rate and acceleration limit per axis', 'world', (),
+    ('pan_lower, pan_upper, tilt_lower, tilt_upper [rad]', 'pan_rate, tilt_rate [rad/s]',
+     'pan_accel, tilt_accel [rad/s²]'), qos=LATCHED)
 IMU = FieldTopic(
     'imu', 'sensor_msgs/msg/Imu',
     "the body's rate gyro at t_k (noise and bias included), body frame; orientation and "
@@ -157,8 +164,11 @@ LINK = FieldTopic(
                   '(d: a_to_b, b_to_a)'), per_robot=False)
 
 #: Every topic of the field graph, in the docs' order.
-FIELD_TOPICS: tuple[FieldTopic, ...] = (FIELD_CLOCK, PHOTODIODE, JOINT_STATES, IMU, TRUTH,
-                                        ESTIMATE, COMMAND, TX_MESSAGE, LED, LINK)
+FIELD_TOPICS: tuple[FieldTopic, ...] = (FIELD_CLOCK, PHOTODIODE, JOINT_STATES, GIMBAL_LIMITS,
+                                        IMU, TRUTH, ESTIMATE, COMMAND, TX_MESSAGE, LED, LINK)
+#: The names of ``gimbal_limits``.
+GIMBAL_LIMIT_NAMES = ('pan_lower', 'pan_upper', 'tilt_lower', 'tilt_upper', 'pan_rate',
+                      'tilt_rate', 'pan_accel', 'tilt_accel')
 #: The scalars of ``truth`` in order.
 TRUTH_NAMES = TRUTH.names
 #: The oracle estimate's scalars.
@@ -175,13 +185,14 @@ def recorded_topics() -> list[tuple[str, str]]:
 
 def topic_table_markdown() -> str:
     """docs/graph.md's table of the field graph's topics."""
-    lines = ['| topic | type | publisher → subscribers | fields [unit] | content |',
-             '|---|---|---|---|---|']
+    lines = ['| topic | type | publisher → subscribers | QoS | fields [unit] | content |',
+             '|---|---|---|---|---|---|']
     for topic in FIELD_TOPICS:
         where = ('/clock' if topic.name.startswith('/') else
                  f'/robot_{{a,b}}/{topic.name}' if topic.per_robot
                  else f'{WORLD_NAMESPACE}/{topic.name}')
         subs = ', '.join((*topic.subscribers, 'recorder'))
         lines.append(f'| `{where}` | `{topic.type_name}` | {topic.publisher} → {subs} | '
-                     f'{"; ".join(topic.fields)} | {topic.description} |')
+                     f'{topic.qos.describe()} | {"; ".join(topic.fields)} | '
+                     f'{topic.description} |')
     return '\n'.join(lines) + '\n'

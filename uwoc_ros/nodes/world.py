@@ -1,7 +1,8 @@
 """World node of the two-robot field graph: the water, both photodiodes, gimbals and IMUs, and
 the robots' motion (:class:`uwoc_ros.core.world.field.FieldWorld`, one run).
 
-Per sample k it publishes, for each robot under its namespace, ``truth``, ``joint_states``,
+At start it publishes each robot's latched ``gimbal_limits``. Per sample k it publishes, for
+each robot under its namespace, ``truth``, ``joint_states``,
 ``imu`` and ``photodiode`` (whose frame is the other robot's ``led`` frame of the sample, if
 the sample's counted BER was under the FEC limit), then ``/world/link`` and (lockstep)
 ``/clock``, all stamped t_k (:mod:`uwoc_ros.contract.field_topics`). It applies each robot's
@@ -53,6 +54,8 @@ class WorldNode(FieldNode):
                 wanted = 1 if topic is not ft.TRUTH or self.oracle[i] else 0
                 pubs[topic.name] = self.publisher(topic, f'{ns}/{topic.name}', wanted)
             self.pubs.append(pubs)
+        self.limits_pubs = [self.publisher(ft.GIMBAL_LIMITS, f'{ns}/{ft.GIMBAL_LIMITS.name}', 0)
+                            for ns in ROBOTS]
         self.link_pub = self.publisher(ft.LINK, ft.LINK.full_names()[0], 0)
         self.clock_pub = self.publisher(ft.FIELD_CLOCK, wanted=0)
         self.commands: list[dict[int, tuple]] = [{}, {}]
@@ -85,6 +88,9 @@ class WorldNode(FieldNode):
         self.start_timer.cancel()
         self.get_logger().info('graph ready: sample 0')
         self.started_wall = time.monotonic()
+        for i, publisher in enumerate(self.limits_pubs):
+            publisher.publish(fm.pack_gimbal_limits(self.stamp(0), self.config.robots[i].gimbal,
+                                                    f'{ROBOTS[i].strip("/")}/gimbal'))
         self.publish_sample(self.world.reset())
         if self.mode == 'realtime':
             self.step_timer = self.create_timer(self.config.sample_period_s, self.realtime_tick,
