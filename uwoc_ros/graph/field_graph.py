@@ -223,8 +223,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     world = result.stats.get('world', {})
     where = 'processes' if args.processes else 'one process'
+    wall = world.get('run_wall_s') if world.get('done') else result.wall_s
     print(f'field graph ({args.mode}, {where}, agent {args.agent}): {world.get("steps")} of '
-          f'{world.get("run_steps")} samples in {world.get("run_wall_s", 0.0):.2f} s; late '
+          f'{world.get("run_steps")} samples in {wall or 0.0:.2f} s; late '
           f'samples {world.get("late_samples")}; {result.recorded} messages recorded')
     print(f'bag: {result.bag_dir}')
     if not result.complete:
