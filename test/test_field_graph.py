@@ -242,6 +242,36 @@ def test_graph_script_world_field_prints_the_field_table_from_the_bag(tmp_path, 
     assert f'{sum(_expected_counts(10).values())} messages recorded' in out, out
 
 
+def test_lockstep_world_alone_gives_up_after_start_timeout(ros_domain_id):
+    """A lockstep world whose robots never come: after start_timeout_s it gives up (finished,
+    not done, no sample sent) instead of waiting for ever."""
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from uwoc_ros.graph.field_graph import node_parameters
+    from uwoc_ros.nodes.world import WorldNode
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    try:
+        world = WorldNode(context=context, parameter_overrides=[
+            *node_parameters([FIELD], 'oracle', 5, 0, 'lockstep', False),
+            Parameter('start_timeout_s', Parameter.Type.DOUBLE, 0.5)])
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(world)
+        deadline = time.monotonic() + 30.0
+        while not world.finished and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert world.finished and world.k == -1
+        assert world.stats()['done'] is False
+        world.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def test_field_recorder_namespaces_match_exactly():
     """The recorder's topics: /clock and <ns>/<name> of its namespaces, nothing deeper or
     of another namespace."""

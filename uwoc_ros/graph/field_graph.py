@@ -175,7 +175,8 @@ def _run_in_process(files, agent, steps, run_index, mode, bag, timeout_s, domain
         missing = world.missing()
         stats = {name: node.stats() for name, node in nodes.items()}
         recorded = nodes['recorder'].total() if 'recorder' in nodes else 0
-        return FieldGraphResult(world.finished, stats, bag, time.monotonic() - started,
+        return FieldGraphResult(bool(stats['world']['done']), stats, bag,
+                                time.monotonic() - started,
                                 recorded, stop['signal'], missing)
     finally:
         for node in nodes.values():

@@ -37,7 +37,8 @@ FIELD_PARAMETERS = {
     'run_index': (0, "the run's random streams (run r of uwoc_sim)"),
     'mode': ('lockstep', 'lockstep or realtime'),
     'start_time_s': (1.0, 't_0 of the stamps [s]'),
-    'start_timeout_s': (60.0, 'longest wait for the outputs to be matched [s]'),
+    'start_timeout_s': (120.0, 'longest wait for the outputs to be matched [s] (lockstep: '
+                        'then the world gives up, the robot nodes go on waiting)'),
     'record': (True, 'a recorder subscribes every topic (each output waits for it)'),
 }
 #: The recorder's own parameters (default, description).
@@ -121,7 +122,8 @@ class FieldNode(Node):
 
     def when_outputs_matched(self, on_ready) -> None:
         """Call ``on_ready`` (which subscribes the node's inputs) once every output is
-        matched (:meth:`missing`), or after ``start_timeout_s`` with a warning. A node
+        matched (:meth:`missing`); in realtime at most ``start_timeout_s`` (then with a
+        warning), in lockstep for as long as it takes (the world gives up instead). A node
         subscribes its inputs only when what it publishes is heard, so the world's sample 0
         (sent once the world's own outputs are matched) finds the whole chain listening, in
         one process or many."""
@@ -133,7 +135,7 @@ class FieldNode(Node):
 
         def check() -> None:
             missing = self.missing()
-            if missing and time.monotonic() - started < timeout:
+            if missing and (self.mode == 'lockstep' or time.monotonic() - started < timeout):
                 return
             if missing:
                 self.get_logger().warning(f'going on without {", ".join(missing)}')

@@ -13,7 +13,8 @@ sample k arrived, so the run equals the in-process loop (:func:`uwoc_ros.core.fi
 run_field`) number for number. ``realtime``: a wall-clock timer of Δ steps the world with each
 robot's latest command and frame (a robot that has not answered sample k yet keeps its
 previous ones: counted as a late sample). Sample 0 goes out once every expected subscriber
-matched (``start_timeout_s`` at most); the node is finished after sample N.
+matched (lockstep: the run fails after ``start_timeout_s`` without; realtime: starts anyway);
+the node is finished after sample N.
 """
 
 from __future__ import annotations
@@ -78,14 +79,21 @@ class WorldNode(FieldNode):
     # ---- start ----------------------------------------------------------------------------
 
     def try_start(self) -> None:
-        """Publish sample 0 once the graph is matched (or after ``start_timeout_s``)."""
+        """Publish sample 0 once the graph is matched. After ``start_timeout_s`` without:
+        realtime starts anyway (a warning); lockstep, which would wait for ever for an answer
+        that cannot come, gives up (an error; finished, not done)."""
         missing = self.missing()
         waited = time.monotonic() - self._created
         if missing and waited < self.get_parameter('start_timeout_s').value:
             return
+        self.start_timer.cancel()
+        if missing and self.mode == 'lockstep':
+            self.get_logger().error(f'graph not ready after {waited:.0f} s (start_timeout_s): '
+                                    f'missing {", ".join(missing)}')
+            self.finished = True
+            return
         if missing:
             self.get_logger().warning(f'starting without {", ".join(missing)}')
-        self.start_timer.cancel()
         self.get_logger().info('graph ready: sample 0')
         self.started_wall = time.monotonic()
         for i, publisher in enumerate(self.limits_pubs):
@@ -183,5 +191,6 @@ class WorldNode(FieldNode):
     def stats(self) -> dict:
         """Steps, wall time and late samples (realtime)."""
         return {'node': self.get_fully_qualified_name(), 'steps': self.k,
-                'run_steps': self.steps, 'done': self.finished, 'run_wall_s': self.run_wall_s,
+                'run_steps': self.steps, 'done': self.finished and self.k >= self.steps,
+                'run_wall_s': self.run_wall_s,
                 'late_samples': list(self.late_samples)}
