@@ -272,6 +272,44 @@ def test_lockstep_world_alone_gives_up_after_start_timeout(ros_domain_id):
         rclpy.try_shutdown(context=context)
 
 
+@pytest.mark.parametrize('path, agent', [(FIELD, 'oracle'), (TAN, 'scanning')])
+def test_robot_nodes_subscribe_only_their_own_robot(ros_domain_id, path, agent):
+    """No side channel: every subscription of a robot's nodes is in its own namespace, and
+    only the oracle's estimator subscribes ``truth`` (checked once the graph runs)."""
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from uwoc_ros.graph.field_graph import build_nodes, node_parameters
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    nodes = {}
+    try:
+        nodes = build_nodes(context, node_parameters([path], agent, 3, 0, 'lockstep', False),
+                            None)
+        executor = SingleThreadedExecutor(context=context)
+        for node in nodes.values():
+            executor.add_node(node)
+        deadline = time.monotonic() + 120.0
+        while not nodes['world'].finished and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert nodes['world'].stats()['done']
+        for label, node in nodes.items():
+            if label == 'world':
+                continue
+            topics = sorted(sub.topic_name for sub in node.subscriptions)
+            ns = node.get_namespace()
+            assert topics and all(t.startswith(ns + '/') for t in topics), (label, topics)
+            truth = f'{ns}/truth' in topics
+            assert truth == (label.endswith('estimator') and agent == 'oracle'), (label, topics)
+    finally:
+        for node in nodes.values():
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
 def test_field_recorder_namespaces_match_exactly():
     """The recorder's topics: /clock and <ns>/<name> of its namespaces, nothing deeper or
     of another namespace."""
