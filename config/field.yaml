@@ -73,6 +73,7 @@
         rate_limit_rad_per_s: [1.0471975512, 1.0471975512]   # 60°/s (issue 14 item 7)
         accel_limit_rad_per_s2: [5.2359877560, 5.2359877560] # 300°/s² (issue 14 item 7)
         joint_lower_rad: [-6.2831853072, -1.5707963268]      # pan ±360° (cable wrap), tilt ±90°
+                                    # (at a limit the oracle unwinds a whole turn)
         joint_upper_rad: [6.2831853072, 1.5707963268]
         command_latency_s: 0.01     # 10 ms from command to motion (assumption: one servo cycle)
         encoder_noise_std_rad: 1.0e-4          # 0.006° (assumption)
@@ -83,6 +84,9 @@
         gyro_noise_std_rad_per_s: 7.7e-4   # 0.014 °/s/√Hz MEMS gyro over a 0.1 s mean
                                            # (assumption: ND/√Δ)
         gyro_bias_std_rad_per_s: 1.7453e-3 # 0.1 °/s turn-on bias (assumption)
+      # Hardware is shared by both robots; a robot's own value of any led, receiver,
+      # frontend, gimbal or imu key goes under its name, e.g. robot_a: {led:
+      # {intensity_w_per_sr: 0.009}} (docs/field.md "Field parameters").
       robot_a:
         motion:
           kind: static              # at the centre of robot B's circle

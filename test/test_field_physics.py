@@ -266,3 +266,29 @@ def test_bubble_coverage_is_exact():
     rng = np.random.default_rng(5)
     counts = [len(fading.bubble_event_starts(rng, 0.5, 100.0)) for _ in range(400)]
     assert np.mean(counts) == pytest.approx(50, abs=Z_1E5 * math.sqrt(50 / 400))
+
+
+@pytest.mark.parametrize('chunk_s', [0.1, 1.7, 50.0])
+def test_lazy_bubble_events_are_the_eager_draws(chunk_s):
+    """Drawn chunk by chunk, a run's events are those drawn at once up to the horizon (the
+    same generator, the same inter-arrival draws), and the ended ones are dropped."""
+    rate, duration, horizon = 2.0, 0.02, 40.0
+    eager = [fading.bubble_event_starts(np.random.default_rng(run), rate, horizon)
+             for run in range(3)]
+    lazy = fading.BubbleEvents([np.random.default_rng(run) for run in range(3)], rate,
+                               duration, chunk_s)
+    seen: list[set] = [set() for _ in range(3)]
+    for k in range(int(horizon / 0.1)):
+        table = lazy.window(k * 0.1, (k + 1) * 0.1)
+        for row in range(3):
+            starts = table[row][np.isfinite(table[row])]
+            assert np.all(starts + duration > k * 0.1 - chunk_s - 0.1)  # ended ones dropped
+            due = eager[row][(eager[row] < (k + 1) * 0.1)
+                             & (eager[row] + duration > k * 0.1)]
+            assert set(due) <= set(starts)
+            seen[row].update(starts[starts < horizon])
+    for row in range(3):
+        assert sorted(seen[row]) == eager[row].tolist()
+    assert lazy.table.shape[1] <= 4 * rate * (chunk_s + 0.2) + 4   # bounded, not the horizon
+    with pytest.raises(ValueError, match='rate_per_s > 0'):
+        fading.BubbleEvents([], 0.0, duration, 1.0)

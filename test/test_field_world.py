@@ -40,7 +40,8 @@ def agents(kind, config):
     g = config.robots[0].gimbal
     if kind == 'oracle':
         return [OracleAgent(config.sample_period_s, g.rate_limit_rad_per_s,
-                            g.accel_limit_rad_per_s2, config.message_slots) for _ in (0, 1)]
+                            g.accel_limit_rad_per_s2, config.message_slots, g.joint_lower_rad,
+                            g.joint_upper_rad) for _ in (0, 1)]
     return [FrozenAgent(config.message_slots) for _ in (0, 1)]
 
 

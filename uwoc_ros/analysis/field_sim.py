@@ -23,7 +23,12 @@ import numpy as np
 from uwoc_ros.core.control.agent_pairs import get_agent_pair, make_agent_pair
 from uwoc_ros.core.field_loop import FieldRecord, merge_records, run_field
 from uwoc_ros.core.field_scoring import score_field
-from uwoc_ros.core.world.field_schema import ROBOT_NAMES, FieldConfig, field_config_from_params
+from uwoc_ros.core.world.field_schema import (
+    HARDWARE_GROUPS,
+    ROBOT_NAMES,
+    FieldConfig,
+    field_config_from_params,
+)
 
 #: (key, label, format) of the printed table; {r} is a robot, {l} a link.
 TABLE_ROWS = (
@@ -46,6 +51,14 @@ TABLE_ROWS = (
     ('effort_{r}_travel_deg_per_run', 'gimbal {r}: travel per run [°]', '{:.1f}'),
     ('effort_{r}_limited_fraction', 'gimbal {r}: samples at a limit', '{:.2%}'),
 )
+
+#: The rows of the main job's field table (``uwoc_main``, README): a short cut of the above.
+MAIN_JOB_ROWS = tuple(row for row in TABLE_ROWS if row[0] in (
+    'availability_{l}', 'availability_{l}_after_lock', 'error_{r}_mean_deg', 'locked_fraction',
+    'acquisition_median_s', 'acquisition_p99_s', 'ber_{d}', 'outage_{l}_longest_s'))
+#: The agents of the main job's field table: the oracle (true pointing error: the ceiling)
+#: and frozen gimbals (no control), until the estimator and controllers of issues 15/16 land.
+MAIN_JOB_AGENTS = ('oracle', 'frozen')
 
 
 def read_waypoints(path_text: str, search_dirs: Sequence[Path]) -> np.ndarray:
@@ -200,10 +213,11 @@ def _expand(key: str) -> list[str]:
     return [key]
 
 
-def table_rows(scores: Mapping[str, Mapping[str, float]]) -> list[list[str]]:
-    """[label, value per agent] rows of the field table."""
+def table_rows(scores: Mapping[str, Mapping[str, float]], which=TABLE_ROWS
+               ) -> list[list[str]]:
+    """[label, value per agent] rows of the field table (``which``: its rows)."""
     rows = []
-    for key, label, fmt in TABLE_ROWS:
+    for key, label, fmt in which:
         for concrete, text in zip(_expand(key), _expand(label)):
             cells = [text]
             for figures in scores.values():
@@ -215,10 +229,10 @@ def table_rows(scores: Mapping[str, Mapping[str, float]]) -> list[list[str]]:
     return rows
 
 
-def format_field_table(scores: Mapping[str, Mapping[str, float]]) -> str:
-    """The field table: one row per figure, one column per agent."""
+def format_field_table(scores: Mapping[str, Mapping[str, float]], which=TABLE_ROWS) -> str:
+    """The field table: one row per figure (``which``), one column per agent."""
     header = ['figure', *scores]
-    rows = table_rows(scores)
+    rows = table_rows(scores, which)
     widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
     lines = ['  '.join(cell.ljust(width) if i == 0 else cell.rjust(width)
                        for i, (cell, width) in enumerate(zip(row, widths)))
@@ -319,6 +333,29 @@ def field_main(params: Mapping[str, Any], sources: Sequence[str], agent_names: S
     return 0
 
 
+def main_job_field_table(path: str | Path, runs: int,
+                         agent_names: Sequence[str] = MAIN_JOB_AGENTS) -> str:
+    """The main job's field table: ``runs`` runs of the scenario at ``path`` in-process, the
+    short rows (:data:`MAIN_JOB_ROWS`), with a heading line that says what was run.
+
+    Raises
+    ------
+    ValueError
+        For a bad scenario or ``runs`` < 1 (naming the file or the figure).
+    """
+    from uwoc_ros.params import load_params
+
+    if runs < 1:
+        raise ValueError(f'--field-runs must be >= 1, got {runs}')
+    config, waypoints = load_field_config(load_params([path]), [path])
+    records = run_agents(config, agent_names, runs, waypoints, show_progress=False)
+    scores = {name: score_field(record, config.scoring) for name, record in records.items()}
+    return (f'field scenario: {Path(path).name}, {runs} runs × {config.steps} steps of '
+            f'{config.sample_period_s} s, seed {config.seed}, in-process world '
+            f'(oracle: fed the true pointing error, the ceiling; frozen: no control)\n'
+            + format_field_table(scores, MAIN_JOB_ROWS))
+
+
 DOCS_BEGIN = '<!-- BEGIN GENERATED FIELD PARAMETERS (uwoc_ros.analysis.field_sim) -->'
 DOCS_END = '<!-- END GENERATED FIELD PARAMETERS -->'
 
@@ -341,6 +378,10 @@ def parameter_table_markdown() -> str:
             parts.append(f'{spec.length} elements')
         lines.append(f'| `{spec.name}` | {spec.type} | {spec.unit} | {", ".join(parts)} | '
                      f'{spec.description} |')
+    groups = ', '.join(f'`{group}`' for group in HARDWARE_GROUPS)
+    lines.append(f'| `field.robot_a.<group>.<key>`, `field.robot_b.<group>.<key>` (optional) | '
+                 f'as `field.<group>.<key>` | as it | as it | that robot alone: its own value of '
+                 f'a hardware key (<group>: {groups}); default: the shared key |')
     return '\n'.join(lines) + '\n'
 
 

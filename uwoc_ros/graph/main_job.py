@@ -7,6 +7,11 @@ recorder as separate processes, :mod:`uwoc_ros.graph.runner`), records a bag und
 simulator: the graph reproduces it to 1e-9. ``--in-process`` skips the graph and prints the
 simulator's table (``uwoc_sim``).
 
+After the paper's table comes the field scenario's (``config/field.yaml``, issue 14): the
+in-process field world with the oracle (fed the true pointing error: the availability
+ceiling) and frozen gimbals, ``--field-runs`` runs (0: none), until the estimator and
+controllers of issues 15 and 16 land in it.
+
 The ROS domain is ``ROS_DOMAIN_ID`` (as for every node); discovery stays on localhost unless
 ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise. The pair's namespace carries the process id
 (``/uwoc_<pid>``), so two main jobs on one host and domain do not exchange messages.
@@ -28,6 +33,9 @@ from uwoc_ros.core.schema import CONTROLLER_NAMES
 from uwoc_ros.core.sim import simulate
 from uwoc_ros.core.units import round_trip_state
 from uwoc_ros.params import load_scenario
+
+#: Runs of the field table (about 10 s on one loaded core; docs/field.md has 1000).
+FIELD_RUNS = 200
 
 
 def graph_matches_simulator(arrays, scenario, controller: str) -> float:
@@ -56,17 +64,42 @@ def build_parser() -> argparse.ArgumentParser:
                         help='wall-clock limit of one graph run in seconds')
     parser.add_argument('--in-process', action='store_true',
                         help='run the in-process simulator instead of the ROS graph')
+    parser.add_argument('--field-runs', type=int, default=FIELD_RUNS, metavar='N',
+                        help='runs of the field table after the paper table (config/field.yaml '
+                        f'in-process, oracle and frozen; default {FIELD_RUNS}; 0: no field '
+                        'table)')
     return parser
+
+
+def print_field_table(runs: int) -> int:
+    """Print the field scenario's table (:func:`main_job_field_table`); an exit code."""
+    if runs == 0:
+        return 0
+    from uwoc_ros.analysis.field_sim import main_job_field_table
+    from uwoc_ros.params import config_dir
+
+    try:
+        table = main_job_field_table(config_dir() / 'field.yaml', runs)
+    except ValueError as error:
+        print(f'uwoc_main: {error}', file=sys.stderr)
+        return 2
+    print()
+    print(table)
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     names = args.controller or list(CONTROLLER_NAMES)
+    if args.field_runs < 0:
+        print(f'uwoc_main: --field-runs must be >= 0, got {args.field_runs}', file=sys.stderr)
+        return 2
     if args.in_process:
         from uwoc_ros.analysis import sim_cli
 
-        return sim_cli.main([*(f'--params={p}' for p in args.params),
+        code = sim_cli.main([*(f'--params={p}' for p in args.params),
                              *(f'--controller={n}' for n in names)])
+        return code or print_field_table(args.field_runs)
     from uwoc_ros.analysis.score.bag_score import score_bag
     from uwoc_ros.analysis.score.table import format_table, write_outputs
     from uwoc_ros.graph.runner import run_graph
@@ -111,9 +144,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         written = write_outputs(scores, run_dir)
         print('bags and scores: ' + str(run_dir) + ' (' + ', '.join(p.name for p in written)
               + ')')
+    field_code = print_field_table(args.field_runs) if scores else 0
     for failure in failures:
         print(f'uwoc_main: {failure}', file=sys.stderr)
-    return 1 if failures or not scores else 0
+    return 1 if failures or not scores else field_code
 
 
 if __name__ == '__main__':

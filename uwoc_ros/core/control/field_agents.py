@@ -185,7 +185,8 @@ def make_field_agents(name: str, config: FieldConfig) -> list:
     if name in ('oracle', 'frozen'):
         return [make_reference_agent(name, config.sample_period_s,
                                      robot.gimbal.rate_limit_rad_per_s,
-                                     robot.gimbal.accel_limit_rad_per_s2, config.message_slots)
+                                     robot.gimbal.accel_limit_rad_per_s2, config.message_slots,
+                                     robot.gimbal.joint_lower_rad, robot.gimbal.joint_upper_rad)
                 for robot in config.robots]
     raise ValueError(f'unknown field agent {name!r}; known: {", ".join(FIELD_AGENT_NAMES)}')
 

@@ -11,7 +11,11 @@ longer than τc sees many independent fades.
 Bubbles: events arrive as a Poisson process of ``rate_per_s``; each lasts ``duration_s`` and
 multiplies the received power by 10^(−depth_dB/10) while it lasts. The fraction of every
 sub-step covered by an event is exact, so a 20 ms bubble inside a 100 ms sample spoils the
-bits it covers and no others.
+bits it covers and no others. The events are drawn lazily (:class:`BubbleEvents`): each run's
+generator gives its inter-arrival times in order, as far ahead as the world has advanced (one
+chunk at a time), and events that have ended are dropped; a run's events are therefore the
+same whatever the run length, the chunk or the other runs of the batch, and a world without
+an end (a real-time node) keeps only the events it still needs.
 """
 
 from __future__ import annotations
@@ -162,6 +166,60 @@ def bubble_event_starts(rng: np.random.Generator, rate_per_s: float, horizon_s: 
         starts.append(time_s)
 
 
+class BubbleEvents:
+    """The bubble events of R runs, drawn lazily as the world advances.
+
+    Run r's event starts are those of :func:`bubble_event_starts` with its generator (the
+    same exponential inter-arrival draws in the same order), whatever the horizon: the
+    draws stop at the first start past the time drawn to, which is kept for the next chunk.
+
+    Parameters
+    ----------
+    generators : sequence of numpy.random.Generator
+        One per run (:func:`uwoc_ros.core.world.streams.run_generator`).
+    rate_per_s, duration_s : float
+        The Poisson rate (> 0) and the length of one event.
+    chunk_s : float
+        How far ahead each refill draws (changes no result, only how often the runs are
+        visited).
+    """
+
+    def __init__(self, generators, rate_per_s: float, duration_s: float, chunk_s: float
+                 ) -> None:
+        if rate_per_s <= 0.0 or chunk_s <= 0.0:
+            raise ValueError(f'bubble events need rate_per_s > 0 and chunk_s > 0, got '
+                             f'{rate_per_s!r} and {chunk_s!r}')
+        self._generators = list(generators)
+        self._scale = 1.0 / rate_per_s
+        self.duration_s = float(duration_s)
+        self.chunk_s = float(chunk_s)
+        self._pending = [gen.exponential(self._scale) for gen in self._generators]
+        self._starts: list[list[float]] = [[] for _ in self._generators]
+        self.drawn_until_s = 0.0
+        self.table = np.full((len(self._generators), 1), np.inf)
+
+    def window(self, start_s: float, end_s: float) -> np.ndarray:
+        """Event starts (R, E) (+inf pads, sorted per run) that cover every event which may
+        overlap (start_s, end_s]; windows must not go back before an earlier ``start_s``."""
+        if end_s > self.drawn_until_s:
+            self._refill(start_s, max(end_s, self.drawn_until_s + self.chunk_s))
+        return self.table
+
+    def _refill(self, now_s: float, until_s: float) -> None:
+        for row, gen in enumerate(self._generators):
+            starts = [t for t in self._starts[row] if t + self.duration_s > now_s]
+            pending = self._pending[row]
+            while pending < until_s:
+                starts.append(pending)
+                pending += gen.exponential(self._scale)
+            self._pending[row], self._starts[row] = pending, starts
+        self.drawn_until_s = until_s
+        width = max(1, max(len(starts) for starts in self._starts))
+        self.table = np.full((len(self._starts), width), np.inf)
+        for row, starts in enumerate(self._starts):
+            self.table[row, :len(starts)] = starts
+
+
 def covered_fraction(starts_s, duration_s: float, edges_s) -> np.ndarray:
     """Fraction of each sub-step covered by an event (overlaps clipped at 1).
 
@@ -183,4 +241,9 @@ def covered_fraction(starts_s, duration_s: float, edges_s) -> np.ndarray:
     overlap = np.clip(np.minimum(upper, starts + duration_s) - np.maximum(lower, starts),
                       0.0, None)
     width = np.diff(np.asarray(edges_s, dtype=float))[None, :]
-    return np.minimum(overlap.sum(axis=-1) / width, 1.0)
+    # summed event by event in order: the +inf pads (whose number depends on the batch) add
+    # exact zeros, so a run's figure does not depend on the other runs of the batch
+    total = overlap[..., 0].copy()
+    for column in range(1, overlap.shape[-1]):
+        total += overlap[..., column]
+    return np.minimum(total / width, 1.0)

@@ -31,8 +31,8 @@ from scipy.special import ndtr
 from uwoc_ros.core.world import streams
 from uwoc_ros.core.world.fading import (
     Ar1Block,
+    BubbleEvents,
     ar1_coefficient,
-    bubble_event_starts,
     covered_fraction,
     fading_substeps,
     log_intensity_std,
@@ -141,9 +141,11 @@ class FieldWorld:
         Start gimbal angles (R, 2) of a robot, instead of its ``initial_error_rad`` (a
         protocol's own draws, e.g. the anchor's published start offsets).
     horizon_steps : int, optional
-        Steps the runs may last (default ``config.steps``): bubble events are drawn up to it.
+        Steps the runs may last (default ``config.steps``; a guard only: nothing is drawn
+        up to it, so an open-ended world, e.g. a real-time node, may pass a huge one).
     block_steps : int
-        Steps of random draws pre-drawn at once (does not change any result).
+        Steps of random draws (normals, bubble events) drawn at once (does not change any
+        result).
     ber_method : str
         One of :data:`BER_METHODS`.
     """
@@ -292,25 +294,20 @@ class FieldWorld:
 
     def _reset_bubbles(self) -> None:
         cfg = self.config
-        # events up to the horizon: a longer horizon only appends events (same draws)
-        horizon = (self.horizon_steps + 1) * cfg.sample_period_s
-        self._bubbles = [None, None]
+        # drawn lazily, a block of samples ahead at a time (fading.BubbleEvents): the events
+        # of a run do not depend on the horizon, the block or the batch
+        self._bubbles: list[BubbleEvents | None] = [None, None]
         if not cfg.bubbles.enabled or cfg.bubbles.rate_per_s <= 0.0:
             return
-        keys = [(streams.SHARED, streams.BUBBLES)] * 2 if cfg.bubbles.shared else \
+        keys = [(streams.SHARED, streams.BUBBLES)] if cfg.bubbles.shared else \
             [(1, streams.BUBBLES), (0, streams.BUBBLES)]
         for direction, key in enumerate(keys):
-            if direction == 1 and cfg.bubbles.shared:
-                self._bubbles[1] = self._bubbles[0]
-                break
-            events = [bubble_event_starts(streams.run_generator(cfg.seed, run, key),
-                                          cfg.bubbles.rate_per_s, horizon)
-                      for run in self.run_indices]
-            width = max(1, max(len(e) for e in events))
-            table = np.full((self.runs, width), np.inf)
-            for row, starts in enumerate(events):
-                table[row, :len(starts)] = starts
-            self._bubbles[direction] = table
+            self._bubbles[direction] = BubbleEvents(
+                [streams.run_generator(cfg.seed, run, key) for run in self.run_indices],
+                cfg.bubbles.rate_per_s, cfg.bubbles.duration_s,
+                self.block_steps * cfg.sample_period_s)
+        if cfg.bubbles.shared:
+            self._bubbles[1] = self._bubbles[0]
 
     # ------------------------------------------------------------------ one sample
     def _los_body(self, position, rotation):
@@ -431,10 +428,11 @@ class FieldWorld:
             self._fade_state[direction] = log_fade[:, -1].copy()
             log_fade -= 0.5 * self._fade_sigma ** 2
             power *= np.exp(log_fade, out=log_fade)
-        table = self._bubbles[direction]
-        if table is not None:
+        events = self._bubbles[direction]
+        if events is not None:
             start_s = window_start * cfg.sample_period_s
             end_s = start_s + cfg.sample_period_s
+            table = events.window(start_s, end_s)
             hit = np.any((table < end_s) & (table + cfg.bubbles.duration_s > start_s), axis=1)
             if np.any(hit):
                 edges = np.linspace(start_s, end_s, m_sub + 1)

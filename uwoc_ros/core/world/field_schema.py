@@ -2,15 +2,20 @@
 
 Every key carries its type, SI unit and range (:class:`ParamSpec`); a params file with
 ``world.model: field`` must give all of them (``config/field.yaml``, ``config/tan.yaml``).
-Both robots carry the same hardware (``field.led``, ``field.receiver``, ``field.frontend``,
-``field.gimbal``, ``field.imu``); each has its own motion (``field.robot_a.motion``,
-``field.robot_b.motion``). Angles are radians (REP-103); the files give degrees in comments.
+The hardware (``field.led``, ``field.receiver``, ``field.frontend``, ``field.gimbal``,
+``field.imu``: :data:`HARDWARE_GROUPS`) is shared by both robots unless a robot has its own
+value: any hardware key may also be given as ``field.robot_a.<group>.<key>`` or
+``field.robot_b.<group>.<key>`` (:data:`ROBOT_HARDWARE_SCHEMA`: the same type, unit and range),
+which sets it for that robot alone. Each robot has its own motion (``field.robot_a.motion``,
+``field.robot_b.motion``). An unknown key is refused with a one-line error naming it. Angles
+are radians (REP-103); the files give degrees in comments.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+import difflib
 import math
 from typing import Any
 
@@ -154,6 +159,24 @@ FIELD_SCHEMA: tuple[ParamSpec, ...] = (
 
 FIELD_SCHEMA_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in FIELD_SCHEMA}
 
+#: The groups of keys that are a robot's hardware: shared, or given per robot.
+HARDWARE_GROUPS = ('led', 'receiver', 'frontend', 'gimbal', 'imu')
+
+
+def _robot_hardware_specs(robot: str) -> tuple[ParamSpec, ...]:
+    return tuple(
+        replace(spec, name=f'{PREFIX}{robot}.{spec.name[len(PREFIX):]}',
+                description=f'{robot} only: {spec.description} (default: {spec.name})')
+        for spec in FIELD_SCHEMA if spec.name[len(PREFIX):].split('.')[0] in HARDWARE_GROUPS)
+
+
+#: Optional per-robot hardware keys (``field.robot_a.led.intensity_w_per_sr``, ...): each is
+#: the shared key of the same name for that robot alone (same type, unit and range).
+ROBOT_HARDWARE_SCHEMA: tuple[ParamSpec, ...] = tuple(
+    spec for robot in ROBOT_NAMES for spec in _robot_hardware_specs(robot))
+ROBOT_HARDWARE_SCHEMA_BY_NAME: dict[str, ParamSpec] = {
+    spec.name: spec for spec in ROBOT_HARDWARE_SCHEMA}
+
 
 @dataclass(frozen=True)
 class LedConfig:
@@ -229,7 +252,8 @@ class FieldConfig:
 
 
 def validate_field_params(params: Mapping[str, Any], source: str = '') -> dict[str, Any]:
-    """Validate the ``field.*`` keys of a flat mapping; every key must be present.
+    """Validate the ``field.*`` keys of a flat mapping; every shared key must be present, the
+    per-robot hardware keys (:data:`ROBOT_HARDWARE_SCHEMA`) are optional.
 
     Raises
     ------
@@ -241,9 +265,12 @@ def validate_field_params(params: Mapping[str, Any], source: str = '') -> dict[s
     for name, value in params.items():
         if not name.startswith(PREFIX):
             continue
-        spec = FIELD_SCHEMA_BY_NAME.get(name)
+        spec = FIELD_SCHEMA_BY_NAME.get(name) or ROBOT_HARDWARE_SCHEMA_BY_NAME.get(name)
         if spec is None:
-            raise ValueError(f'unknown parameter {name!r}{where}')
+            close = difflib.get_close_matches(
+                name, [*FIELD_SCHEMA_BY_NAME, *ROBOT_HARDWARE_SCHEMA_BY_NAME], n=1)
+            hint = f' (did you mean {close[0]!r}?)' if close else ''
+            raise ValueError(f'unknown parameter {name!r}{where}{hint}')
         checked[name] = spec.validate(value, source)
     missing = [spec.name for spec in FIELD_SCHEMA if spec.name not in checked]
     if missing:
@@ -265,6 +292,58 @@ def _group(p: Mapping[str, Any], group: str, cls, keys: tuple[str, ...]):
     return cls(*(p[f'{PREFIX}{group}.{key}'] for key in keys))
 
 
+def _robot_view(p: Mapping[str, Any], robot: str) -> tuple[dict[str, Any], dict[str, str]]:
+    """The validated keys as robot ``robot`` sees them (its own hardware keys in place of the
+    shared ones), and the key each hardware value came from (for the error messages)."""
+    view, origin = dict(p), {}
+    own = f'{PREFIX}{robot}.'
+    for name, value in p.items():
+        if name in ROBOT_HARDWARE_SCHEMA_BY_NAME and name.startswith(own):
+            shared = PREFIX + name[len(own):]
+            view[shared], origin[shared] = value, name
+    return view, origin
+
+
+def _robot_config(p: Mapping[str, Any], robot: str, sample_period_s: float,
+                  where: str) -> RobotConfig:
+    """One robot's motion and hardware, with the checks that involve several keys."""
+    view, origin = _robot_view(p, robot)
+
+    def key(name: str) -> str:
+        return origin.get(PREFIX + name, PREFIX + name)
+
+    lower, upper = view[PREFIX + 'gimbal.joint_lower_rad'], view[PREFIX + 'gimbal.joint_upper_rad']
+    if any(lo >= hi for lo, hi in zip(lower, upper)):
+        raise ValueError(f'{key("gimbal.joint_lower_rad")} must be below '
+                         f'{key("gimbal.joint_upper_rad")}{where}')
+    motion = f'{PREFIX}{robot}.motion.'
+    if p[motion + 'kind'] == 'waypoints' and not p[motion + 'waypoints_csv']:
+        raise ValueError(f'{motion}kind is waypoints but {motion}waypoints_csv is empty{where}')
+    if p[motion + 'sway.ou_time_constant_s'] <= 0.0:
+        raise ValueError(f'{motion}sway.ou_time_constant_s must be > 0{where}')
+    if view[PREFIX + 'frontend.model'] == 'direct_voltage' and \
+            view[PREFIX + 'frontend.bit_noise_std_v'] <= 0.0:
+        raise ValueError(f'{key("frontend.bit_noise_std_v")} must be > 0 for the '
+                         f'direct_voltage front end{where}')
+    if view[PREFIX + 'frontend.vd_window_s'] > sample_period_s + 1e-12:
+        raise ValueError(f'{key("frontend.vd_window_s")} must be <= sample_period_s{where}')
+    gimbal = _group(view, 'gimbal', GimbalConfig, (
+        'rate_limit_rad_per_s', 'accel_limit_rad_per_s2', 'joint_lower_rad', 'joint_upper_rad',
+        'command_latency_s', 'encoder_noise_std_rad', 'encoder_resolution_rad',
+        'initial_error_rad', 'initial_error_direction'))
+    led = _group(view, 'led', LedConfig, ('pattern', 'width_rad', 'lambertian_order',
+                                          'intensity_w_per_sr'))
+    receiver = _group(view, 'receiver', ReceiverConfig, (
+        'pattern', 'width_rad', 'lambertian_order', 'fov_rad', 'area_m2'))
+    front_end = _group(view, 'frontend', FrontEndConfig, (
+        'model', 'responsivity_a_per_w', 'transimpedance_ohm', 'post_gain', 'bandwidth_hz',
+        'dark_current_a', 'amplifier_noise_a_per_sqrt_hz', 'temperature_k', 'adc_bits',
+        'adc_full_scale_v', 'vd_window_s', 'vd_noise_std_v', 'bit_noise_std_v'))
+    imu = _group(view, 'imu', ImuConfig, ('gyro_noise_std_rad_per_s',
+                                          'gyro_bias_std_rad_per_s'))
+    return RobotConfig(robot, _motion(p, robot), gimbal, led, receiver, front_end, imu)
+
+
 def field_config_from_params(params: Mapping[str, Any], source: str = '') -> FieldConfig:
     """Build the :class:`FieldConfig` of a flat parameter mapping (``field.*`` validated here;
     ``sample_period_s``, ``steps`` and ``seed`` are the scenario's own)."""
@@ -273,40 +352,12 @@ def field_config_from_params(params: Mapping[str, Any], source: str = '') -> Fie
     for key in ('sample_period_s', 'steps', 'seed'):
         if key not in params:
             raise ValueError(f'missing parameter {key!r}{where}')
-    lower, upper = p[PREFIX + 'gimbal.joint_lower_rad'], p[PREFIX + 'gimbal.joint_upper_rad']
-    if any(lo >= hi for lo, hi in zip(lower, upper)):
-        raise ValueError(f'field.gimbal.joint_lower_rad must be below joint_upper_rad{where}')
-    for robot in ROBOT_NAMES:
-        key = f'{PREFIX}{robot}.motion.'
-        if p[key + 'kind'] == 'waypoints' and not p[key + 'waypoints_csv']:
-            raise ValueError(f'{key}kind is waypoints but {key}waypoints_csv is empty{where}')
-        if p[key + 'sway.ou_time_constant_s'] <= 0.0:
-            raise ValueError(f'{key}sway.ou_time_constant_s must be > 0{where}')
-    if p[PREFIX + 'frontend.model'] == 'direct_voltage' and \
-            p[PREFIX + 'frontend.bit_noise_std_v'] <= 0.0:
-        raise ValueError(f'field.frontend.bit_noise_std_v must be > 0 for the direct_voltage '
-                         f'front end{where}')
-    if p[PREFIX + 'frontend.vd_window_s'] > float(params['sample_period_s']) + 1e-12:
-        raise ValueError(f'field.frontend.vd_window_s must be <= sample_period_s{where}')
     try:
         attenuation = attenuation_coefficient_per_m(p[PREFIX + 'water.type'],
                                                     p[PREFIX + 'water.attenuation_per_m'])
     except ValueError as error:
         raise ValueError(f'field.water.type: {error}{where}') from error
-    gimbal = _group(p, 'gimbal', GimbalConfig, (
-        'rate_limit_rad_per_s', 'accel_limit_rad_per_s2', 'joint_lower_rad', 'joint_upper_rad',
-        'command_latency_s', 'encoder_noise_std_rad', 'encoder_resolution_rad',
-        'initial_error_rad', 'initial_error_direction'))
-    led = _group(p, 'led', LedConfig, ('pattern', 'width_rad', 'lambertian_order',
-                                       'intensity_w_per_sr'))
-    receiver = _group(p, 'receiver', ReceiverConfig, ('pattern', 'width_rad',
-                                                      'lambertian_order', 'fov_rad', 'area_m2'))
-    front_end = _group(p, 'frontend', FrontEndConfig, (
-        'model', 'responsivity_a_per_w', 'transimpedance_ohm', 'post_gain', 'bandwidth_hz',
-        'dark_current_a', 'amplifier_noise_a_per_sqrt_hz', 'temperature_k', 'adc_bits',
-        'adc_full_scale_v', 'vd_window_s', 'vd_noise_std_v', 'bit_noise_std_v'))
-    imu = _group(p, 'imu', ImuConfig, ('gyro_noise_std_rad_per_s', 'gyro_bias_std_rad_per_s'))
-    robots = tuple(RobotConfig(name, _motion(p, name), gimbal, led, receiver, front_end, imu)
+    robots = tuple(_robot_config(p, name, float(params['sample_period_s']), where)
                    for name in ROBOT_NAMES)
     return FieldConfig(
         sample_period_s=float(params['sample_period_s']), steps=int(params['steps']),
