@@ -142,3 +142,15 @@ def test_bubbles_depend_on_neither_the_horizon_nor_the_block():
     with pytest.raises(ValueError, match='horizon_steps'):
         _steps(worlds[0], 1)
     assert math.isfinite(worlds[1]._bubbles[0].drawn_until_s)
+
+
+def test_each_agent_is_configured_from_its_own_and_the_other_robots_hardware():
+    """Our agent's filter on robot A models A's receiver and the LED it looks into, B's."""
+    from uwoc_ros.core.control.field_agents import scanning_agent_config
+
+    config = _config(**{'field.robot_b.led.width_rad': math.radians(8.0),
+                        'field.robot_a.receiver.width_rad': math.radians(20.0)})
+    a, b = (scanning_agent_config(config, i).ekf for i in (0, 1))
+    assert (a.receiver_width_rad, a.led_width_rad) == (math.radians(20.0), math.radians(8.0))
+    assert (b.receiver_width_rad, b.led_width_rad) == (
+        config.robots[1].receiver.width_rad, config.robots[0].led.width_rad)

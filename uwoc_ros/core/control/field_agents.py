@@ -147,7 +147,8 @@ def scanning_agent_config(config: FieldConfig, robot: int) -> ScanningAgentConfi
                 if config.fading.enabled else 0.0)
     ekf = ScanningEkfConfig(noise_std_v=max(noise_v, 1e-12),
                             receiver_width_rad=_gaussian_width(hw, 'receiver'),
-                            led_width_rad=_gaussian_width(hw, 'led'),
+                            # the LED whose profile this robot's photodiode sees: the other's
+                            led_width_rad=_gaussian_width(config.robots[1 - robot], 'led'),
                             sample_period_s=config.sample_period_s,
                             relative_noise_std=relative)
     moving_s = config.sample_period_s - hw.gimbal.command_latency_s - (
