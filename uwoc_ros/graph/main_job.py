@@ -34,7 +34,7 @@ from uwoc_ros.core.sim import simulate
 from uwoc_ros.core.units import round_trip_state
 from uwoc_ros.params import load_scenario
 
-#: Runs of the field table (about 10 s on one loaded core; docs/field.md has 1000).
+#: Runs of the field table (6.5 s of CPU on this machine; docs/field.md has 1000).
 FIELD_RUNS = 200
 
 
