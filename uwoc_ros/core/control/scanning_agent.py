@@ -244,8 +244,18 @@ class ScanningAgent:
         self.search_origin_rad = np.zeros((runs, 2))
         self.searches = np.zeros(runs, dtype=np.int64)
         self.messages_missed = np.zeros(runs, dtype=np.int64)
-        self.observability = np.full(runs, np.inf)
         self._rows = np.zeros((runs, cfg.observability_window, 5))
+        self._observability = np.full(runs, np.inf)
+        self._observability_stale = False
+
+    @property
+    def observability(self) -> np.ndarray:
+        """The observability figure of the last window, computed when read (it is a
+        diagnostic: the loop never reads it, and its eigenvalues were a third of the step)."""
+        if self._observability_stale:
+            self._observability = observability_condition(self._rows)
+            self._observability_stale = False
+        return self._observability
 
     def _other_inputs(self, observation: RobotObservation, step: int
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -354,7 +364,7 @@ class ScanningAgent:
         self.prev_other_scan_rad = other_scan
         self.prev_own_scan_rad = own_scan
         self._rows[:, k % cfg.observability_window] = rows
-        self.observability = observability_condition(self._rows)
+        self._observability_stale = True
         return own_scan
 
     def _expected_other_step(self) -> np.ndarray:

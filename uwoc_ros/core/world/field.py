@@ -314,8 +314,18 @@ class FieldWorld:
 
     # ------------------------------------------------------------------ one sample
     def _los_body(self, position, rotation):
-        unit, self._distance = line_of_sight(position[0], position[1])
-        return [world_to_body(rotation[0], unit), world_to_body(rotation[1], -unit)]
+        shared = self.runs > 1 and all(
+            np.ndim(r) == 2 and np.ndim(p) >= 2 and p.strides[0] == 0
+            for p, r in zip(position, rotation))
+        if shared:  # the same poses in every run (broadcast views): one row, broadcast back
+            position = [p[:1] for p in position]
+        unit, distance = line_of_sight(position[0], position[1])
+        los = [world_to_body(rotation[0], unit), world_to_body(rotation[1], -unit)]
+        if shared:
+            distance = np.broadcast_to(distance, (self.runs, *distance.shape[1:]))
+            los = [np.broadcast_to(v, (self.runs, *v.shape[1:])) for v in los]
+        self._distance = distance
+        return los
 
     def _gains(self, psi, distance) -> list[np.ndarray]:
         """On-level received power per direction (W) for pointing errors ψ_A, ψ_B."""
