@@ -53,20 +53,25 @@ TAN_AGENTS = ('anchor', 'scanning')
 ACQ_AGENTS = ('scanning', 'oracle')
 
 
+def tan_point(scale: float, runs: int):
+    """tan.yaml at one distance of their sweep: (config, start gimbal angles (2, R, 2), d)."""
+    theta = np.random.default_rng(DRAW_SEED).uniform(0.0, 360.0, size=(2, runs))
+    positions, angles = initial_pointing(np.full(runs, scale), theta, OFFSET_AMPLITUDE_DEG,
+                                         'published')
+    params = load_params([TAN], {
+        'field.robot_a.motion.position_m': positions[0, 0].tolist(),
+        'field.robot_b.motion.position_m': positions[1, 0].tolist(),
+        'field.robot_a.motion.attitude_rpy_rad': [0.0, 0.0, 0.0],
+        'field.robot_b.motion.attitude_rpy_rad': [0.0, 0.0, 0.0]})
+    config = field_config_from_params(params, str(TAN))
+    return config, angles, float(np.linalg.norm(positions[1, 0] - positions[0, 0]))
+
+
 def tan_sweep(runs: int) -> list[dict]:
     """Per distance: net and scan-centre error of both agents (their protocol)."""
-    theta = np.random.default_rng(DRAW_SEED).uniform(0.0, 360.0, size=(2, runs))
     rows = []
     for scale in SCALES:
-        positions, angles = initial_pointing(np.full(runs, scale), theta, OFFSET_AMPLITUDE_DEG,
-                                             'published')
-        params = load_params([TAN], {
-            'field.robot_a.motion.position_m': positions[0, 0].tolist(),
-            'field.robot_b.motion.position_m': positions[1, 0].tolist(),
-            'field.robot_a.motion.attitude_rpy_rad': [0.0, 0.0, 0.0],
-            'field.robot_b.motion.attitude_rpy_rad': [0.0, 0.0, 0.0]})
-        config = field_config_from_params(params, str(TAN))
-        distance = float(np.linalg.norm(positions[1, 0] - positions[0, 0]))
+        config, angles, distance = tan_point(scale, runs)
         row = {'distance_m': distance}
         for name in TAN_AGENTS:
             bar = ProgressBar(f'{name} at {distance:.2f} m ({runs} runs)', config.steps,
