@@ -135,36 +135,52 @@ class Gimbal:
         accel_max, rate_max = self.accel_max, self.rate_max
         low_accel, low_rate = -accel_max, -rate_max
         position = self.mode == 'position'
+        # Exact shortcuts: a clip whose input is within its bounds returns its input, so it is
+        # skipped when no element is out; a cut is counted only where some limit acted.
         for q in range(self.substeps):
             command = self._command_at(self._step * self.substeps + q)
-            wanted = self._position_accel(command) if position else command
-            accel = np.minimum(np.maximum(wanted, low_accel), accel_max)
+            if position:
+                wanted, within = self._position_accel(command)
+            else:
+                wanted, within = command, False
+            accel = wanted if within else np.minimum(np.maximum(wanted, low_accel), accel_max)
             unlimited_rate = self.rate + accel * dt
-            rate = np.minimum(np.maximum(unlimited_rate, low_rate), rate_max)
+            over_rate = np.abs(unlimited_rate) > rate_max
+            rate_cut = over_rate.any()
+            rate = np.minimum(np.maximum(unlimited_rate, low_rate), rate_max) if rate_cut \
+                else unlimited_rate
             angle = self.angle + 0.5 * (self.rate + rate) * dt
             limited = (angle < self.lower) | (angle > self.upper)
-            np.minimum(np.maximum(angle, self.lower, out=angle), self.upper, out=angle)
-            if limited.any():
+            joint_cut = limited.any()
+            if joint_cut:
+                np.minimum(np.maximum(angle, self.lower, out=angle), self.upper, out=angle)
                 rate[limited] = 0.0
             applied = (rate - self.rate) / dt
-            tolerance = np.abs(wanted)
-            tolerance += 1.0
-            tolerance *= 1e-9
             if position:
-                off = np.abs(accel - wanted) > tolerance
-                off |= limited
-                off |= np.abs(unlimited_rate) > rate_max
+                if not (within and not rate_cut and not joint_cut):
+                    tolerance = np.abs(wanted)
+                    tolerance += 1.0
+                    tolerance *= 1e-9
+                    off = np.abs(accel - wanted) > tolerance
+                    off |= limited
+                    off |= over_rate
+                    cut += off.any(axis=1)
             else:
+                tolerance = np.abs(wanted)
+                tolerance += 1.0
+                tolerance *= 1e-9
                 off = np.abs(applied - wanted) > tolerance
-            cut += off.any(axis=1)
+                cut += off.any(axis=1)
             accel_sum += applied
             self.angle, self.rate = angle, rate
             angles[:, q] = angle
         self._step += 1
         return angles, accel_sum / self.substeps, cut
 
-    def _position_accel(self, command: np.ndarray) -> np.ndarray:
-        """The acceleration wanted towards ``command`` this sub-step (position mode).
+    def _position_accel(self, command: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The acceleration wanted towards ``command`` this sub-step (position mode), and
+        whether the deadbeat law holds in every run (then the wanted acceleration is within
+        a_max everywhere).
 
         Near the target, the two-step deadbeat law of the sampled double integrator (rest
         exactly on the target after two sub-steps); elsewhere the braking curve (feasible
@@ -179,14 +195,14 @@ class Gimbal:
         feasible = np.abs(deadbeat) <= self.accel_max
         feasible &= np.abs(second) <= self.accel_max
         if feasible.all():
-            return deadbeat
+            return deadbeat, True
         far = ~feasible
         shape = error.shape
         rate = self.rate[far]
         servo = _servo_rate(error[far], rate, np.broadcast_to(self.accel_max, shape)[far],
                             np.broadcast_to(self.rate_max, shape)[far], dt)
         deadbeat[far] = (servo - rate) / dt
-        return deadbeat
+        return deadbeat, False
 
     def _servo_rate(self, error: np.ndarray) -> np.ndarray:
         """Servo rate of every element (:func:`_servo_rate` with this gimbal's state)."""
