@@ -1,10 +1,10 @@
 """Throughput of the field sweep (issue 17 item 5): robot-steps/s of the whole closed loop.
 
 The anchor's distance sweep on ``config/tan.yaml`` in our field world, their protocol
-(``ours_in_world.tan_point``: their start draws, bodies fixed to the world frame, 0.92, 2.30,
-3.68, 5.06 m, 300 iterations), R runs per distance, through the loop the Monte Carlo tools use
-(``core.field_loop.run_field``: world, both robots' estimators and controllers, the record),
-for
+(``ours_in_world.tan_batch``: their start draws, bodies fixed to the world frame, 0.92, 2.30,
+3.68, 5.06 m, 300 iterations), R runs per distance, every distance a block of runs of one batch
+(4 R runs), through the loop the Monte Carlo tools use (``core.field_loop.run_field``: world,
+both robots' estimators and controllers, the record), for
 
 * (a) the re-implemented anchor baseline (``anchor``: their EKF, scan and gated PI), target
   >= 1 000 000 robot-steps/s;
@@ -15,7 +15,7 @@ One robot-step is one robot's iteration of one run: a sweep is 4 x R x 300 x 2 r
 Printed per row: the wall-clock rate (the target is judged on it), the CPU-time rate of the
 processes (robot-steps per CPU second: what the code costs when the other helpers' load is
 taken out), the agents' share of the time, pass/fail, and the load average before and after.
-``--jobs 2`` runs the distances in 2 spawned processes (both cores).
+``--jobs 2`` splits the distances over 2 spawned processes (both cores), one batch each.
 
 Usage: ``python benchmarks/bench_throughput.py [--runs 1000] [--steps 300] [--jobs 1]
 [--agent anchor --agent scanning]``
@@ -31,12 +31,13 @@ from pathlib import Path
 import sys
 import time
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from ours_in_world import SCALES, tan_point  # noqa: E402
+from ours_in_world import SCALES, run_tan_batch, tan_point  # noqa: E402
 
 from uwoc_ros.core.control.field_agents import make_field_agents  # noqa: E402
-from uwoc_ros.core.field_loop import run_field  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Issue 17 item 5: robot-steps/s of the whole loop on the 2 cores.
@@ -64,30 +65,30 @@ class TimedAgent:
         return action
 
 
-def run_point(name: str, scale: float, runs: int, steps: int) -> dict:
-    """One distance of the sweep: wall, CPU and agent seconds of ``run_field``."""
-    config, angles, distance = tan_point(scale, runs)
+def run_point(name: str, scales: tuple, runs: int, steps: int) -> dict:
+    """Distances ``scales`` of the sweep as runs of one batch: wall, CPU and agent seconds."""
+    config = tan_point(scales[0], 2)[0]
     agents = [TimedAgent(a) for a in make_field_agents(name, config)]
     wall, cpu = time.perf_counter(), time.process_time()
-    record = run_field(config, agents, range(runs), steps=steps,
-                       initial_gimbal_rad=(angles[0], angles[1]), agent_name=name)
-    return {'distance_m': distance, 'wall_s': time.perf_counter() - wall,
+    record, distances = run_tan_batch(name, runs, steps=steps, scales=scales, agents=agents)
+    return {'distances_m': distances, 'wall_s': time.perf_counter() - wall,
             'cpu_s': time.process_time() - cpu, 'agent_s': sum(a.seconds for a in agents),
-            'robot_steps': 2 * runs * steps,
-            'final_error_deg': float(record.pointing_error_rad[-1].mean() * 57.29577951308232)}
+            'robot_steps': 2 * record.runs * steps,
+            'final_error_deg': float(np.degrees(record.pointing_error_rad[-1].mean()))}
 
 
 def run_sweep(name: str, runs: int, steps: int, jobs: int) -> dict:
-    """The four distances, in this process or over ``jobs`` processes."""
+    """The four distances in one batch, or split over ``jobs`` processes (one batch each)."""
+    groups = [tuple(g) for g in np.array_split(np.asarray(SCALES), jobs) if len(g)]
     started = time.perf_counter()
     if jobs > 1:
         import multiprocessing
 
         with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context('spawn')) as pool:
-            points = list(pool.map(run_point, [name] * len(SCALES), SCALES,
-                                   [runs] * len(SCALES), [steps] * len(SCALES)))
+            points = list(pool.map(run_point, [name] * len(groups), groups,
+                                   [runs] * len(groups), [steps] * len(groups)))
     else:
-        points = [run_point(name, scale, runs, steps) for scale in SCALES]
+        points = [run_point(name, groups[0], runs, steps)]
     wall = time.perf_counter() - started
     total = sum(p['robot_steps'] for p in points)
     cpu = sum(p['cpu_s'] for p in points)

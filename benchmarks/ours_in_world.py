@@ -67,29 +67,58 @@ def tan_point(scale: float, runs: int):
     return config, angles, float(np.linalg.norm(positions[1, 0] - positions[0, 0]))
 
 
+def tan_batch(runs: int, scales=SCALES):
+    """Every distance of their sweep as runs of one batch: (config, run indices, start gimbal
+    angles (2, P R, 2), start positions (2, P R, 3), distances (P,)); distance j is runs
+    j R ... (j + 1) R - 1, whose run indices are 0 ... R - 1 again (the same draws and noise
+    at every distance, as a sweep of separate worlds: test_batch_throughput)."""
+    points = [tan_point(scale, runs) for scale in scales]
+    theta = np.random.default_rng(DRAW_SEED).uniform(0.0, 360.0, size=(2, runs))
+    starts = []
+    for scale in scales:
+        positions, _ = initial_pointing(np.full(runs, scale), theta, OFFSET_AMPLITUDE_DEG,
+                                        'published')
+        starts.append(positions)
+    return (points[0][0], np.tile(np.arange(runs), len(scales)),
+            np.concatenate([p[1] for p in points], axis=1), np.concatenate(starts, axis=1),
+            [p[2] for p in points])
+
+
+def run_tan_batch(name: str, runs: int, progress: bool = False, steps: int | None = None,
+                  scales=SCALES, agents=None):
+    """One agent pair over the tan sweep (``scales``) in one batch; returns (record,
+    distances). ``agents``: the pair to run (default ``make_field_agents(name, config)``)."""
+    config, indices, angles, starts, distances = tan_batch(runs, scales)
+    bar = ProgressBar(f'{name}, {len(distances)} distances ({runs} runs each)',
+                      config.steps if steps is None else steps, 2 * len(indices)) \
+        if progress else None
+    agents = make_field_agents(name, config) if agents is None else agents
+    record = run_field(config, agents, indices, steps=steps,
+                       initial_gimbal_rad=(angles[0], angles[1]), progress=bar,
+                       agent_name=name, start_positions_m=(starts[0], starts[1]))
+    return record, distances
+
+
 def tan_sweep(runs: int) -> list[dict]:
-    """Per distance: net and scan-centre error of both agents (their protocol)."""
-    rows = []
-    for scale in SCALES:
-        config, angles, distance = tan_point(scale, runs)
-        row = {'distance_m': distance}
-        for name in TAN_AGENTS:
-            bar = ProgressBar(f'{name} at {distance:.2f} m ({runs} runs)', config.steps,
-                              2 * runs)
-            record = run_field(config, make_field_agents(name, config), range(runs),
-                               initial_gimbal_rad=(angles[0], angles[1]), progress=bar,
-                               agent_name=name)
+    """Per distance: net and scan-centre error of both agents (their protocol), every
+    distance in one batch of runs."""
+    rows = [{} for _ in SCALES]
+    for name in TAN_AGENTS:
+        record, distances = run_tan_batch(name, runs, progress=True)
+        for j, distance in enumerate(distances):
+            row = rows[j]
+            row['distance_m'] = distance
+            part = slice(j * runs, (j + 1) * runs)
             final = slice(FINAL_FIRST_ITERATION, None)
-            net = np.degrees(record.pointing_error_rad[final].mean(axis=0))     # (2, R)
-            centre = np.degrees(record.scan_centre_error_rad[final].mean(axis=0))
+            error = record.pointing_error_rad[final][:, :, part]
+            net = np.degrees(error.mean(axis=0))     # (2, R)
+            centre = np.degrees(record.scan_centre_error_rad[final][:, :, part].mean(axis=0))
             row[name] = {
                 'net_deg': float(net.mean()),
                 'net_se_deg': float(net.mean(axis=0).std(ddof=1) / math.sqrt(runs)),
                 'centre_deg': float(centre.mean()),
-                'diverged': int(np.sum((np.degrees(record.pointing_error_rad[final])
-                                        > 20.0).all(axis=0).any(axis=0))),
-                'robot_steps_per_s': 2 * runs * config.steps / record.elapsed_s}
-        rows.append(row)
+                'diverged': int(np.sum((np.degrees(error) > 20.0).all(axis=0).any(axis=0))),
+                'robot_steps_per_s': 2 * record.runs * (record.samples - 1) / record.elapsed_s}
     return rows
 
 

@@ -111,3 +111,41 @@ def test_a_subset_of_runs_alone_gives_the_same_records(name):
         if key == 'run_indices':
             continue
         assert np.array_equal(value, _arrays(batch)[key][:, :, [3, 11]], equal_nan=True), key
+
+
+@pytest.mark.parametrize('name', ['anchor', 'scanning'])
+def test_distances_batched_as_runs_equal_separate_worlds(name):
+    """Two distances of the tan sweep as runs of one world (run indices repeated: the same
+    draws at each distance), against one world per distance: every record bit-identical."""
+    a_starts = {0.92: [0.6, 0.0, 0.0], 3.68: [2.4, 0.0, 0.05]}
+    b_starts = {0.92: [-0.32, 0.0, 0.0], 3.68: [-1.28, 0.1, 0.0]}
+    runs = (0, 2, 5)
+    rng = np.random.default_rng(3)
+    angles = {d: rng.uniform(-0.2, 0.2, size=(2, len(runs), 2)) + [[[np.pi, 0.0]], [[0.0, 0.0]]]
+              for d in a_starts}
+    separate = []
+    for d in a_starts:
+        config = _config(TAN, {**TAN_PROTOCOL, 'field.robot_a.motion.position_m': a_starts[d],
+                               'field.robot_b.motion.position_m': b_starts[d]})
+        separate.append(run_field(config, make_field_agents(name, config), runs, steps=STEPS,
+                                  initial_gimbal_rad=tuple(angles[d])))
+    config = _config(TAN, TAN_PROTOCOL)
+    starts = [np.concatenate([np.tile(table[d], (len(runs), 1)) for d in a_starts])
+              for table in (a_starts, b_starts)]
+    joint_angles = np.concatenate([angles[d] for d in a_starts], axis=1)
+    batch = run_field(config, make_field_agents(name, config), runs * 2, steps=STEPS,
+                      initial_gimbal_rad=tuple(joint_angles), start_positions_m=tuple(starts))
+    for key, value in _arrays(batch).items():
+        if key == 'run_indices':
+            continue
+        joint = np.concatenate([_arrays(r)[key] for r in separate], axis=2)
+        assert np.array_equal(value, joint, equal_nan=True), key
+    assert float(separate[0].pointing_error_rad[-1].mean()) != float(
+        separate[1].pointing_error_rad[-1].mean())   # the distances differ
+
+
+def test_start_positions_need_static_robots():
+    config = _config(FIELD, NO_SWAY)
+    with pytest.raises(ValueError, match='static'):
+        run_field(config, make_field_agents('oracle', config), (0, 1), steps=2,
+                  start_positions_m=(np.zeros((2, 3)), None))

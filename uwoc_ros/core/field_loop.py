@@ -95,7 +95,8 @@ def run_field(config: FieldConfig, agents: Sequence, run_indices: Sequence[int],
               steps: int | None = None, waypoints: Sequence[np.ndarray | None] = (None, None),
               progress: ProgressCallback | None = None, agent_name: str = '',
               initial_gimbal_rad: Sequence[np.ndarray | None] = (None, None),
-              ber_method: str = 'table') -> FieldRecord:
+              ber_method: str = 'table',
+              start_positions_m: Sequence[np.ndarray | None] = (None, None)) -> FieldRecord:
     """Run both agents against the world for R runs of N steps.
 
     Parameters
@@ -113,11 +114,15 @@ def run_field(config: FieldConfig, agents: Sequence, run_indices: Sequence[int],
         Start gimbal angles (R, 2) per robot instead of the scenario's start error.
     ber_method : str
         The world's per-sub-step BER (``field.BER_METHODS``: ``table``, or ``exact`` erfc).
+    start_positions_m : (ndarray or None, ndarray or None)
+        Static start positions (R, 3) per robot (``FieldWorld``): several points of a
+        distance sweep as runs of one batch (a run index may repeat: the same draws).
     """
     n_steps = config.steps if steps is None else int(steps)
     world = FieldWorld(config, run_indices, command_modes=[a.command_mode for a in agents],
                        waypoints=waypoints, initial_gimbal_rad=initial_gimbal_rad,
-                       horizon_steps=n_steps, ber_method=ber_method)
+                       horizon_steps=n_steps, ber_method=ber_method,
+                       start_positions_m=start_positions_m)
     runs = world.runs
     for index, agent in enumerate(agents):
         agent.reset(runs, np.random.SeedSequence(config.seed, spawn_key=(index, 2**31)))

@@ -140,6 +140,10 @@ class FieldWorld:
     initial_gimbal_rad : (ndarray or None, ndarray or None)
         Start gimbal angles (R, 2) of a robot, instead of its ``initial_error_rad`` (a
         protocol's own draws, e.g. the anchor's published start offsets).
+    start_positions_m : (ndarray or None, ndarray or None)
+        Start positions (R, 3) of a robot whose motion is ``static``, instead of its
+        ``position_m`` (the points of a distance sweep batched as runs of one world; both
+        robots must then be static).
     horizon_steps : int, optional
         Steps the runs may last (default ``config.steps``): bubble events are drawn up to it.
     block_steps : int
@@ -153,6 +157,7 @@ class FieldWorld:
                  waypoints: Sequence[np.ndarray | None] = (None, None),
                  initial_gimbal_rad: Sequence[np.ndarray | None] = (None, None),
                  horizon_steps: int | None = None,
+                 start_positions_m: Sequence[np.ndarray | None] = (None, None),
                  block_steps: int = streams.DEFAULT_BLOCK_STEPS,
                  ber_method: str = 'table') -> None:
         if ber_method not in BER_METHODS:
@@ -168,6 +173,10 @@ class FieldWorld:
             if angles is not None and np.shape(angles) != (self.runs, 2):
                 raise ValueError(f'{config.robots[index].name}: initial_gimbal_rad must have '
                                  f'shape ({self.runs}, 2), got {np.shape(angles)}')
+        self.start_positions_m = tuple(start_positions_m)
+        if any(p is not None for p in self.start_positions_m) and any(
+                robot.motion.kind != 'static' for robot in config.robots):
+            raise ValueError('start_positions_m: both robots must have static motion')
         self.block_steps = block_steps
         self.horizon_steps = config.steps if horizon_steps is None else int(horizon_steps)
         self.dt_s = config.sample_period_s / config.geometry_substeps
@@ -211,7 +220,8 @@ class FieldWorld:
             phases = 2.0 * math.pi * ndtr(draws[index][:, :6])
             self.trajectories.append(Trajectory(robot.motion, starts[1 - index], phases,
                                                 draws[index][:, 6:12],
-                                                self.waypoints[index]))
+                                                self.waypoints[index],
+                                                self.start_positions_m[index]))
         self.gyro_bias = [draws[i][:, 12:15] * cfg.robots[i].imu.gyro_bias_std_rad_per_s
                           for i in (0, 1)]
         self.motion_streams = [self._stream((i, streams.MOTION),

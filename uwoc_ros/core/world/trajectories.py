@@ -81,9 +81,16 @@ class Trajectory:
     """
 
     def __init__(self, motion: MotionConfig, other_start_m, phases_rad: np.ndarray,
-                 ou_initial: np.ndarray, waypoints: np.ndarray | None = None) -> None:
+                 ou_initial: np.ndarray, waypoints: np.ndarray | None = None,
+                 start_m: np.ndarray | None = None) -> None:
         self.motion = motion
         self.runs = phases_rad.shape[0]
+        # a static position per run (R, 3) instead of ``position_m`` (a sweep's points batched)
+        self._starts = None if start_m is None else np.asarray(start_m, dtype=float)
+        if self._starts is not None and (motion.kind != 'static'
+                                         or self._starts.shape != (self.runs, 3)):
+            raise ValueError(f'a start position per run needs static motion and shape '
+                             f'({self.runs}, 3), got {motion.kind!r}, {self._starts.shape}')
         start = np.asarray(motion.position_m, dtype=float)
         if motion.kind in _ORBITS:
             centre = np.asarray(motion.circle_centre_m if motion.kind == 'circle'
@@ -158,7 +165,12 @@ class Trajectory:
         """
         t = np.asarray(times_s, dtype=float)
         position, rpy = self.base(t)
-        pose = np.concatenate((position, rpy), axis=-1)[None, :, :]
+        if self._starts is None:
+            pose = np.concatenate((position, rpy), axis=-1)[None, :, :]
+        else:
+            shape = (self.runs, t.size, 3)
+            pose = np.concatenate((np.broadcast_to(self._starts[:, None, :], shape),
+                                   np.broadcast_to(rpy, shape)), axis=-1)
         if not self._has_sinusoid and not self.ou_draws_per_node:
             pose = np.broadcast_to(pose, (self.runs, t.size, 6))
             return pose[..., :3], pose[..., 3:]
