@@ -113,10 +113,12 @@ def test_a_subset_of_runs_alone_gives_the_same_records(name):
         assert np.array_equal(value, _arrays(batch)[key][:, :, [3, 11]], equal_nan=True), key
 
 
-@pytest.mark.parametrize('name', ['anchor', 'scanning'])
-def test_distances_batched_as_runs_equal_separate_worlds(name):
+@pytest.mark.parametrize('name, materialise', [('anchor', False), ('scanning', False),
+                                               ('scanning', True)])
+def test_distances_batched_as_runs_equal_separate_worlds(monkeypatch, name, materialise):
     """Two distances of the tan sweep as runs of one world (run indices repeated: the same
-    draws at each distance), against one world per distance: every record bit-identical."""
+    draws at each distance), against one world per distance: every record bit-identical
+    (also with the batch's poses materialised per run and node: no shared line of sight)."""
     a_starts = {0.92: [0.6, 0.0, 0.0], 3.68: [2.4, 0.0, 0.05]}
     b_starts = {0.92: [-0.32, 0.0, 0.0], 3.68: [-1.28, 0.1, 0.0]}
     runs = (0, 2, 5)
@@ -130,6 +132,10 @@ def test_distances_batched_as_runs_equal_separate_worlds(name):
         separate.append(run_field(config, make_field_agents(name, config), runs, steps=STEPS,
                                   initial_gimbal_rad=tuple(angles[d])))
     config = _config(TAN, TAN_PROTOCOL)
+    if materialise:
+        original = trajectories.Trajectory.poses
+        monkeypatch.setattr(trajectories.Trajectory, 'poses', lambda self, *args: tuple(
+            np.array(a) for a in original(self, *args)))
     starts = [np.concatenate([np.tile(table[d], (len(runs), 1)) for d in a_starts])
               for table in (a_starts, b_starts)]
     joint_angles = np.concatenate([angles[d] for d in a_starts], axis=1)

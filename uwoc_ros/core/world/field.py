@@ -324,16 +324,22 @@ class FieldWorld:
 
     # ------------------------------------------------------------------ one sample
     def _los_body(self, position, rotation):
-        shared = self.runs > 1 and all(
-            np.ndim(r) == 2 and np.ndim(p) >= 2 and p.strides[0] == 0
-            for p, r in zip(position, rotation))
-        if shared:  # the same poses in every run (broadcast views): one row, broadcast back
-            position = [p[:1] for p in position]
+        # The same poses in every run, or at every node (read-only broadcast views: no per-run
+        # sway, static robots): computed on one row of that axis and broadcast back (the same
+        # numbers, elementwise; test_batch_throughput).
+        shape = np.shape(position[0])
+        shared = [axis for axis in range(len(shape) - 1)
+                  if shape[axis] > 1 and all(np.ndim(r) == 2 for r in rotation)
+                  and all(np.ndim(p) == len(shape) and p.strides[axis] == 0 for p in position)]
+        if shared:
+            cut = tuple(slice(0, 1) if axis in shared else slice(None)
+                        for axis in range(len(shape) - 1))
+            position = [p[cut] for p in position]
         unit, distance = line_of_sight(position[0], position[1])
         los = [world_to_body(rotation[0], unit), world_to_body(rotation[1], -unit)]
         if shared:
-            distance = np.broadcast_to(distance, (self.runs, *distance.shape[1:]))
-            los = [np.broadcast_to(v, (self.runs, *v.shape[1:])) for v in los]
+            distance = np.broadcast_to(distance, shape[:-1])
+            los = [np.broadcast_to(v, shape) for v in los]
         self._distance = distance
         return los
 

@@ -51,7 +51,13 @@ class NormalStream:
                  block_steps: int = DEFAULT_BLOCK_STEPS) -> None:
         self.width = int(width)
         self.block_steps = int(block_steps)
-        self._seed, self._runs, self._key = seed, list(run_indices), tuple(key)
+        self._seed, self._key = seed, tuple(key)
+        runs = np.asarray(list(run_indices), dtype=int)
+        # a run index listed more than once (the points of a sweep batched as runs) draws from
+        # one generator whose draws are repeated: the same numbers, drawn once
+        unique, self._rows = np.unique(runs, return_inverse=True)
+        self._repeated = unique.size < runs.size
+        self._runs = list(unique) if self._repeated else list(runs)
         self._generators: list[np.random.Generator] | None = None
         self._block = np.empty((len(self._runs), self.block_steps, self.width),
                                dtype=np.float32)
@@ -59,22 +65,25 @@ class NormalStream:
 
     @property
     def generators(self) -> list[np.random.Generator]:
-        """One generator per run, created on first use (a stream of width 0 needs none)."""
+        """One generator per distinct run, created on first use (width 0 needs none)."""
         if self._generators is None:
             self._generators = [run_generator(self._seed, run, self._key) for run in self._runs]
         return self._generators
 
     def initial(self, shape: Sequence[int]) -> np.ndarray:
         """Normals drawn once per run before any step, shape (R, *shape)."""
-        return np.stack([gen.standard_normal(tuple(shape)) for gen in self.generators])
+        draws = np.stack([gen.standard_normal(tuple(shape)) for gen in self.generators])
+        return draws[self._rows] if self._repeated else draws
 
     def next(self) -> np.ndarray:
-        """The next step's normals, shape (R, width), float32 (a view into the block)."""
+        """The next step's normals, shape (R, width), float32 (a view into the block, or a
+        copy when run indices repeat)."""
         if self._next == self.block_steps:
             if self.width:
                 for row, gen in enumerate(self.generators):
                     gen.standard_normal(out=self._block[row], dtype=np.float32)
             self._next = 0
-        draws = self._block[:, self._next]
+        draws = self._block[self._rows, self._next] if self._repeated \
+            else self._block[:, self._next]
         self._next += 1
         return draws

@@ -169,8 +169,11 @@ class Trajectory:
             pose = np.concatenate((position, rpy), axis=-1)[None, :, :]
         else:
             shape = (self.runs, t.size, 3)
-            pose = np.concatenate((np.broadcast_to(self._starts[:, None, :], shape),
-                                   np.broadcast_to(rpy, shape)), axis=-1)
+            starts, rpy = np.broadcast_to(self._starts[:, None, :], shape), np.broadcast_to(
+                rpy, shape)
+            if not self._has_sinusoid and not self.ou_draws_per_node:
+                return starts, rpy      # read-only views, constant over the times
+            pose = np.concatenate((starts, rpy), axis=-1)
         if not self._has_sinusoid and not self.ou_draws_per_node:
             pose = np.broadcast_to(pose, (self.runs, t.size, 6))
             return pose[..., :3], pose[..., 3:]
