@@ -446,8 +446,10 @@ class ScanningEkf:
         s_eff = np.where(gate, innovation ** 2 / c.gate_nis, s)
         gain = np.where(usable[:, None], PH / s_eff[:, None], 0.0)
         self.x = self.x + gain * innovation[:, None]
-        self.P = self.P - gain[:, :, None] * PH[:, None, :]
-        self.P = 0.5 * (self.P + np.swapaxes(self.P, 1, 2))
+        updated = gain[:, :, None] * PH[:, None, :]     # two (R, n, n) buffers, not four
+        np.subtract(self.P, updated, out=updated)
+        self.P = np.add(updated, np.swapaxes(updated, 1, 2))
+        self.P *= 0.5
         return usable, y_safe, np.where(usable, nis, np.nan)                   # (X5)
 
     def angle_std_rad(self) -> np.ndarray:
