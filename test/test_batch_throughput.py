@@ -113,12 +113,20 @@ def test_a_subset_of_runs_alone_gives_the_same_records(name):
         assert np.array_equal(value, _arrays(batch)[key][:, :, [3, 11]], equal_nan=True), key
 
 
-@pytest.mark.parametrize('name, materialise', [('anchor', False), ('scanning', False),
-                                               ('scanning', True)])
-def test_distances_batched_as_runs_equal_separate_worlds(monkeypatch, name, materialise):
+#: Robot B swaying (a sinusoid and an OU process: per-run draws) about its static start.
+SWAY = {'field.robot_b.motion.sway.amplitude_m': [0.01, 0.0, 0.0],
+        'field.robot_b.motion.sway.period_s': [3.0, 0.0, 0.0],
+        'field.robot_b.motion.sway.ou_std_m': [0.0, 0.005, 0.0]}
+
+
+@pytest.mark.parametrize('name, materialise, sway', [
+    ('anchor', False, {}), ('scanning', False, {}), ('scanning', True, {}),
+    ('anchor', False, SWAY)])
+def test_distances_batched_as_runs_equal_separate_worlds(monkeypatch, name, materialise, sway):
     """Two distances of the tan sweep as runs of one world (run indices repeated: the same
     draws at each distance), against one world per distance: every record bit-identical
-    (also with the batch's poses materialised per run and node: no shared line of sight)."""
+    (also with the batch's poses materialised per run and node: no shared line of sight; and
+    with robot B swaying about its start)."""
     a_starts = {0.92: [0.6, 0.0, 0.0], 3.68: [2.4, 0.0, 0.05]}
     b_starts = {0.92: [-0.32, 0.0, 0.0], 3.68: [-1.28, 0.1, 0.0]}
     runs = (0, 2, 5)
@@ -127,11 +135,12 @@ def test_distances_batched_as_runs_equal_separate_worlds(monkeypatch, name, mate
               for d in a_starts}
     separate = []
     for d in a_starts:
-        config = _config(TAN, {**TAN_PROTOCOL, 'field.robot_a.motion.position_m': a_starts[d],
+        config = _config(TAN, {**TAN_PROTOCOL, **sway,
+                               'field.robot_a.motion.position_m': a_starts[d],
                                'field.robot_b.motion.position_m': b_starts[d]})
         separate.append(run_field(config, make_field_agents(name, config), runs, steps=STEPS,
                                   initial_gimbal_rad=tuple(angles[d])))
-    config = _config(TAN, TAN_PROTOCOL)
+    config = _config(TAN, {**TAN_PROTOCOL, **sway})
     if materialise:
         original = trajectories.Trajectory.poses
         monkeypatch.setattr(trajectories.Trajectory, 'poses', lambda self, *args: tuple(
