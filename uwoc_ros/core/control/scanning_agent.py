@@ -49,6 +49,8 @@ from uwoc_ros.core.control.gimbal_frames import (
 )
 from uwoc_ros.core.estimation.field_ekf import (
     ANGLES,
+    F_AZ,
+    F_EL,
     OTHER,
     THETA,
     ScanningEkf,
@@ -60,6 +62,7 @@ from uwoc_ros.core.estimation.scan_patterns import (
     adaptive_scan_radius,
     circular_scan_offset,
     spiral_search_offset,
+    turn_schedule,
 )
 from uwoc_ros.core.world.robot_io import RobotAction, RobotObservation
 
@@ -67,6 +70,7 @@ from uwoc_ros.core.world.robot_io import RobotAction, RobotObservation
 #: the sample just taken (V).
 MESSAGE_WIDTH = 5
 TRACKING, SEARCHING = 0, 1
+OTHER_AXES = (F_AZ, F_EL)
 
 
 @dataclass(frozen=True)
@@ -123,6 +127,21 @@ class ScanningAgentConfig:
         Part of Vd that is not the other's LED (ambient light and dark current through the
         front end, V; a calibration of the photodiode), subtracted before the filter; 0 in the
         tan model.
+    turn_return_samples : int or None
+        None: the link-down convention above (both scan at ``radius_link_down_rad``, the
+        centres move in alternate blocks). An int g: *turn-taking* while no message arrives
+        (P4, ``scan_patterns.turn_schedule``): in its block of ``link_down_block`` samples a
+        robot scans at ``radius_link_down_rad`` and moves its centre (steps up to
+        ``turn_max_step_rad``) in the first ``block - g`` samples, then returns to its centre;
+        out of its block it holds still (no scan, no move). Each robot then uses its own
+        samples of its own block only, with the other's LED still (its scan 0, its step 0) and
+        the log gain restarted at the start of the block (the other moved in its block): the
+        other's flown scan need not be known. With a message the scan is the other's measured
+        one, as always.
+    turn_max_step_rad : float
+        Largest centre step per sample during an active turn (rad).
+    turn_log_gain_std : float
+        Std added to the log gain at the start of each own turn with the link down.
     delayed_update : bool
         Use the own sample one sample late, with the scan the other robot measured during it
         (sent in its message instead of its next commanded offset): for a servo that does not
@@ -155,6 +174,9 @@ class ScanningAgentConfig:
     fuse_other_sample: bool = True
     measured_offset_weight: float | None = None
     signal_offset_v: float = 0.0
+    turn_return_samples: int | None = None
+    turn_max_step_rad: float = math.radians(3.0)
+    turn_log_gain_std: float = 1.0
     delayed_update: bool = False
     ekf: ScanningEkfConfig = field(default_factory=ScanningEkfConfig)
 
@@ -186,6 +208,13 @@ class ScanningAgentConfig:
                              f'got {self.measured_offset_weight!r}')
         spiral_search_offset(np.zeros(1, dtype=int), self.search_spacing_rad,
                              self.search_step_rad, self.search_max_rad)
+        if self.turn_return_samples is not None:
+            turn_schedule(0, self.scan_slot, self.link_down_block or self.scan_points,
+                          self.turn_return_samples)
+            if not (self.turn_max_step_rad > 0 and self.turn_log_gain_std >= 0):
+                raise ValueError('ScanningAgentConfig: need turn_max_step_rad > 0 and '
+                                 f'turn_log_gain_std >= 0, got {self.turn_max_step_rad!r}, '
+                                 f'{self.turn_log_gain_std!r}')
 
 
 class ScanningAgent:
@@ -259,8 +288,8 @@ class ScanningAgent:
         # link down: the other scans at the link-down radius by convention
         radius = np.full(self.runs, self.config.radius_link_down_rad)
         guess = circular_scan_offset(step, radius, self.other_points, self.other_harmonic)
-        if step == 0:                    # both start where they were pointed, without a scan
-            guess[:] = 0.0
+        if step == 0 or self.config.turn_return_samples is not None:
+            guess[:] = 0.0      # both start without a scan; turn-taking: the other holds still
         scan = np.where(valid[:, None], message[:, 0:2], guess)
         other_step = np.where(valid[:, None], message[:, 2:4], 0.0)
         self.messages_missed += ~valid
@@ -286,9 +315,13 @@ class ScanningAgent:
         u = cfg.proportional_gain * estimate
         norm = np.hypot(u[:, 0], u[:, 1])
         u *= np.minimum(1.0, cfg.max_step_rad / np.maximum(norm, 1e-300))[:, None]
+        turns = cfg.turn_return_samples is not None
+        if turns:                        # an active turn takes larger steps
+            turn = cfg.turn_max_step_rad / np.maximum(norm, 1e-300)
+            u = estimate * cfg.proportional_gain * np.minimum(1.0, turn)[:, None]
         hold = searching | (self.ekf.angle_std_rad() > cfg.control_max_std_rad)
-        if not self._may_move(k, cfg.scan_slot):
-            hold |= self.link_down
+        if not self._active(k, cfg.scan_slot):
+            hold |= self.link_down | turns
         u[hold] = 0.0
         self.step_rad = u
         self.centre_rad = rotate_centre(self.centre_rad, u)
@@ -297,8 +330,11 @@ class ScanningAgent:
                                           cfg.search_step_rad, cfg.search_max_rad)
             self.centre_rad[searching] = offset_angles(self.search_origin_rad[searching],
                                                        spiral)
-            self.search_step[searching] += 1
-        self.scan_radius_rad = np.where(searching, 0.0, np.where(
+            # taking turns, the spiral advances in the own block only (the other holds still)
+            self.search_step[searching] += 1 if not turns or turn_schedule(
+                k, cfg.scan_slot, cfg.link_down_block or cfg.scan_points)[0] else 0
+        self.scan_radius_rad = np.where(searching | (
+            turns and not self._active(k + 1, cfg.scan_slot)), 0.0, np.where(
             self.link_down, cfg.radius_link_down_rad, adaptive_scan_radius(
             self.ekf.angle_std_rad(), np.exp(self.ekf.x[:, THETA]), cfg.ekf.noise_std_v,
             cfg.ekf.receiver_width_rad, std_factor=cfg.radius_std_factor,
@@ -341,15 +377,21 @@ class ScanningAgent:
                 self.ekf.update_other(self.other_sample_v, other_scan if cfg.delayed_update
                                       else self.prev_other_scan_rad, self.prev_own_scan_rad)
             if cfg.delayed_update:
-                rows = self.ekf.update(self.prev_y, self.prev_own_scan_rad, other_scan)
+                rows = self.ekf.update(self._usable(self.prev_y, k - 1, valid),
+                                       self.prev_own_scan_rad, other_scan)
             # link down: the other moved its centre only in its own blocks (own clock)
-            other_quiet = not self._may_move(k - 1, 1 - cfg.scan_slot)
-            if not other_quiet:           # it moved by about G f_hat once f_hat is certain
+            other_quiet = not self._active(k - 1, 1 - cfg.scan_slot)
+            turns = cfg.turn_return_samples is not None
+            if not (other_quiet or turns):  # it moved by about G f_hat once f_hat is certain
                 other_step = np.where(valid[:, None], other_step, self._expected_other_step())
             self.ekf.predict(self.step_rad, other_step, valid | other_quiet)
+            if turns and not other_quiet:   # taking turns: its step is unknown, up to the max
+                moved = ~valid
+                for i in OTHER_AXES:
+                    self.ekf.P[moved, i, i] += cfg.turn_max_step_rad ** 2
         self.prev_encoder_rad = encoder
         if not cfg.delayed_update:
-            rows = self.ekf.update(y, own_scan, other_scan)
+            rows = self.ekf.update(self._usable(y, k, valid), own_scan, other_scan)
         self.prev_y = y
         self.prev_other_scan_rad = other_scan
         self.prev_own_scan_rad = own_scan
@@ -370,11 +412,26 @@ class ScanningAgent:
                                             p[:, OTHER.stop - 1, OTHER.stop - 1]), 0.0))
         return np.where((std <= cfg.control_max_std_rad)[:, None], step, 0.0)
 
-    def _may_move(self, step: int, slot: int) -> bool:
-        """Whether robot ``slot`` may move its centre after sample ``step`` with the link down:
-        alternate blocks of ``scan_points`` samples on each robot's own clock."""
-        block = self.config.link_down_block or self.config.scan_points
-        return (step // block) % 2 == slot
+    def _active(self, step: int, slot: int) -> bool:
+        """Whether robot ``slot`` may move its centre (and, taking turns, scan) after sample
+        ``step`` with the link down: alternate blocks of ``link_down_block`` samples on each
+        robot's own clock (P4)."""
+        cfg = self.config
+        return turn_schedule(max(step, 0), slot, cfg.link_down_block or cfg.scan_points,
+                             cfg.turn_return_samples or 0)[1]
+
+    def _usable(self, y: np.ndarray, step: int, valid: np.ndarray) -> np.ndarray:
+        """The own sample of ``step`` where the filter can use it: always with the other's
+        message; taking turns without it, only in this robot's own block (the other's LED
+        still), with the log gain restarted at the block's first sample."""
+        cfg = self.config
+        if cfg.turn_return_samples is None or step < 0:
+            return y
+        block = cfg.link_down_block or cfg.scan_points
+        mine = turn_schedule(step, cfg.scan_slot, block, cfg.turn_return_samples)[0]
+        if mine and step % block == 0:
+            self.ekf.P[~valid, THETA, THETA] += cfg.turn_log_gain_std ** 2
+        return y if mine else np.full_like(y, np.nan)
 
     def _lost_link(self, y: np.ndarray) -> None:
         """Count weak samples; start a search after ``lost_samples``, end it on a strong one."""

@@ -143,3 +143,38 @@ def spiral_search_offset(search_step: np.ndarray, spacing_rad: float, step_rad: 
     theta = np.sqrt(2.0 * s / a)
     rho = a * theta
     return np.stack((rho * np.cos(theta), rho * np.sin(theta)), axis=-1)
+
+
+def turn_schedule(step: int, slot: int, block: int, return_samples: int = 0
+                  ) -> tuple[bool, bool]:
+    """Turn-taking on the robots' own clocks (P4): whose turn sample ``step`` is.
+
+    The clock is cut into blocks of ``block`` samples; slot 0 owns the even blocks, slot 1 the
+    odd ones. In its turn a robot may scan and move its centre during the first ``block -
+    return_samples`` samples (*active*) and spends the last ``return_samples`` going back to
+    its centre and settling, so that the other robot sees its LED still throughout its own
+    turn; out of its turn it holds still.
+
+    Parameters
+    ----------
+    step : int
+        Sample index k (>= 0) on the robot's own clock.
+    slot : int
+        0 or 1.
+    block : int
+        Samples per turn (>= 1).
+    return_samples : int
+        Samples at the end of a turn in which the robot only returns to its centre
+        (0 <= return_samples < block).
+
+    Returns
+    -------
+    (bool, bool)
+        Whether sample ``step`` lies in this slot's turn, and whether it is active.
+    """
+    if slot not in (0, 1) or block < 1 or not 0 <= return_samples < block or step < 0:
+        raise ValueError(f'turn_schedule: need slot 0 or 1, block >= 1, 0 <= return_samples < '
+                         f'block and step >= 0, got step={step!r}, slot={slot!r}, '
+                         f'block={block!r}, return_samples={return_samples!r}')
+    mine = (step // block) % 2 == slot
+    return mine, mine and step % block < block - return_samples
