@@ -79,6 +79,24 @@ FADING_SCAN = {
     'radius_min_rad': math.radians(0.3),
 }
 
+#: With fading on top (field.yaml), the robots take turns (``scan_patterns.turn_schedule``):
+#: blocks of 12 samples, the last 4 to return to the centre, a slow 16-point circle of 10 deg
+#: (flown by this servo) while the link is down and at most 10 deg after, and a spiral search
+#: of 6 deg per sample and 10 deg between turns, advancing in the own block only. Measured
+#: (200 runs, 60 s, static geometry) against the simultaneous scans above: from 10 deg 100 %
+#: locked (96.5 %), p99 29.7 s (not reached), median 12.9 s (10.1 s); from 30 deg 71.5 %
+#: locked (33 %); docs/estimator.md, "Acquisition".
+TURN_TAKING = {
+    'turn_return_samples': 4,
+    'link_down_block': 12,
+    'scan_points': 16,
+    'slot_periods': (1, 1),
+    'radius_link_down_rad': math.radians(10.0),
+    'radius_max_rad': math.radians(10.0),
+    'search_step_rad': math.radians(6.0),
+    'search_spacing_rad': math.radians(10.0),
+}
+
 
 def window_mean_relative_std(scintillation_index: float, coherence_time_s: float,
                              window_s: float, points: int = 2001) -> float:
@@ -156,8 +174,8 @@ def scanning_agent_config(config: FieldConfig, robot: int) -> ScanningAgentConfi
                             moving_s)
     # Vd averaged while the servo moves: take where the encoders say it pointed
     measured = 0.5 if window_s >= config.sample_period_s else None
-    moving = {} if measured is None else dict(MOVING_SERVO, **(FADING_SCAN if relative > 0
-                                                               else {}))
+    moving = {} if measured is None else dict(MOVING_SERVO, **(
+        dict(FADING_SCAN, **TURN_TAKING) if relative > 0 else {}))
     return ScanningAgentConfig(**moving,
                                scan_slot=robot, signal_offset_v=offset_v,
                                measured_offset_weight=measured,

@@ -267,6 +267,7 @@ class ScanningAgent:
         self.step_rad = np.zeros((runs, 2))
         self.scan_radius_rad = np.zeros(runs)
         self.link_down = np.zeros(runs, dtype=bool)
+        self.turning = np.zeros(runs, dtype=bool)
         self.mode = np.full(runs, TRACKING)
         self.weak_count = np.zeros(runs, dtype=np.int64)
         self.search_step = np.zeros(runs, dtype=np.int64)
@@ -288,8 +289,9 @@ class ScanningAgent:
         # link down: the other scans at the link-down radius by convention
         radius = np.full(self.runs, self.config.radius_link_down_rad)
         guess = circular_scan_offset(step, radius, self.other_points, self.other_harmonic)
-        if step == 0 or self.config.turn_return_samples is not None:
-            guess[:] = 0.0      # both start without a scan; turn-taking: the other holds still
+        if step == 0:
+            guess[:] = 0.0      # both start without a scan
+        guess[self.turning] = 0.0           # taking turns: the other holds still
         scan = np.where(valid[:, None], message[:, 0:2], guess)
         other_step = np.where(valid[:, None], message[:, 2:4], 0.0)
         self.messages_missed += ~valid
@@ -304,6 +306,7 @@ class ScanningAgent:
             raise ValueError(f'ScanningAgent.step: vd_v of shape ({self.runs},) expected, got '
                              f'{y.shape}')
         k = self.iteration
+        self.turning = self._turning()
         other_scan, other_step, valid = self._other_inputs(
             observation, k - 1 if cfg.delayed_update else k)
         self.link_down = ~valid              # at the first sample too: nothing heard yet
@@ -315,10 +318,11 @@ class ScanningAgent:
         u = cfg.proportional_gain * estimate
         norm = np.hypot(u[:, 0], u[:, 1])
         u *= np.minimum(1.0, cfg.max_step_rad / np.maximum(norm, 1e-300))[:, None]
-        turns = cfg.turn_return_samples is not None
-        if turns:                        # an active turn takes larger steps
+        turns = self.turning
+        if turns.any():                  # an active turn takes larger steps
             turn = cfg.turn_max_step_rad / np.maximum(norm, 1e-300)
-            u = estimate * cfg.proportional_gain * np.minimum(1.0, turn)[:, None]
+            u = np.where(turns[:, None], estimate * cfg.proportional_gain
+                         * np.minimum(1.0, turn)[:, None], u)
         hold = searching | (self.ekf.angle_std_rad() > cfg.control_max_std_rad)
         if not self._active(k, cfg.scan_slot):
             hold |= self.link_down | turns
@@ -331,10 +335,11 @@ class ScanningAgent:
             self.centre_rad[searching] = offset_angles(self.search_origin_rad[searching],
                                                        spiral)
             # taking turns, the spiral advances in the own block only (the other holds still)
-            self.search_step[searching] += 1 if not turns or turn_schedule(
-                k, cfg.scan_slot, cfg.link_down_block or cfg.scan_points)[0] else 0
+            paused = turns & (not turn_schedule(k, cfg.scan_slot,
+                                                cfg.link_down_block or cfg.scan_points)[0])
+            self.search_step[searching & ~paused] += 1
         self.scan_radius_rad = np.where(searching | (
-            turns and not self._active(k + 1, cfg.scan_slot)), 0.0, np.where(
+            turns & (not self._active(k + 1, cfg.scan_slot))), 0.0, np.where(
             self.link_down, cfg.radius_link_down_rad, adaptive_scan_radius(
             self.ekf.angle_std_rad(), np.exp(self.ekf.x[:, THETA]), cfg.ekf.noise_std_v,
             cfg.ekf.receiver_width_rad, std_factor=cfg.radius_std_factor,
@@ -381,12 +386,13 @@ class ScanningAgent:
                                        self.prev_own_scan_rad, other_scan)
             # link down: the other moved its centre only in its own blocks (own clock)
             other_quiet = not self._active(k - 1, 1 - cfg.scan_slot)
-            turns = cfg.turn_return_samples is not None
-            if not (other_quiet or turns):  # it moved by about G f_hat once f_hat is certain
-                other_step = np.where(valid[:, None], other_step, self._expected_other_step())
+            turns = self.turning
+            if not other_quiet:           # it moved by about G f_hat once f_hat is certain
+                expected = np.where(turns[:, None], 0.0, self._expected_other_step())
+                other_step = np.where(valid[:, None], other_step, expected)
             self.ekf.predict(self.step_rad, other_step, valid | other_quiet)
-            if turns and not other_quiet:   # taking turns: its step is unknown, up to the max
-                moved = ~valid
+            if not other_quiet:           # taking turns: its step is unknown, up to the max
+                moved = ~valid & turns
                 for i in OTHER_AXES:
                     self.ekf.P[moved, i, i] += cfg.turn_max_step_rad ** 2
         self.prev_encoder_rad = encoder
@@ -425,13 +431,20 @@ class ScanningAgent:
         message; taking turns without it, only in this robot's own block (the other's LED
         still), with the log gain restarted at the block's first sample."""
         cfg = self.config
-        if cfg.turn_return_samples is None or step < 0:
+        if not self.turning.any() or step < 0:
             return y
         block = cfg.link_down_block or cfg.scan_points
         mine = turn_schedule(step, cfg.scan_slot, block, cfg.turn_return_samples)[0]
         if mine and step % block == 0:
-            self.ekf.P[~valid, THETA, THETA] += cfg.turn_log_gain_std ** 2
-        return y if mine else np.full_like(y, np.nan)
+            self.ekf.P[~valid & self.turning, THETA, THETA] += cfg.turn_log_gain_std ** 2
+        return y if mine else np.where(self.turning, np.nan, y)
+
+    def _turning(self) -> np.ndarray:
+        """Runs that take turns this sample (R,): all of them with ``turn_return_samples``
+        set. (Leaving the turns once locked, angle std under ``lock_std_rad``, was measured
+        worse: 75 % locked within 60 s from 10 deg instead of 100 %, 200 runs; one robot
+        then scans and moves while the other still expects it to hold.)"""
+        return np.full(self.runs, self.config.turn_return_samples is not None)
 
     def _lost_link(self, y: np.ndarray) -> None:
         """Count weak samples; start a search after ``lost_samples``, end it on a strong one."""
