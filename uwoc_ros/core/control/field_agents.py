@@ -82,10 +82,9 @@ FADING_SCAN = {
 #: With fading on top (field.yaml), the robots take turns (``scan_patterns.turn_schedule``):
 #: blocks of 12 samples, the last 4 to return to the centre, a slow 16-point circle of 10 deg
 #: (flown by this servo) while the link is down and at most 10 deg after, and a spiral search
-#: of 6 deg per sample and 10 deg between turns, advancing in the own block only. Measured
-#: (200 runs, 60 s, static geometry) against the simultaneous scans above: from 10 deg 100 %
-#: locked (96.5 %), p99 29.7 s (not reached), median 12.9 s (10.1 s); from 30 deg 71.5 %
-#: locked (33 %); docs/estimator.md, "Acquisition".
+#: of 6 deg per sample and 10 deg between turns, advancing in the own block only; once
+#: the link is up 16 std (not 8) up to 10 deg until the std is under 0.45 deg (not 0.4).
+#: Measured against the simultaneous scans above: docs/estimator.md, "Turn-taking".
 TURN_TAKING = {
     'turn_return_samples': 4,
     'link_down_block': 12,
@@ -95,6 +94,8 @@ TURN_TAKING = {
     'radius_max_rad': math.radians(10.0),
     'search_step_rad': math.radians(6.0),
     'search_spacing_rad': math.radians(10.0),
+    'radius_std_factor': 16.0,
+    'lock_std_rad': math.radians(0.45),
 }
 
 
