@@ -78,7 +78,8 @@ def test_out_of_its_turn_a_robot_holds_still_and_ignores_its_samples():
 def test_turn_taking_acquires_from_ten_degrees_on_field_yaml():
     """Statistical: field.yaml, static, the start error on both robots; after three turn
     cycles the median scan-centre error of each robot is under half the start error (the
-    start error never shrinks without control: the frozen gimbals keep it)."""
+    start error never shrinks without control: the frozen gimbals keep it). 24 runs; the
+    medians measured are about 1 deg."""
     params = load_params([FIELD], {'field.robot_b.motion.kind': 'static'})
     config = field_config_from_params(params, str(FIELD))
     agents = [ScanningAgent(dataclasses.replace(scanning_agent_config(config, i), **TURNS),
@@ -87,5 +88,7 @@ def test_turn_taking_acquires_from_ten_degrees_on_field_yaml():
     record = run_field(config, agents, range(24), steps=steps, agent_name='scanning')
     start = config.robots[0].gimbal.initial_error_rad
     np.testing.assert_allclose(record.scan_centre_error_rad[0], start, rtol=1e-3)
-    final = np.median(record.scan_centre_error_rad[-1], axis=-1)
+    # two samples before the end of robot B's turn: both robots hold still (A out of its
+    # turn, B returned to its centre), so the scan-centre error is not a servo transient
+    final = np.median(record.scan_centre_error_rad[steps - 2], axis=-1)
     assert np.all(final < 0.5 * start), np.degrees(final)
