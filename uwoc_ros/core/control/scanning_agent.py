@@ -27,6 +27,9 @@ other's scan and when the other may move; in the other's blocks its step is expe
 G f_hat (once f_hat is certain) with covariance ``other_step_uncertainty_factor`` x P_f, and
 theta, theta' and f get the matching process noise (``ScanningEkfConfig``). This needs
 the two clocks to agree to within a sample (a common start, as in the tan model).
+**Turn-taking** (``turn_return_samples``, field.yaml): instead, the robots scan and move in
+alternate blocks only (``scan_patterns.turn_schedule``) and each uses its own samples in its
+own block only, where the other's LED is still (``ScanningAgentConfig``).
 
 **Delayed update** (``delayed_update``, for a servo that is still moving while Vd is
 averaged, as in field.yaml): the message carries the scan offset this robot *measured* during
@@ -341,7 +344,8 @@ class ScanningAgent:
         self.scan_radius_rad = np.where(searching | (
             turns & (not self._active(k + 1, cfg.scan_slot))), 0.0, np.where(
             self.link_down, cfg.radius_link_down_rad, adaptive_scan_radius(
-            self.ekf.angle_std_rad(), np.exp(self.ekf.x[:, THETA]), cfg.ekf.noise_std_v,
+            self.ekf.angle_std_rad(), np.exp(np.minimum(self.ekf.x[:, THETA], 700.0)),
+            cfg.ekf.noise_std_v,
             cfg.ekf.receiver_width_rad, std_factor=cfg.radius_std_factor,
             min_rad=cfg.radius_min_rad, max_rad=cfg.radius_max_rad,
             resolution_rad=cfg.radius_resolution_rad,

@@ -10,7 +10,8 @@ on the other robot's LED error, separates the two errors (docs/estimator.md):
     s_k = r_k [cos phi_k, sin phi_k],   phi_k = 2 pi h k / N                           (P1)
 
 The radius follows the estimate's uncertainty and the link margin (P2), bounded by parameters;
-the search when the link is lost is an Archimedean spiral of the centre (P3).
+the search when the link is lost is an Archimedean spiral of the centre (P3); the robots may
+instead take turns on their own clocks (P4, :func:`turn_schedule`).
 """
 
 from __future__ import annotations
