@@ -59,7 +59,7 @@ def test_scanning_agent_reads_its_hardware_from_the_scenario():
     assert field.ekf.sample_period_s == 0.1 and field.delayed_update
     assert not tan.delayed_update and tan.slot_harmonics == (1, 3) and tan.lock_std_rad == 0
     assert field.slot_harmonics == (1, 1) and field.slot_periods == (1, 1)
-    assert field.link_down_block == 12 and tan.link_down_block == 0    # 0: scan_points
+    assert field.link_down_block == 16 and tan.link_down_block == 0    # 0: scan_points
     assert field.turn_return_samples == 4 and tan.turn_return_samples is None   # turns
     assert field.lock_std_rad > 0 and field.radius_link_down_rad > tan.radius_link_down_rad
     with pytest.raises(ValueError, match='field.led.pattern'):

@@ -80,14 +80,14 @@ FADING_SCAN = {
 }
 
 #: With fading on top (field.yaml), the robots take turns (``scan_patterns.turn_schedule``):
-#: blocks of 12 samples, the last 4 to return to the centre, a slow 16-point circle of 10 deg
+#: blocks of 16 samples, the last 4 to return to the centre, a slow 16-point circle of 10 deg
 #: (flown by this servo) while the link is down and at most 10 deg after, and a spiral search
 #: of 6 deg per sample and 10 deg between turns, advancing in the own block only; once
 #: the link is up 16 std (not 8) up to 10 deg until the std is under 0.45 deg (not 0.4).
 #: Measured against the simultaneous scans above: docs/estimator.md, "Turn-taking".
 TURN_TAKING = {
     'turn_return_samples': 4,
-    'link_down_block': 12,
+    'link_down_block': 16,
     'scan_points': 16,
     'slot_periods': (1, 1),
     'radius_link_down_rad': math.radians(10.0),
