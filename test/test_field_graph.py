@@ -23,7 +23,7 @@ import pytest
 from uwoc_ros.analysis.field_bag import record_from_bag
 from uwoc_ros.contract import field_messages as fm
 from uwoc_ros.contract import field_topics as ft
-from uwoc_ros.core.control.agent_pairs import AGENT_PAIRS, AgentPair, make_agent_pair, register
+from uwoc_ros.core.control.agent_pairs import AGENT_PAIRS, AgentPair, make_agent_pair
 from uwoc_ros.core.control.reference_agents import OracleAgent
 from uwoc_ros.core.field_loop import run_field
 from uwoc_ros.core.field_scoring import score_field
@@ -63,8 +63,14 @@ def _counting_pair(config):
                  for i, robot in enumerate(config.robots))
 
 
-if COUNTING not in AGENT_PAIRS:
-    register(AgentPair(COUNTING, 'test: the oracle, sending its step', _counting_pair))
+@pytest.fixture
+def counting_agent(monkeypatch) -> str:
+    """The counting oracle registered for one test only (the registry is global: a pair left
+    in it would join every later sweep and agent listing in the pytest process)."""
+    assert COUNTING not in AGENT_PAIRS
+    monkeypatch.setitem(AGENT_PAIRS, COUNTING,
+                        AgentPair(COUNTING, 'test: the oracle, sending its step', _counting_pair))
+    return COUNTING
 
 
 def _expected_counts(steps: int) -> dict[str, int]:
@@ -124,7 +130,7 @@ def _frames(bag, topics):
 
 
 def test_lockstep_field_graph_equals_in_process_and_messages_travel_only_by_the_link(
-        tmp_path, ros_domain_id):
+        tmp_path, ros_domain_id, counting_agent):
     """field.yaml, 40 samples (the link is down in the first samples: the oracle starts 10°
     off), run 3: every recorded figure equals the in-process loop's; robot i receives the
     other's LED frame of sample k − 1 at sample k exactly when that direction delivered."""
