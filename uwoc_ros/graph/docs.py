@@ -105,12 +105,33 @@ def generated_docs() -> str:
 def field_graph_markdown() -> str:
     """The two-robot field graph's topic and parameter tables (issue 14 item 8)."""
     from uwoc_ros.contract.field_topics import topic_table_markdown as field_topics
-    from uwoc_ros.nodes.field_common import parameter_table_markdown as field_parameters
 
     return ('\n## Two-robot field graph: topics (generated from '
             'uwoc_ros/contract/field_topics.py)\n\n' + field_topics()
-            + '\n### Two-robot field graph: node parameters (uwoc_ros/nodes/field_common.py)'
-            '\n\n' + field_parameters())
+            + '\n### Two-robot field graph: node parameters (uwoc_ros/params/field_nodes.py)'
+            '\n\n' + field_parameter_table_markdown())
+
+
+def field_parameter_table_markdown() -> str:
+    """The field nodes' parameters: type, unit, range, default, the nodes declaring each,
+    whether it can be set while running."""
+    from uwoc_ros.params.field_nodes import (
+        FIELD_NODE_DEFAULTS,
+        FIELD_NODE_PARAMETERS,
+        FIELD_WRITABLE,
+        field_nodes_declaring,
+    )
+
+    lines = ['| parameter | type | unit | range | default | nodes | at run time | description |',
+             '|---|---|---|---|---|---|---|---|']
+    for spec in FIELD_NODE_PARAMETERS:
+        default = FIELD_NODE_DEFAULTS[spec.name]
+        text = json.dumps(list(default) if isinstance(default, tuple) else default)
+        lines.append(f'| `{spec.name}` | {spec.type} | {spec.unit} | {_range(spec)} | `{text}` '
+                     f'| {", ".join(field_nodes_declaring(spec.name))} | '
+                     f'{"writable" if spec.name in FIELD_WRITABLE else "read-only"} | '
+                     f'{spec.description} |')
+    return '\n'.join(lines) + '\n'
 
 
 def update_docs(path: str | Path) -> bool:

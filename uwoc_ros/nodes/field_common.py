@@ -1,7 +1,9 @@
 """What the field graph's nodes share: their parameters, the scenario, stamps, QoS.
 
 Every field node (:mod:`uwoc_ros.nodes.world`, :mod:`uwoc_ros.nodes.field_robot`,
-:mod:`uwoc_ros.nodes.field_recorder`) is a plain rclpy node with these parameters:
+:mod:`uwoc_ros.nodes.field_recorder`) declares the parameters it uses from the specs of
+:mod:`uwoc_ros.params.field_nodes` (:mod:`uwoc_ros.nodes.field_params`: descriptors, values
+validated at start, a set validated by its spec, refused with the reason, logged and counted):
 
 * ``params_files`` (string array): the scenario's params files (``config/field.yaml``), read
   over ``config/paper.yaml`` as ``uwoc_sim`` reads them;
@@ -10,7 +12,8 @@ Every field node (:mod:`uwoc_ros.nodes.world`, :mod:`uwoc_ros.nodes.field_robot`
 * ``mode`` (``lockstep``: the world waits for both robots' answers; ``realtime``: it steps
   on a wall-clock timer of Δ with the latest answers);
 * ``start_time_s`` (t_0 of the stamps), ``start_timeout_s`` (longest wait for the graph);
-* ``record`` (bool): a recorder subscribes every topic (each publisher waits for it too).
+* ``record`` (bool): a recorder subscribes every topic (each publisher waits for it too);
+* ``diagnostics_period_s``: the period of the node's ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -20,53 +23,25 @@ import time
 
 from rclpy.node import Node
 
-from uwoc_ros.contract import field_topics as ft
 from uwoc_ros.contract.field_topics import FieldTopic
 from uwoc_ros.contract.messages import message_class
 from uwoc_ros.core.control.agent_pairs import make_agent_pair
 from uwoc_ros.core.world.field_schema import FieldConfig, field_config_from_params
+from uwoc_ros.nodes.field_params import declare_field_parameters, validate_set
 from uwoc_ros.nodes.qos import qos_profile
-from uwoc_ros.params import MODES, load_params
-
-#: Parameter → (default, description) of every field node.
-FIELD_PARAMETERS = {
-    'params_files': ([''], "the scenario's params files, read over config/paper.yaml "
-                     '(uwoc_field_graph: config/field.yaml)'),
-    'agent': ('oracle', 'the agent pair (core/control/agent_pairs.py)'),
-    'steps': (-1, "samples N of the run (−1: the scenario's `steps`)"),
-    'run_index': (0, "the run's random streams (run r of uwoc_sim)"),
-    'mode': ('lockstep', 'lockstep or realtime'),
-    'start_time_s': (1.0, 't_0 of the stamps [s]'),
-    'start_timeout_s': (120.0, 'longest wait for the outputs to be matched [s] (lockstep: '
-                        'then the world gives up, the robot nodes go on waiting)'),
-    'record': (True, 'a recorder subscribes every topic (each output waits for it)'),
-}
-#: The recorder's own parameters (default, description).
-RECORDER_PARAMETERS = {
-    'bag_dir': ('', 'the bag directory (required; new or empty)'),
-    'namespaces': ([ft.WORLD_NAMESPACE, *ft.ROBOT_NAMESPACES],
-                   'the namespaces recorded (and /clock)'),
-}
-
-
-def parameter_table_markdown() -> str:
-    """docs/graph.md's table of the field nodes' parameters."""
-    lines = ['| parameter | default | nodes | description |', '|---|---|---|---|']
-    for table, nodes in ((FIELD_PARAMETERS, 'all'), (RECORDER_PARAMETERS, 'recorder')):
-        for name, (default, description) in table.items():
-            lines.append(f'| `{name}` | `{default!r}` | {nodes} | {description} |')
-    return '\n'.join(lines) + '\n'
+from uwoc_ros.params import config_dir, load_params
 
 
 def load_field_scenario(files: Sequence[str]) -> FieldConfig:
-    """The validated field scenario of params files (``config/paper.yaml`` first).
+    """The validated field scenario of params files (``config/paper.yaml`` first; no file:
+    the package's ``config/field.yaml``).
 
     Raises
     ------
     ValueError
         Naming the file and key at fault, or a scenario the graph cannot run (waypoints).
     """
-    files = [f for f in files if f]
+    files = [f for f in files if f] or [str(config_dir() / 'field.yaml')]
     config = field_config_from_params(load_params(files), ', '.join(files))
     if any(robot.motion.kind == 'waypoints' for robot in config.robots):
         raise ValueError('the field graph does not read waypoint files yet: use uwoc_sim for '
@@ -75,29 +50,53 @@ def load_field_scenario(files: Sequence[str]) -> FieldConfig:
 
 
 class FieldNode(Node):
-    """A field graph node: the shared parameters, the scenario and the agent pair."""
+    """A field graph node: its parameters (:data:`uwoc_ros.params.field_nodes.
+    FIELD_NODE_USES` of ``name``) and, if it uses them, the scenario and the agent pair."""
 
     def __init__(self, name: str, namespace: str = '', **kwargs) -> None:
-        super().__init__(name, namespace=namespace, **kwargs)
-        for key, (default, _) in FIELD_PARAMETERS.items():
-            self.declare_parameter(key, default)
-        files = self.get_parameter('params_files').value or []
-        self.config = load_field_scenario(list(files))
-        self.mode = self.get_parameter('mode').value
-        if self.mode not in MODES:
-            raise ValueError(f'{self.get_fully_qualified_name()}: mode must be one of '
-                             f'{", ".join(MODES)}, got {self.mode!r}')
-        self.agent_name = self.get_parameter('agent').value
-        self.agents = make_agent_pair(self.agent_name, self.config)
-        steps = self.get_parameter('steps').value
-        self.steps = self.config.steps if steps < 0 else int(steps)
-        self.run_index = int(self.get_parameter('run_index').value)
-        self.period_ns = int(round(self.config.sample_period_s * 1e9))
-        self.start_ns = int(round(self.get_parameter('start_time_s').value * 1e9))
+        super().__init__(name, namespace=namespace,
+                         automatically_declare_parameters_from_overrides=True, **kwargs)
+        self.params = declare_field_parameters(self, name)
+        self.parameter_refusals = 0
+        self.add_on_set_parameters_callback(validate_set)
+        if 'params_files' in self.params:
+            self.config = load_field_scenario(list(self.params['params_files']))
+            self.period_ns = int(round(self.config.sample_period_s * 1e9))
+        if 'agent' in self.params:
+            self.agent_name = self.params['agent']
+            self.agents = make_agent_pair(self.agent_name, self.config)
+        if 'steps' in self.params:
+            steps = self.params['steps']
+            self.steps = self.config.steps if steps < 0 else int(steps)
+            self.run_index = int(self.params['run_index'])
+        self.mode = self.params.get('mode')
+        if 'start_time_s' in self.params:
+            self.start_ns = int(round(self.params['start_time_s'] * 1e9))
         self.finished = False
-        self.record = 1 if self.get_parameter('record').value else 0
+        self.record = 1 if self.params.get('record') else 0
         #: (publisher, subscribers it waits for) of every output.
         self.outputs: list[tuple[object, int]] = []
+
+    # ---- parameter sets: refusals logged and counted ------------------------------------
+
+    def _count_refusals(self, results, names) -> None:
+        for result, name in zip(results, names):
+            if not result.successful:
+                self.parameter_refusals += 1
+                self.get_logger().warning(f'parameter {name!r} not set: {result.reason}')
+
+    def set_parameters(self, parameter_list):
+        """rclpy's, with every refusal logged and counted (``parameter_refusals``)."""
+        results = super().set_parameters(parameter_list)
+        self._count_refusals(results, [p.name for p in parameter_list])
+        return results
+
+    def set_parameters_atomically(self, parameter_list):
+        """rclpy's (the ``~/set_parameters`` services call it), refusals logged and
+        counted."""
+        result = super().set_parameters_atomically(parameter_list)
+        self._count_refusals([result], [', '.join(p.name for p in parameter_list)])
+        return result
 
     def stamp(self, k: int) -> int:
         """t_k in nanoseconds."""
@@ -130,11 +129,11 @@ class FieldNode(Node):
         from rclpy.clock import Clock, ClockType
 
         started = time.monotonic()
-        timeout = self.get_parameter('start_timeout_s').value
         timer = None
 
         def check() -> None:
             missing = self.missing()
+            timeout = self.get_parameter('start_timeout_s').value
             if missing and (self.mode == 'lockstep' or time.monotonic() - started < timeout):
                 return
             if missing:

@@ -82,10 +82,13 @@ def _drain(node) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one field node (module docstring); its exit code."""
     import rclpy
+    from rclpy._rclpy_pybind11 import RCLError
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     from uwoc_ros.contract.topics import STATS_PREFIX
+    from uwoc_ros.nodes.base import check_params_files
+    from uwoc_ros.nodes.ros_params import one_line
 
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_at = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
@@ -96,7 +99,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
-    rclpy.init(args=['field_entry', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        check_params_files(ros_args)
+        rclpy.init(args=['field_entry', *ros_args],
+                   signal_handler_options=SignalHandlerOptions.NO)
+    except (ValueError, RCLError) as error:
+        print(f'configuration error: {one_line(error)}', file=sys.stderr)
+        return 2
     node, code = None, 0
     try:
         node = make_node(own[0], own[1] if len(own) > 1 else None)
@@ -108,7 +117,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             _quiet_spin(executor, node)
         _drain(node)
     except ValueError as error:
-        print(f'configuration error: {error}', file=sys.stderr)
+        print(f'configuration error: {one_line(error)}', file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -17,7 +17,7 @@ import time
 from uwoc_ros.bag.writer import BagWriter
 from uwoc_ros.contract import field_topics as ft
 from uwoc_ros.contract.messages import message_class
-from uwoc_ros.nodes.field_common import RECORDER_PARAMETERS, FieldNode
+from uwoc_ros.nodes.field_common import FieldNode
 from uwoc_ros.nodes.qos import qos_profile
 
 
@@ -32,13 +32,11 @@ class FieldRecorder(FieldNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('recorder', namespace=ft.WORLD_NAMESPACE, **kwargs)
-        for key, (default, _) in RECORDER_PARAMETERS.items():
-            self.declare_parameter(key, default)
-        bag_dir = self.get_parameter('bag_dir').value
+        bag_dir = self.params['bag_dir']
         if not bag_dir:
             raise ValueError(f'{self.get_fully_qualified_name()}: bag_dir is required')
         self.bag_dir = Path(bag_dir)
-        namespaces = list(self.get_parameter('namespaces').value)
+        namespaces = list(self.params['namespaces'])
         self.writer = BagWriter(self.bag_dir)
         self.received: dict[str, int] = {}
         self.subs = []

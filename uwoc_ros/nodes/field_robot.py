@@ -49,8 +49,9 @@ class RobotNode(FieldNode):
     def __init__(self, name: str, namespace: str, **kwargs) -> None:
         super().__init__(name, namespace=namespace, **kwargs)
         self.index = robot_index(self.get_namespace())
-        self.agent = self.agents[self.index]
-        self.oracle = hasattr(self.agent, 'see_truth')
+        if hasattr(self, 'agents'):
+            self.agent = self.agents[self.index]
+            self.oracle = hasattr(self.agent, 'see_truth')
         self.frame_id = f'{self.get_namespace().strip("/")}/gimbal'
         self.answered = 0
 
