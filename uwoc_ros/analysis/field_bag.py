@@ -5,19 +5,28 @@ by rosbags: :mod:`uwoc_ros.bag.reader`), rebuilds the per-sample record of the r
 (:class:`uwoc_ros.core.field_loop.FieldRecord`, one run) from ``/robot_{a,b}/truth``,
 ``/robot_{a,b}/photodiode`` and ``/world/link`` (:mod:`uwoc_ros.contract.field_topics`) and
 prints the field table of :func:`uwoc_ros.core.field_scoring.score_field`, the same table
-``uwoc_sim`` prints in-process. The scenario files give Δ, the FEC limit and the scoring
-definitions (the bag holds the numbers of the run, not its configuration).
+``uwoc_sim`` prints in-process. The scenario (Δ, the FEC limit and the scoring definitions)
+is the one the recorder stored in the bag (:mod:`uwoc_ros.bag.field_metadata`); ``--params``
+files are checked against it (a different scenario is refused). A bag without a stored
+scenario (recorded before it was stored) needs ``--params``.
 """
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+import json
 from pathlib import Path
 import sys
 
 import numpy as np
 
+from uwoc_ros.bag.field_metadata import (
+    AGENT_KEY,
+    SCENARIO_KEY,
+    read_field_custom_data,
+    scenario_json,
+)
 from uwoc_ros.bag.reader import read_bag
 from uwoc_ros.contract import field_messages as fm
 from uwoc_ros.contract import field_topics as ft
@@ -105,6 +114,37 @@ def score_bag(bag: str | Path, config: FieldConfig, agent: str = '') -> dict[str
     return score_field(record_from_bag(bag, config, agent), config.scoring)
 
 
+def bag_scenario(bag: str | Path, files: Sequence[str] = ()) -> tuple[FieldConfig, str, str]:
+    """The scenario to score ``bag`` with: (config, where it came from, the stored agent).
+
+    The bag's stored scenario; ``files`` (``--params``), when given, must give the same
+    merged parameters. A bag without a stored scenario is scored with ``files``.
+
+    Raises
+    ------
+    ValueError
+        One line: no scenario (neither stored nor given), or ``files`` differ from the stored
+        scenario (naming the first differing keys).
+    """
+    stored = read_field_custom_data(bag)
+    agent = stored.get(AGENT_KEY, '')
+    if SCENARIO_KEY not in stored:
+        if not files:
+            raise ValueError(f'{bag}: the bag stores no scenario (recorded before the field '
+                             'recorder stored it): give its --params')
+        return (field_config_from_params(load_params(files), ', '.join(files)),
+                ', '.join(files), agent)
+    flat = json.loads(stored[SCENARIO_KEY])
+    if files:
+        given = json.loads(scenario_json(load_params(files)))
+        differ = sorted(key for key in set(flat) | set(given) if flat.get(key) != given.get(key))
+        if differ:
+            raise ValueError(f'{bag}: --params {", ".join(files)} differ from the scenario '
+                             f'stored in the bag in {", ".join(differ[:5])}'
+                             f'{" ..." if len(differ) > 5 else ""}')
+    return field_config_from_params(flat, f'{bag} (stored scenario)'), 'stored in the bag', agent
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI: print the field table of a field graph's bag (exit 2 with one line on bad input)."""
     from uwoc_ros.analysis.field_sim import format_field_table
@@ -112,26 +152,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='uwoc_field_score', description=__doc__.splitlines()[0])
     parser.add_argument('bag', help='bag directory of a field graph run')
     parser.add_argument('--params', action='append', default=[],
-                        help='scenario params file(s) of the run (default config/field.yaml)')
-    parser.add_argument('--agent', default='graph', help='the column name of the table')
+                        help='scenario params file(s) of the run: checked against the '
+                        'scenario stored in the bag (needed only for a bag without one)')
+    parser.add_argument('--agent', help="the column name of the table (default the bag's "
+                        "agent, else 'graph')")
     args = parser.parse_args(argv)
-    files = args.params or [str(default_field_params())]
     try:
-        config = field_config_from_params(load_params(files), ', '.join(files))
-        scores = score_bag(args.bag, config, args.agent)
+        config, where, stored_agent = bag_scenario(args.bag, args.params)
+        agent = args.agent or stored_agent or 'graph'
+        scores = score_bag(args.bag, config, agent)
     except (ValueError, OSError) as error:
-        print(f'uwoc_field_score: {error}', file=sys.stderr)
+        print(f'uwoc_field_score: {" ".join(str(error).split())}', file=sys.stderr)
         return 2
-    print(f'bag: {args.bag} (scenario {", ".join(files)}; 1 run × {scores["steps"]} steps)')
-    print(format_field_table({args.agent: scores}))
+    print(f'bag: {args.bag} (scenario {where}; 1 run × {scores["steps"]} steps)')
+    print(format_field_table({agent: scores}))
     return 0
-
-
-def default_field_params() -> Path:
-    """``config/field.yaml`` of the package."""
-    from uwoc_ros.params import config_dir
-
-    return config_dir() / 'field.yaml'
 
 
 if __name__ == '__main__':

@@ -32,6 +32,12 @@ from uwoc_ros.nodes.qos import qos_profile
 from uwoc_ros.params import config_dir, load_params
 
 
+def scenario_files(files: Sequence[str]) -> list[str]:
+    """The params files a field node reads: the non-empty ones, else the package's
+    ``config/field.yaml``."""
+    return [f for f in files if f] or [str(config_dir() / 'field.yaml')]
+
+
 def load_field_scenario(files: Sequence[str]) -> FieldConfig:
     """The validated field scenario of params files (``config/paper.yaml`` first; no file:
     the package's ``config/field.yaml``).
@@ -41,7 +47,7 @@ def load_field_scenario(files: Sequence[str]) -> FieldConfig:
     ValueError
         Naming the file and key at fault, or a scenario the graph cannot run (waypoints).
     """
-    files = [f for f in files if f] or [str(config_dir() / 'field.yaml')]
+    files = scenario_files(files)
     config = field_config_from_params(load_params(files), ', '.join(files))
     if any(robot.motion.kind == 'waypoints' for robot in config.robots):
         raise ValueError('the field graph does not read waypoint files yet: use uwoc_sim for '

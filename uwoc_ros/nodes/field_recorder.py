@@ -6,7 +6,10 @@ new or empty directory) and ``namespaces`` (string array, default ``/world``, ``
 ``/robot_b``; ``/clock`` is always recorded). The topics are those of the field contract
 (:func:`uwoc_ros.contract.field_topics.recorded_topics`) under these namespaces, subscribed
 raw (the CDR bytes as sent) with reliable, KEEP_ALL QoS before the world starts, so nothing
-of the run is missed. Log time: the wall-clock receive time.
+of the run is missed. Log time: the wall-clock receive time. The bag's ``metadata.yaml``
+stores the run's scenario (the merged parameters of ``params_files``), agent, run index,
+steps and mode as ``custom_data`` (:mod:`uwoc_ros.bag.field_metadata`), so that the bag
+scores on its own.
 """
 
 from __future__ import annotations
@@ -14,11 +17,13 @@ from __future__ import annotations
 from pathlib import Path
 import time
 
+from uwoc_ros.bag.field_metadata import field_custom_data
 from uwoc_ros.bag.writer import BagWriter
 from uwoc_ros.contract import field_topics as ft
 from uwoc_ros.contract.messages import message_class
-from uwoc_ros.nodes.field_common import FieldNode
+from uwoc_ros.nodes.field_common import FieldNode, scenario_files
 from uwoc_ros.nodes.qos import qos_profile
+from uwoc_ros.params import load_params
 
 
 def in_namespaces(topic: str, namespaces: list[str]) -> bool:
@@ -37,7 +42,10 @@ class FieldRecorder(FieldNode):
             raise ValueError(f'{self.get_fully_qualified_name()}: bag_dir is required')
         self.bag_dir = Path(bag_dir)
         namespaces = list(self.params['namespaces'])
-        self.writer = BagWriter(self.bag_dir)
+        files = scenario_files(self.params['params_files'])
+        self.writer = BagWriter(self.bag_dir, custom_data=field_custom_data(
+            load_params(files), files, self.agent_name, self.params['run_index'],
+            self.params['steps'], self.mode))
         self.received: dict[str, int] = {}
         self.subs = []
         for name, type_name in ft.recorded_topics():
