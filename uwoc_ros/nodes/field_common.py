@@ -27,6 +27,7 @@ from uwoc_ros.contract.field_topics import FieldTopic
 from uwoc_ros.contract.messages import message_class
 from uwoc_ros.core.control.agent_pairs import make_agent_pair
 from uwoc_ros.core.world.field_schema import FieldConfig, field_config_from_params
+from uwoc_ros.nodes.field_health import FieldHealth
 from uwoc_ros.nodes.field_params import declare_field_parameters, validate_set
 from uwoc_ros.nodes.qos import qos_profile
 from uwoc_ros.params import config_dir, load_params
@@ -82,6 +83,20 @@ class FieldNode(Node):
         self.record = 1 if self.params.get('record') else 0
         #: (publisher, subscribers it waits for) of every output.
         self.outputs: list[tuple[object, int]] = []
+        self.health = (FieldHealth(self, self.params['diagnostics_period_s'])
+                       if 'diagnostics_period_s' in self.params else None)
+
+    def expected_hz(self) -> float | None:
+        """The rate of the node's events in realtime (1 / Δ); None: lockstep (any rate)."""
+        return 1.0 / self.config.sample_period_s if self.mode == 'realtime' else None
+
+    def health_state(self) -> tuple[bool, str]:
+        """(events expected now, why not) for ``/diagnostics`` (override)."""
+        return True, ''
+
+    def node_status(self) -> list:
+        """The node's own ``/diagnostics`` statuses (override)."""
+        return []
 
     # ---- parameter sets: refusals logged and counted ------------------------------------
 

@@ -13,7 +13,9 @@
   frame the LED modulates during the next sample (the world delivers it to the other robot
   only in samples whose counted BER is under the FEC limit).
 
-The robot is the node's namespace (``/robot_a``: robot 0, ``/robot_b``: robot 1).
+The robot is the node's namespace (``/robot_a``: robot 0, ``/robot_b``: robot 1). Each node's
+``/diagnostics`` (:mod:`uwoc_ros.nodes.field_health`): its frequency of estimates, commands or
+LED frames; the estimator's message delivery, the controller's step count.
 """
 
 from __future__ import annotations
@@ -55,6 +57,10 @@ class RobotNode(FieldNode):
         self.frame_id = f'{self.get_namespace().strip("/")}/gimbal'
         self.answered = 0
 
+    def health_state(self) -> tuple[bool, str]:
+        """Answers are expected from sample 0 on."""
+        return (True, '') if self.answered else (False, 'waiting for sample 0')
+
 
 class FieldEstimator(RobotNode):
     """Sample k of the robot's sensors → ``estimate`` (module docstring)."""
@@ -65,6 +71,9 @@ class FieldEstimator(RobotNode):
         if self.oracle:
             self.inputs['truth'] = {}
         self.estimate_pub = self.publisher(ft.ESTIMATE)
+        self.estimate_rate = self.health.frequency_check('estimates', self.expected_hz())
+        self.samples_seen = self.frames_received = 0
+        self.reported_frames = (0, 0)
         self.when_outputs_matched(self.subscribe_inputs)
 
     def subscribe_inputs(self) -> None:
@@ -77,10 +86,29 @@ class FieldEstimator(RobotNode):
         """Keep an input of sample k; answer once all of sample k arrived."""
         k = self.step_of(fm.stamp_of(msg))
         self.inputs[name][k] = msg
+        if name == 'photodiode':
+            self.samples_seen += 1
+            self.frames_received += int(fm.unpack_photodiode(msg)[1])
         if all(k in held for held in self.inputs.values()):
             sample = {key: held.pop(k) for key, held in self.inputs.items()}
             self.estimate_pub.publish(self.estimate(fm.stamp_of(msg), sample))
             self.answered += 1
+            self.estimate_rate.tick()
+
+    def node_status(self) -> list:
+        """Message delivery: the samples that brought the other robot's LED frame."""
+        samples = self.samples_seen - self.reported_frames[0]
+        frames = self.frames_received - self.reported_frames[1]
+        self.reported_frames = (self.samples_seen, self.frames_received)
+        values = {'Samples': self.samples_seen, 'Frames received': self.frames_received,
+                  'Samples in window': samples, 'Frames in window': frames}
+        if samples and not frames:
+            return [self.health.status('message delivery', 'warn', f'no frame from the other '
+                                       f'robot in the last {samples} samples (link down)',
+                                       values)]
+        return [self.health.status('message delivery', 'ok', f'{frames} of {samples} samples '
+                                   "brought the other robot's frame" if samples else
+                                   'no sample since the last update', values)]
 
     def estimate(self, ns: int, sample: dict):
         """The estimate of one complete sample: the sample as sensed, after the truth's LOS
@@ -117,6 +145,8 @@ class FieldController(RobotNode):
                                                    spawn_key=(self.index, AGENT_SPAWN_KEY)))
         self.command_pub = self.publisher(ft.COMMAND)
         self.message_pub = self.publisher(ft.TX_MESSAGE)
+        self.command_rate = self.health.frequency_check('commands', self.expected_hz())
+        self.last_k = -1
         self.when_outputs_matched(lambda: self.subscription(ft.ESTIMATE, self.on_estimate))
 
     def observation(self, k: int, values: np.ndarray) -> RobotObservation:
@@ -140,6 +170,14 @@ class FieldController(RobotNode):
                                                  self.frame_id))
         self.message_pub.publish(fm.pack_message(ns, np.asarray(action.tx_message)[0]))
         self.answered += 1
+        self.last_k = k
+        self.command_rate.tick()
+
+    def node_status(self) -> list:
+        """The controller's step count: the agent's steps (one per estimate)."""
+        return [self.health.status('controller steps', 'ok', f'{self.answered} steps, last '
+                                   f'sample {self.last_k}', {'Steps': self.answered,
+                                                             'Last sample': self.last_k})]
 
     def stats(self) -> dict:
         """Commands sent."""
@@ -152,6 +190,7 @@ class FieldTransmitter(RobotNode):
     def __init__(self, namespace: str, **kwargs) -> None:
         super().__init__('transmitter', namespace, **kwargs)
         self.led_pub = self.publisher(ft.LED)
+        self.frame_rate = self.health.frequency_check('LED frames')
         self.when_outputs_matched(lambda: self.subscription(ft.TX_MESSAGE, self.on_message))
 
     def on_message(self, msg) -> None:
@@ -159,6 +198,7 @@ class FieldTransmitter(RobotNode):
         self.led_pub.publish(fm.pack_message(fm.stamp_of(msg), fm.values_of(msg),
                                              f'{self.get_namespace().strip("/")}/led'))
         self.answered += 1
+        self.frame_rate.tick()
 
     def stats(self) -> dict:
         """Frames sent."""

@@ -14,7 +14,8 @@ run_field`) number for number. ``realtime``: a wall-clock timer of Δ steps the 
 robot's latest command and frame (a robot that has not answered sample k yet keeps its
 previous ones: counted as a late sample). Sample 0 goes out once every expected subscriber
 matched (lockstep: the run fails after ``start_timeout_s`` without; realtime: starts anyway);
-the node is finished after sample N.
+the node is finished after sample N. ``/diagnostics`` (:mod:`uwoc_ros.nodes.field_health`):
+the samples frequency, the late samples and the link of the latest sample.
 """
 
 from __future__ import annotations
@@ -75,6 +76,9 @@ class WorldNode(FieldNode):
         self._created = time.monotonic()
         self.start_timer = self.create_timer(0.02, self.try_start, clock=self.steady)
         self.step_timer = None
+        self.sample_rate = self.health.frequency_check('samples', self.expected_hz())
+        self.reported_late = [0, 0]
+        self.last_links: list[dict] = []
 
     # ---- start ----------------------------------------------------------------------------
 
@@ -179,6 +183,8 @@ class WorldNode(FieldNode):
                   'delivered': float(link.delivered[0]), 'mean_power': link.mean_power_w[0],
                   'snr': link.snr_db[0]} for link in world.links]
         self.link_pub.publish(fm.pack_link(ns, world.bits, links, 'world'))
+        self.sample_rate.tick()
+        self.last_links = links
         if self.mode == 'lockstep':
             self.clock_pub.publish(pack_clock(ns))
         self.k = k
@@ -187,6 +193,50 @@ class WorldNode(FieldNode):
             self.run_wall_s = time.monotonic() - self.started_wall
             if self.step_timer is not None:
                 self.step_timer.cancel()
+
+    # ---- health (/diagnostics: nodes/field_health.py) --------------------------------------
+
+    def health_state(self) -> tuple[bool, str]:
+        """Samples are expected between sample 0 and sample N."""
+        if self.finished:
+            return False, 'run complete' if self.k >= self.steps else 'gave up before sample 0'
+        if self.k < 0:
+            return False, 'waiting for the graph (sample 0)'
+        return True, ''
+
+    def node_status(self) -> list:
+        """Late samples (realtime) and the link of the latest sample."""
+        late = list(self.late_samples)
+        new = [now - before for now, before in zip(late, self.reported_late)]
+        self.reported_late = late
+        values = {f'{ns.strip("/")} late samples': n for ns, n in zip(ROBOTS, late)}
+        if self.mode == 'lockstep':
+            late_status = self.health.status('late samples', 'ok', 'lockstep: every sample '
+                                             'waits for both answers', values)
+        elif any(new):
+            late_status = self.health.status('late samples', 'warn', ', '.join(
+                f'{ns.strip("/")} {n} late' for ns, n in zip(ROBOTS, new) if n)
+                + ' since the last update (their previous answer applied)', values)
+        else:
+            late_status = self.health.status('late samples', 'ok', 'no late sample since the '
+                                             'last update', values)
+        return [late_status, self._link_status()]
+
+    def _link_status(self):
+        if not self.last_links:
+            return self.health.status('link', 'ok', 'no sample yet')
+        limit = self.config.fec_ber_limit
+        values, down = {'Sample': self.k, 'FEC BER limit': limit}, []
+        for direction, link in zip(fm.LINK_DIRECTIONS, self.last_links):
+            for key in ('delivered', 'window_ber', 'snr'):
+                values[f'{direction} {key}'] = float(link[key])
+            if link['delivered'] < 0.5:
+                down.append(f'{direction} down (window BER {float(link["window_ber"]):.3g})')
+        if down:
+            return self.health.status('link', 'warn', f'sample {self.k}: {", ".join(down)}',
+                                      values)
+        return self.health.status('link', 'ok', f'sample {self.k}: both directions delivered',
+                                  values)
 
     def stats(self) -> dict:
         """Steps, wall time and late samples (realtime)."""
