@@ -130,3 +130,27 @@
         final_fraction: 0.2                    # last 20 % of the run (the anchor's metric)
         lock_deadline_s: 5.0                   # not locked by 5 s (issue 15's p99 target):
                                                # unavailable from then on
+      estimator:                    # the scanning agent's tuning (optional keys; docs/field.md)
+        turns:                      # used where the agent takes turns (Vd averaged over the
+                                    # whole sample, fading on: this file); measured against
+                                    # simultaneous scans: docs/estimator.md, "Turn-taking"
+          block_samples: 16         # 1.6 s per turn (1000-run measurement, commit 1f9fc59)
+          return_samples: 4         # the last 4 of a turn return to the centre (assumption:
+                                    # the servo settles, the other sees the LED still)
+          scan:
+            points: 16              # a slow 16-point circle (flown by this servo)
+            slot_periods: [1, 1]    # both robots on the same circle, in their own turns
+            radius_link_down_rad: 0.17453292519943295  # 10° while no message arrives
+            radius_max_rad: 0.17453292519943295        # at most 10° with the link up
+            radius_std_factor: 16.0                    # radius = 16 angle std (fading: a scan
+                                                       # of radius r learns ~ r² through it)
+            lock_std_rad: 0.007853981633974483         # 0.45°: under it the scan floor (0.3°)
+          search:
+            step_rad: 0.10471975511965978              # 6° of spiral per sample
+            spacing_rad: 0.17453292519943295           # 10° between the spiral's turns
+        search:
+          max_rad: 0.6981317007977318                  # 40°: the spiral's reach (assumption)
+        link:
+          lost_snr: 10.0            # a sample under 10 photodiode noise stds is weak
+          acquire_snr: 20.0         # back to tracking over 20 stds (assumption)
+          lost_samples: 3           # 3 weak samples in a row: the link is lost (0.3 s)

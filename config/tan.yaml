@@ -124,3 +124,12 @@
         divergence_rad: 0.34906585040          # 20°
         final_fraction: 0.2                    # last 20 % (their metric)
         lock_deadline_s: 30.0                  # 60 iterations (assumption)
+      estimator:                    # the scanning agent's tuning (optional keys; docs/field.md;
+                                    # field.estimator.turns.* do not apply: the servo is at
+                                    # rest when Vd is read, the robots scan simultaneously)
+        search:
+          max_rad: 0.6981317007977318                  # 40°: the spiral's reach (assumption)
+        link:
+          lost_snr: 10.0            # a sample under 10 photodiode noise stds is weak
+          acquire_snr: 20.0         # back to tracking over 20 stds (assumption)
+          lost_samples: 3           # 3 weak samples in a row: the link is lost (1.5 s here)

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from uwoc_ros.core.control.agent_pairs import get_agent_pair, make_agent_pair
+from uwoc_ros.core.control.field_agents import estimator_tuning
 from uwoc_ros.core.field_loop import FieldRecord, merge_records, run_field
 from uwoc_ros.core.field_scoring import score_field
 from uwoc_ros.core.world.field_schema import (
@@ -97,9 +98,11 @@ def _header_lines(path: Path) -> int:
 
 def load_field_config(params: Mapping[str, Any], sources: Sequence[str | Path] = ()
                       ) -> tuple[FieldConfig, tuple[np.ndarray | None, np.ndarray | None]]:
-    """The validated field scenario of a flat parameter mapping and its waypoint tables."""
+    """The validated field scenario of a flat parameter mapping and its waypoint tables (the
+    ``field.estimator.*`` keys checked against each other here too, whatever the agents)."""
     source = ', '.join(str(s) for s in sources)
     config = field_config_from_params(params, source)
+    estimator_tuning(config)
     dirs = [Path(s).resolve().parent for s in sources]
     waypoints = tuple(read_waypoints(robot.motion.waypoints_csv, dirs)
                       if robot.motion.kind == 'waypoints' else None for robot in config.robots)
@@ -363,10 +366,10 @@ DOCS_END = '<!-- END GENERATED FIELD PARAMETERS -->'
 def parameter_table_markdown() -> str:
     """Markdown table of every ``field.*`` key (type, unit, range, description), generated
     from :data:`FIELD_SCHEMA` for docs/field.md (a test keeps the page current)."""
-    from uwoc_ros.core.world.field_schema import FIELD_SCHEMA
+    from uwoc_ros.core.control.field_agents import estimator_defaults
+    from uwoc_ros.core.world.field_schema import ESTIMATOR_SCHEMA, FIELD_SCHEMA
 
-    lines = ['| parameter | type | unit | range | description |', '|---|---|---|---|---|']
-    for spec in FIELD_SCHEMA:
+    def row(spec, suffix: str = '', note: str = '') -> str:
         parts = []
         if spec.choices:
             parts.append(' \\| '.join(spec.choices))
@@ -376,13 +379,26 @@ def parameter_table_markdown() -> str:
             parts.append(f'≤ {spec.max_value:g}')
         if spec.length:
             parts.append(f'{spec.length} elements')
-        lines.append(f'| `{spec.name}` | {spec.type} | {spec.unit} | {", ".join(parts)} | '
-                     f'{spec.description} |')
+        return (f'| `{spec.name}`{suffix} | {spec.type} | {spec.unit} | {", ".join(parts)} | '
+                f'{spec.description}{note} |')
+
+    lines = ['| parameter | type | unit | range | description |', '|---|---|---|---|---|']
+    lines.extend(row(spec) for spec in FIELD_SCHEMA)
     groups = ', '.join(f'`{group}`' for group in HARDWARE_GROUPS)
     lines.append(f'| `field.robot_a.<group>.<key>`, `field.robot_b.<group>.<key>` (optional) | '
                  f'as `field.<group>.<key>` | as it | as it | that robot alone: its own value of '
                  f'a hardware key (<group>: {groups}); default: the shared key |')
+    defaults = estimator_defaults()
+    lines.extend(row(spec, ' (optional)',
+                     f'; default {_default_text(defaults[spec.name], spec.unit)}')
+                 for spec in ESTIMATOR_SCHEMA)
     return '\n'.join(lines) + '\n'
+
+
+def _default_text(value, unit: str) -> str:
+    if isinstance(value, tuple):
+        return '[' + ', '.join(f'{item:g}' for item in value) + ']'
+    return f'{value:.6g}' + (f' ({math.degrees(value):.3g}°)' if unit == 'rad' else '')
 
 
 def update_parameter_docs(path: str | Path) -> bool:

@@ -45,7 +45,7 @@ from uwoc_ros.core.control.scanning_agent import (
     ScanningAgentConfig,
 )
 from uwoc_ros.core.estimation.field_ekf import ScanningEkfConfig
-from uwoc_ros.core.world.field_schema import FieldConfig, RobotConfig
+from uwoc_ros.core.world.field_schema import ESTIMATOR_PREFIX, FieldConfig, RobotConfig
 from uwoc_ros.core.world.gimbal import BRAKING_MARGIN
 from uwoc_ros.core.world.photodiode import on_current_for_ber, vd_noise_std_v
 
@@ -97,6 +97,70 @@ TURN_TAKING = {
     'radius_std_factor': 16.0,
     'lock_std_rad': math.radians(0.45),
 }
+
+
+#: The ``field.estimator.*`` keys (``field_schema.ESTIMATOR_SCHEMA``) and the
+#: ``ScanningAgentConfig`` field each sets; the ``turns.*`` ones set :data:`TURN_TAKING`'s
+#: entries (where the agent takes turns), the others apply everywhere.
+ESTIMATOR_KEYS = {
+    'turns.block_samples': 'link_down_block',
+    'turns.return_samples': 'turn_return_samples',
+    'turns.scan.points': 'scan_points',
+    'turns.scan.slot_periods': 'slot_periods',
+    'turns.scan.radius_link_down_rad': 'radius_link_down_rad',
+    'turns.scan.radius_max_rad': 'radius_max_rad',
+    'turns.scan.radius_std_factor': 'radius_std_factor',
+    'turns.scan.lock_std_rad': 'lock_std_rad',
+    'turns.search.step_rad': 'search_step_rad',
+    'turns.search.spacing_rad': 'search_spacing_rad',
+    'search.max_rad': 'search_max_rad',
+    'link.lost_snr': 'lost_snr',
+    'link.acquire_snr': 'acquire_snr',
+    'link.lost_samples': 'lost_samples',
+}
+
+
+def estimator_defaults() -> dict[str, object]:
+    """Each ``field.estimator.*`` key's built-in value (the value of an absent key)."""
+    base = ScanningAgentConfig()
+    return {ESTIMATOR_PREFIX + key: TURN_TAKING[name] if key.startswith('turns.')
+            else getattr(base, name) for key, name in ESTIMATOR_KEYS.items()}
+
+
+def estimator_tuning(config: FieldConfig) -> tuple[dict[str, object], dict[str, object]]:
+    """The turn-taking entries and the everywhere entries of ``ScanningAgentConfig`` that the
+    scenario's ``field.estimator.*`` keys give, checked against each other (with the built-in
+    value of an absent key).
+
+    Raises
+    ------
+    ValueError
+        One line naming the key and the file.
+    """
+    given = dict(config.estimator)
+    merged = {**estimator_defaults(), **given}
+    where = f' (in {config.source})' if config.source else ''
+
+    def check(ok: bool, key: str, relation: str, other: str) -> None:
+        name, other_name = ESTIMATOR_PREFIX + key, ESTIMATOR_PREFIX + other
+        if not ok:
+            raise ValueError(f'{name} = {merged[name]!r} must be {relation} {other_name} = '
+                             f'{merged[other_name]!r}{where}')
+
+    check(merged[ESTIMATOR_PREFIX + 'turns.return_samples']
+          < merged[ESTIMATOR_PREFIX + 'turns.block_samples'], 'turns.return_samples', '<',
+          'turns.block_samples')
+    check(merged[ESTIMATOR_PREFIX + 'link.lost_snr']
+          <= merged[ESTIMATOR_PREFIX + 'link.acquire_snr'], 'link.acquire_snr', '>=',
+          'link.lost_snr')
+    if merged[ESTIMATOR_PREFIX + 'turns.scan.radius_max_rad'] < FADING_SCAN['radius_min_rad']:
+        raise ValueError(f'{ESTIMATOR_PREFIX}turns.scan.radius_max_rad must be >= the scan '
+                         f'floor {FADING_SCAN["radius_min_rad"]!r} rad{where}')
+    turns, everywhere = {}, {}
+    for name, value in given.items():
+        key = name[len(ESTIMATOR_PREFIX):]
+        (turns if key.startswith('turns.') else everywhere)[ESTIMATOR_KEYS[key]] = value
+    return turns, everywhere
 
 
 def window_mean_relative_std(scintillation_index: float, coherence_time_s: float,
@@ -176,15 +240,22 @@ def scanning_agent_config(config: FieldConfig, robot: int) -> ScanningAgentConfi
                             moving_s)
     # Vd averaged while the servo moves: take where the encoders say it pointed
     measured = 0.5 if window_s >= config.sample_period_s else None
+    turns, everywhere = estimator_tuning(config)
     moving = {} if measured is None else dict(MOVING_SERVO, **(
-        dict(FADING_SCAN, **TURN_TAKING) if relative > 0 else {}))
-    return ScanningAgentConfig(**moving,
-                               scan_slot=robot, signal_offset_v=offset_v,
-                               measured_offset_weight=measured,
-                               delayed_update=measured is not None,
-                               required_signal_v=required_v,
-                               max_step_rad=min(SCANNING_MAX_STEP_RAD, max(reach, 1e-6)),
-                               ekf=ekf)
+        {**FADING_SCAN, **TURN_TAKING, **turns} if relative > 0 else {}))
+    try:
+        return ScanningAgentConfig(**{**moving, **everywhere},
+                                   scan_slot=robot, signal_offset_v=offset_v,
+                                   measured_offset_weight=measured,
+                                   delayed_update=measured is not None,
+                                   required_signal_v=required_v,
+                                   max_step_rad=min(SCANNING_MAX_STEP_RAD, max(reach, 1e-6)),
+                                   ekf=ekf)
+    except ValueError as error:
+        if not config.estimator:
+            raise
+        where = f' (in {config.source})' if config.source else ''
+        raise ValueError(f'{ESTIMATOR_PREFIX}*{where}: {error}') from error
 
 
 def make_field_agents(name: str, config: FieldConfig) -> list:
@@ -211,5 +282,6 @@ def make_field_agents(name: str, config: FieldConfig) -> list:
     raise ValueError(f'unknown field agent {name!r}; known: {", ".join(FIELD_AGENT_NAMES)}')
 
 
-__all__ = ['DEFAULT_FIELD_AGENTS', 'FIELD_AGENT_NAMES', 'MESSAGE_WIDTH', 'make_field_agents',
+__all__ = ['DEFAULT_FIELD_AGENTS', 'ESTIMATOR_KEYS', 'FIELD_AGENT_NAMES', 'MESSAGE_WIDTH',
+           'estimator_defaults', 'estimator_tuning', 'make_field_agents',
            'scanning_agent_config', 'servo_reach_rad', 'window_mean_relative_std']

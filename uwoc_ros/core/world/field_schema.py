@@ -6,9 +6,11 @@ The hardware (``field.led``, ``field.receiver``, ``field.frontend``, ``field.gim
 ``field.imu``: :data:`HARDWARE_GROUPS`) is shared by both robots unless a robot has its own
 value: any hardware key may also be given as ``field.robot_a.<group>.<key>`` or
 ``field.robot_b.<group>.<key>`` (:data:`ROBOT_HARDWARE_SCHEMA`: the same type, unit and range),
-which sets it for that robot alone. Each robot has its own motion (``field.robot_a.motion``,
-``field.robot_b.motion``). An unknown key is refused with a one-line error naming it. Angles
-are radians (REP-103); the files give degrees in comments.
+which sets it for that robot alone. The scanning estimator's tuning (``field.estimator.*``:
+:data:`ESTIMATOR_SCHEMA`) is optional: an absent key is the agent's built-in value. Each robot
+has its own motion (``field.robot_a.motion``, ``field.robot_b.motion``). An unknown key is
+refused with a one-line error naming it. Angles are radians (REP-103); the files give degrees
+in comments.
 """
 
 from __future__ import annotations
@@ -159,6 +161,52 @@ FIELD_SCHEMA: tuple[ParamSpec, ...] = (
 
 FIELD_SCHEMA_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in FIELD_SCHEMA}
 
+#: Prefix of the scanning estimator's tuning keys (optional; absent: the agent's default,
+#: ``core/control/field_agents.py``, which also checks the keys against each other).
+ESTIMATOR_PREFIX = PREFIX + 'estimator.'
+_TURNS = 'turn-taking only: '
+
+
+def _est(name: str, description: str, unit: str = '-', low: float | None = 0.0,
+         high: float | None = None, positive: bool = False, kind: str = 'double',
+         length: int | None = None) -> ParamSpec:
+    return _num('estimator.' + name, description, unit, low, high, positive, kind, length)
+
+
+#: The scanning estimator's tuning (``scanning`` agent; docs/field.md): optional keys, each
+#: the value the agent takes in place of its built-in one. ``turns.*`` apply only where the
+#: agent takes turns (Vd averaged over the whole sample and fading on, as in field.yaml).
+ESTIMATOR_SCHEMA: tuple[ParamSpec, ...] = (
+    _est('turns.block_samples', _TURNS + 'samples of one turn (scan_patterns.turn_schedule)',
+         'samples', 1, 10000, kind='integer'),
+    _est('turns.return_samples', _TURNS + 'samples at the end of a turn spent returning to the '
+         'centre (< turns.block_samples)', 'samples', 0, 10000, kind='integer'),
+    _est('turns.scan.points', _TURNS + 'points of one scan circle', 'samples', 1, 10000,
+         kind='integer'),
+    _est('turns.scan.slot_periods', _TURNS + 'circle periods of slot 0 and 1 (P1)', '-', 1,
+         100, kind='integer_array', length=2),
+    _est('turns.scan.radius_link_down_rad', _TURNS + 'scan radius with the link down', 'rad',
+         high=math.pi / 2, positive=True),
+    _est('turns.scan.radius_max_rad', _TURNS + 'largest scan radius (P2)', 'rad',
+         high=math.pi / 2, positive=True),
+    _est('turns.scan.radius_std_factor', _TURNS + 'scan radius per angle std (P2)', '-'),
+    _est('turns.scan.lock_std_rad', _TURNS + 'angle std under which the scan drops to its '
+         'floor (P2; 0: never)', 'rad', high=math.pi / 2),
+    _est('turns.search.step_rad', _TURNS + 'spiral search: arc per sample (P3)', 'rad',
+         high=math.pi, positive=True),
+    _est('turns.search.spacing_rad', _TURNS + 'spiral search: spacing of the turns (P3)',
+         'rad', high=math.pi, positive=True),
+    _est('search.max_rad', 'spiral search: largest distance from its origin (P3)', 'rad',
+         high=math.pi, positive=True),
+    _est('link.lost_snr', 'lost link: a sample under this many photodiode noise stds is weak',
+         '-', positive=True),
+    _est('link.acquire_snr', 'back to tracking at the first sample over this many noise stds '
+         '(>= link.lost_snr)', '-', positive=True),
+    _est('link.lost_samples', 'lost link: consecutive weak samples before the search',
+         'samples', 1, 100000, kind='integer'),
+)
+ESTIMATOR_SCHEMA_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in ESTIMATOR_SCHEMA}
+
 #: The groups of keys that are a robot's hardware: shared, or given per robot.
 HARDWARE_GROUPS = ('led', 'receiver', 'frontend', 'gimbal', 'imu')
 
@@ -249,11 +297,16 @@ class FieldConfig:
     bubbles: BubbleConfig
     robots: tuple[RobotConfig, RobotConfig]
     scoring: ScoringConfig
+    #: The ``field.estimator.*`` keys given (name, value), sorted; absent ones: the agent's.
+    estimator: tuple[tuple[str, Any], ...] = ()
+    #: Where the keys came from (a file name), for the agents' error messages.
+    source: str = ''
 
 
 def validate_field_params(params: Mapping[str, Any], source: str = '') -> dict[str, Any]:
     """Validate the ``field.*`` keys of a flat mapping; every shared key must be present, the
-    per-robot hardware keys (:data:`ROBOT_HARDWARE_SCHEMA`) are optional.
+    per-robot hardware keys (:data:`ROBOT_HARDWARE_SCHEMA`) and the estimator's
+    (:data:`ESTIMATOR_SCHEMA`) are optional.
 
     Raises
     ------
@@ -265,10 +318,12 @@ def validate_field_params(params: Mapping[str, Any], source: str = '') -> dict[s
     for name, value in params.items():
         if not name.startswith(PREFIX):
             continue
-        spec = FIELD_SCHEMA_BY_NAME.get(name) or ROBOT_HARDWARE_SCHEMA_BY_NAME.get(name)
+        spec = FIELD_SCHEMA_BY_NAME.get(name) or ROBOT_HARDWARE_SCHEMA_BY_NAME.get(name) \
+            or ESTIMATOR_SCHEMA_BY_NAME.get(name)
         if spec is None:
             close = difflib.get_close_matches(
-                name, [*FIELD_SCHEMA_BY_NAME, *ROBOT_HARDWARE_SCHEMA_BY_NAME], n=1)
+                name, [*FIELD_SCHEMA_BY_NAME, *ROBOT_HARDWARE_SCHEMA_BY_NAME,
+                       *ESTIMATOR_SCHEMA_BY_NAME], n=1)
             hint = f' (did you mean {close[0]!r}?)' if close else ''
             raise ValueError(f'unknown parameter {name!r}{where}{hint}')
         checked[name] = spec.validate(value, source)
@@ -376,4 +431,7 @@ def field_config_from_params(params: Mapping[str, Any], source: str = '') -> Fie
         scoring=_group(p, 'scoring', ScoringConfig, (
             'error_threshold_rad', 'acquisition_window_s', 'divergence_rad', 'final_fraction',
             'lock_deadline_s')),
+        estimator=tuple(sorted((name, value) for name, value in p.items()
+                               if name in ESTIMATOR_SCHEMA_BY_NAME)),
+        source=source,
     )
