@@ -28,7 +28,10 @@ How ``scanning`` reads the scenario (docs/field.md, "Our estimator and the ancho
   encoders measured (mean of both ends of the sample) instead of the commanded one, and
   each robot sends the scan it measured and uses its own sample one sample late, with the
   other's measured scan (``ScanningAgentConfig.delayed_update``): the servo does not fly the
-  commanded scan within a sample, so the commanded one biases the other's model.
+  commanded scan within a sample, so the commanded one biases the other's model;
+* the tuning: the optional ``field.estimator.*`` keys (``field_schema.ESTIMATOR_SCHEMA``,
+  :data:`ESTIMATOR_KEYS`) in place of the built-in values, checked against each other by
+  :func:`estimator_tuning` (one line naming the key and the file).
 """
 
 from __future__ import annotations
@@ -84,7 +87,9 @@ FADING_SCAN = {
 #: (flown by this servo) while the link is down and at most 10 deg after, and a spiral search
 #: of 6 deg per sample and 10 deg between turns, advancing in the own block only; once
 #: the link is up 16 std (not 8) up to 10 deg until the std is under 0.45 deg (not 0.4).
-#: Measured against the simultaneous scans above: docs/estimator.md, "Turn-taking".
+#: Measured against the simultaneous scans above: docs/estimator.md, "Turn-taking". These are
+#: the built-in values of the ``field.estimator.turns.*`` keys (:data:`ESTIMATOR_KEYS`), which
+#: a scenario may set (config/field.yaml does, with these values).
 TURN_TAKING = {
     'turn_return_samples': 4,
     'link_down_block': 16,
