@@ -148,6 +148,13 @@
           search:
             step_rad: 0.10471975511965978              # 6° of spiral per sample
             spacing_rad: 0.17453292519943295           # 10° between the spiral's turns
+          max_step_rad: 0.05235987755982989            # 3° centre step per sample in a turn
+          log_gain_std: 1.0         # the log gain restarts at each own turn (the other moved)
+        scan:
+          radius_resolution_rad: 0.026179938779914945  # radius in 1.5° quanta (assumption)
+        control:
+          gain: 1.0                 # u = e_hat: the whole estimated error in one step
+        observability_window_samples: 8                # the observability figure's window
         search:
           max_rad: 0.6981317007977318                  # 40°: the spiral's reach (assumption)
         link:

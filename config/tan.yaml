@@ -127,6 +127,23 @@
       estimator:                    # the scanning agent's tuning (optional keys; docs/field.md;
                                     # field.estimator.turns.* do not apply: the servo is at
                                     # rest when Vd is read, the robots scan simultaneously)
+        at_rest:                    # both robots scan all the time, on orthogonal circles
+          scan:
+            points: 8               # an 8-point circle (their scan: 8 of 16 iterations)
+            slot_harmonics: [1, 3]  # robot A at harmonic 1, robot B at 3: orthogonal
+            slot_periods: [1, 1]
+            radius_std_factor: 1.0  # radius = 1 angle std (P2)
+            radius_min_rad: 0.004363323129985824       # 0.25° floor (the error counts it)
+            radius_max_rad: 0.05235987755982989        # at most 3°
+            radius_link_down_rad: 0.008726646259971648 # 0.5° while no message arrives
+            lock_std_rad: 0.0                          # no lock value: the rule alone
+          control:
+            max_std_rad: 0.017453292519943295          # move once the angle std is < 1°
+        scan:
+          radius_resolution_rad: 0.026179938779914945  # radius in 1.5° quanta (assumption)
+        control:
+          gain: 1.0                 # u = e_hat: the whole estimated error in one step
+        observability_window_samples: 8                # the observability figure's window
         search:
           max_rad: 0.6981317007977318                  # 40°: the spiral's reach (assumption)
         link:

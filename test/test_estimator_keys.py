@@ -84,6 +84,12 @@ def test_everywhere_keys_apply_in_tan_and_turn_keys_do_not():
     cfg = scanning_agent_config(config, 1)
     assert cfg.lost_samples == 7 and cfg.search_max_rad == math.radians(20.0)
     assert cfg.link_down_block == scanning_agent_config(field_config(TAN), 1).link_down_block
+    tan = scanning_agent_config(field_config(TAN, **{
+        'field.estimator.at_rest.scan.points': 16,
+        'field.estimator.at_rest.scan.slot_harmonics': [1, 5]}), 1)
+    assert tan.scan_points == 16 and tan.slot_harmonics == (1, 5)
+    assert scanning_agent_config(field_config(**{
+        'field.estimator.at_rest.scan.points': 5}), 0).scan_points == 16   # field.yaml: turns
     cfg = scanning_agent_config(field_config(**{
         'field.estimator.turns.scan.radius_std_factor': 4.0,
         'field.estimator.turns.scan.lock_std_rad': 0.0}), 0)
@@ -96,6 +102,8 @@ def test_everywhere_keys_apply_in_tan_and_turn_keys_do_not():
     ('turns.scan.slot_periods', [1], 'field.estimator.turns.scan.slot_periods.*2 elements'),
     ('turns.scan.radius_max_rad', -0.1, 'field.estimator.turns.scan.radius_max_rad.*> 0'),
     ('link.lost_snr', 'high', 'field.estimator.link.lost_snr.*expected a number'),
+    ('control.gain', 1.5, 'field.estimator.control.gain.*must be <= 1.0'),
+    ('at_rest.scan.points', 2, 'field.estimator.at_rest.scan.points.*must be >= 3'),
 ])
 def test_bad_values_are_refused_naming_the_key_and_file(key, value, message):
     with pytest.raises(ValueError, match=message) as error:
@@ -110,6 +118,9 @@ def test_bad_values_are_refused_naming_the_key_and_file(key, value, message):
      'field.estimator.turns.return_samples = 4 must be < field.estimator.turns.block_samples'),
     ({'link.lost_snr': 30.0},
      'field.estimator.link.acquire_snr = 20.0 must be >= field.estimator.link.lost_snr'),
+    ({'at_rest.scan.radius_min_rad': 0.1},
+     'field.estimator.at_rest.scan.radius_max_rad = 0.05235987755982989 must be >= '
+     'field.estimator.at_rest.scan.radius_min_rad = 0.1'),
     ({'turns.scan.radius_max_rad': 1e-3},
      'field.estimator.turns.scan.radius_max_rad must be >= the scan floor'),
 ])

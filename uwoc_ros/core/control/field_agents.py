@@ -118,6 +118,20 @@ ESTIMATOR_KEYS = {
     'turns.scan.lock_std_rad': 'lock_std_rad',
     'turns.search.step_rad': 'search_step_rad',
     'turns.search.spacing_rad': 'search_spacing_rad',
+    'turns.max_step_rad': 'turn_max_step_rad',
+    'turns.log_gain_std': 'turn_log_gain_std',
+    'at_rest.scan.points': 'scan_points',
+    'at_rest.scan.slot_harmonics': 'slot_harmonics',
+    'at_rest.scan.slot_periods': 'slot_periods',
+    'at_rest.scan.radius_std_factor': 'radius_std_factor',
+    'at_rest.scan.radius_min_rad': 'radius_min_rad',
+    'at_rest.scan.radius_max_rad': 'radius_max_rad',
+    'at_rest.scan.radius_link_down_rad': 'radius_link_down_rad',
+    'at_rest.scan.lock_std_rad': 'lock_std_rad',
+    'at_rest.control.max_std_rad': 'control_max_std_rad',
+    'scan.radius_resolution_rad': 'radius_resolution_rad',
+    'control.gain': 'proportional_gain',
+    'observability_window_samples': 'observability_window',
     'search.max_rad': 'search_max_rad',
     'link.lost_snr': 'lost_snr',
     'link.acquire_snr': 'acquire_snr',
@@ -128,14 +142,15 @@ ESTIMATOR_KEYS = {
 def estimator_defaults() -> dict[str, object]:
     """Each ``field.estimator.*`` key's built-in value (the value of an absent key)."""
     base = ScanningAgentConfig()
-    return {ESTIMATOR_PREFIX + key: TURN_TAKING[name] if key.startswith('turns.')
-            else getattr(base, name) for key, name in ESTIMATOR_KEYS.items()}
+    return {ESTIMATOR_PREFIX + key: TURN_TAKING.get(name, getattr(base, name))
+            if key.startswith('turns.') else getattr(base, name)
+            for key, name in ESTIMATOR_KEYS.items()}
 
 
-def estimator_tuning(config: FieldConfig) -> tuple[dict[str, object], dict[str, object]]:
-    """The turn-taking entries and the everywhere entries of ``ScanningAgentConfig`` that the
-    scenario's ``field.estimator.*`` keys give, checked against each other (with the built-in
-    value of an absent key).
+def estimator_tuning(config: FieldConfig) -> dict[str, dict[str, object]]:
+    """The entries of ``ScanningAgentConfig`` that the scenario's ``field.estimator.*`` keys
+    give, by where they apply (``turns``, ``at_rest``, ``everywhere``), checked against each
+    other (with the built-in value of an absent key).
 
     Raises
     ------
@@ -161,11 +176,15 @@ def estimator_tuning(config: FieldConfig) -> tuple[dict[str, object], dict[str, 
     if merged[ESTIMATOR_PREFIX + 'turns.scan.radius_max_rad'] < FADING_SCAN['radius_min_rad']:
         raise ValueError(f'{ESTIMATOR_PREFIX}turns.scan.radius_max_rad must be >= the scan '
                          f'floor {FADING_SCAN["radius_min_rad"]!r} rad{where}')
-    turns, everywhere = {}, {}
+    check(merged[ESTIMATOR_PREFIX + 'at_rest.scan.radius_min_rad']
+          <= merged[ESTIMATOR_PREFIX + 'at_rest.scan.radius_max_rad'],
+          'at_rest.scan.radius_max_rad', '>=', 'at_rest.scan.radius_min_rad')
+    groups: dict[str, dict[str, object]] = {'turns': {}, 'at_rest': {}, 'everywhere': {}}
     for name, value in given.items():
         key = name[len(ESTIMATOR_PREFIX):]
-        (turns if key.startswith('turns.') else everywhere)[ESTIMATOR_KEYS[key]] = value
-    return turns, everywhere
+        group = key.split('.')[0] if key.split('.')[0] in groups else 'everywhere'
+        groups[group][ESTIMATOR_KEYS[key]] = value
+    return groups
 
 
 def window_mean_relative_std(scintillation_index: float, coherence_time_s: float,
@@ -245,11 +264,11 @@ def scanning_agent_config(config: FieldConfig, robot: int) -> ScanningAgentConfi
                             moving_s)
     # Vd averaged while the servo moves: take where the encoders say it pointed
     measured = 0.5 if window_s >= config.sample_period_s else None
-    turns, everywhere = estimator_tuning(config)
-    moving = {} if measured is None else dict(MOVING_SERVO, **(
-        {**FADING_SCAN, **TURN_TAKING, **turns} if relative > 0 else {}))
+    tuning = estimator_tuning(config)
+    moving = tuning['at_rest'] if measured is None else dict(MOVING_SERVO, **(
+        {**FADING_SCAN, **TURN_TAKING, **tuning['turns']} if relative > 0 else {}))
     try:
-        return ScanningAgentConfig(**{**moving, **everywhere},
+        return ScanningAgentConfig(**{**moving, **tuning['everywhere']},
                                    scan_slot=robot, signal_offset_v=offset_v,
                                    measured_offset_weight=measured,
                                    delayed_update=measured is not None,

@@ -165,6 +165,7 @@ FIELD_SCHEMA_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in FIELD_
 #: ``core/control/field_agents.py``, which also checks the keys against each other).
 ESTIMATOR_PREFIX = PREFIX + 'estimator.'
 _TURNS = 'turn-taking only: '
+_AT_REST = 'servo at rest when Vd is read only (tan.yaml): '
 
 
 def _est(name: str, description: str, unit: str = '-', low: float | None = 0.0,
@@ -175,13 +176,14 @@ def _est(name: str, description: str, unit: str = '-', low: float | None = 0.0,
 
 #: The scanning estimator's tuning (``scanning`` agent; docs/field.md): optional keys, each
 #: the value the agent takes in place of its built-in one. ``turns.*`` apply only where the
-#: agent takes turns (Vd averaged over the whole sample and fading on, as in field.yaml).
+#: agent takes turns (Vd averaged over the whole sample and fading on, as in field.yaml),
+#: ``at_rest.*`` only where the servo is at rest when Vd is read (tan.yaml).
 ESTIMATOR_SCHEMA: tuple[ParamSpec, ...] = (
     _est('turns.block_samples', _TURNS + 'samples of one turn (scan_patterns.turn_schedule)',
          'samples', 1, 10000, kind='integer'),
     _est('turns.return_samples', _TURNS + 'samples at the end of a turn spent returning to the '
          'centre (< turns.block_samples)', 'samples', 0, 10000, kind='integer'),
-    _est('turns.scan.points', _TURNS + 'points of one scan circle', 'samples', 1, 10000,
+    _est('turns.scan.points', _TURNS + 'points of one scan circle', 'samples', 3, 10000,
          kind='integer'),
     _est('turns.scan.slot_periods', _TURNS + 'circle periods of slot 0 and 1 (P1)', '-', 1,
          100, kind='integer_array', length=2),
@@ -196,6 +198,33 @@ ESTIMATOR_SCHEMA: tuple[ParamSpec, ...] = (
          high=math.pi, positive=True),
     _est('turns.search.spacing_rad', _TURNS + 'spiral search: spacing of the turns (P3)',
          'rad', high=math.pi, positive=True),
+    _est('turns.max_step_rad', _TURNS + 'largest centre step per sample in an active turn',
+         'rad', high=math.pi / 2, positive=True),
+    _est('turns.log_gain_std', _TURNS + 'std added to the log gain at the start of an own '
+         'turn with the link down', '-'),
+    _est('at_rest.scan.points', _AT_REST + 'points of one scan circle', 'samples', 3, 10000,
+         kind='integer'),
+    _est('at_rest.scan.slot_harmonics', _AT_REST + 'circle harmonic of slot 0 and 1 (P1; '
+         'coprime with the points, under half of them)', '-', 1, 100, kind='integer_array',
+         length=2),
+    _est('at_rest.scan.slot_periods', _AT_REST + 'circle periods of slot 0 and 1 (P1)', '-', 1,
+         100, kind='integer_array', length=2),
+    _est('at_rest.scan.radius_std_factor', _AT_REST + 'scan radius per angle std (P2)', '-'),
+    _est('at_rest.scan.radius_min_rad', _AT_REST + 'smallest scan radius (P2)', 'rad',
+         high=math.pi / 2, positive=True),
+    _est('at_rest.scan.radius_max_rad', _AT_REST + 'largest scan radius (P2; >= '
+         'at_rest.scan.radius_min_rad)', 'rad', high=math.pi / 2, positive=True),
+    _est('at_rest.scan.radius_link_down_rad', _AT_REST + 'scan radius with the link down',
+         'rad', high=math.pi / 2, positive=True),
+    _est('at_rest.scan.lock_std_rad', _AT_REST + 'angle std under which the scan drops to '
+         'at_rest.scan.radius_min_rad (P2; 0: never)', 'rad', high=math.pi / 2),
+    _est('at_rest.control.max_std_rad', _AT_REST + 'the centre moves once the angle std is '
+         'under this', 'rad', high=math.pi, positive=True),
+    _est('scan.radius_resolution_rad', 'scan radius quantum (P2)', 'rad', high=math.pi / 2,
+         positive=True),
+    _est('control.gain', 'G of the centre step u = G e_hat', '-', high=1.0, positive=True),
+    _est('observability_window_samples', 'samples stacked for the observability figure',
+         'samples', 1, 10000, kind='integer'),
     _est('search.max_rad', 'spiral search: largest distance from its origin (P3)', 'rad',
          high=math.pi, positive=True),
     _est('link.lost_snr', 'lost link: a sample under this many photodiode noise stds is weak',
