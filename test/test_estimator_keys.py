@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from uwoc_ros.analysis import sim_cli
@@ -151,3 +152,19 @@ def test_uwoc_sim_refuses_a_bad_key_in_one_line(capsys, path, setting, key):
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert key in err and path.name in err and len(err.splitlines()) == 1, err
+
+
+def test_a_key_changes_the_run_and_the_file_values_do_not():
+    """A few short runs of field.yaml: block 8 instead of 16 changes the pointing; the file's
+    keys give the same record, to the bit, as no keys (the built-in values)."""
+    from uwoc_ros.core.field_loop import run_field
+
+    def pointing(config):
+        record = run_field(config, make_field_agents('scanning', config), range(3), steps=40)
+        return record.pointing_error_rad
+
+    base = pointing(field_config())
+    assert np.array_equal(base, pointing(field_config(drop_estimator=True)))
+    changed = pointing(field_config(**{'field.estimator.turns.block_samples': 8,
+                                       'field.estimator.turns.return_samples': 2}))
+    assert not np.array_equal(base, changed)
