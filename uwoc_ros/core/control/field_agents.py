@@ -28,7 +28,10 @@ How ``scanning`` reads the scenario (docs/field.md, "Our estimator and the ancho
   encoders measured (mean of both ends of the sample) instead of the commanded one, and
   each robot sends the scan it measured and uses its own sample one sample late, with the
   other's measured scan (``ScanningAgentConfig.delayed_update``): the servo does not fly the
-  commanded scan within a sample, so the commanded one biases the other's model.
+  commanded scan within a sample, so the commanded one biases the other's model;
+* the tuning: the optional ``field.estimator.*`` keys (``field_schema.ESTIMATOR_SCHEMA``,
+  :data:`ESTIMATOR_KEYS`) in place of the built-in values, checked against each other by
+  :func:`estimator_tuning` (one line naming the key and the file).
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ from uwoc_ros.core.control.scanning_agent import (
     ScanningAgentConfig,
 )
 from uwoc_ros.core.estimation.field_ekf import ScanningEkfConfig
-from uwoc_ros.core.world.field_schema import FieldConfig, RobotConfig
+from uwoc_ros.core.world.field_schema import ESTIMATOR_PREFIX, FieldConfig, RobotConfig
 from uwoc_ros.core.world.gimbal import BRAKING_MARGIN
 from uwoc_ros.core.world.photodiode import on_current_for_ber, vd_noise_std_v
 
@@ -84,7 +87,9 @@ FADING_SCAN = {
 #: (flown by this servo) while the link is down and at most 10 deg after, and a spiral search
 #: of 6 deg per sample and 10 deg between turns, advancing in the own block only; once
 #: the link is up 16 std (not 8) up to 10 deg until the std is under 0.45 deg (not 0.4).
-#: Measured against the simultaneous scans above: docs/estimator.md, "Turn-taking".
+#: Measured against the simultaneous scans above: docs/estimator.md, "Turn-taking". These are
+#: the built-in values of the ``field.estimator.turns.*`` keys (:data:`ESTIMATOR_KEYS`), which
+#: a scenario may set (config/field.yaml does, with these values).
 TURN_TAKING = {
     'turn_return_samples': 4,
     'link_down_block': 16,
@@ -97,6 +102,89 @@ TURN_TAKING = {
     'radius_std_factor': 16.0,
     'lock_std_rad': math.radians(0.45),
 }
+
+
+#: The ``field.estimator.*`` keys (``field_schema.ESTIMATOR_SCHEMA``) and the
+#: ``ScanningAgentConfig`` field each sets; the ``turns.*`` ones set :data:`TURN_TAKING`'s
+#: entries (where the agent takes turns), the others apply everywhere.
+ESTIMATOR_KEYS = {
+    'turns.block_samples': 'link_down_block',
+    'turns.return_samples': 'turn_return_samples',
+    'turns.scan.points': 'scan_points',
+    'turns.scan.slot_periods': 'slot_periods',
+    'turns.scan.radius_link_down_rad': 'radius_link_down_rad',
+    'turns.scan.radius_max_rad': 'radius_max_rad',
+    'turns.scan.radius_std_factor': 'radius_std_factor',
+    'turns.scan.lock_std_rad': 'lock_std_rad',
+    'turns.search.step_rad': 'search_step_rad',
+    'turns.search.spacing_rad': 'search_spacing_rad',
+    'turns.max_step_rad': 'turn_max_step_rad',
+    'turns.log_gain_std': 'turn_log_gain_std',
+    'at_rest.scan.points': 'scan_points',
+    'at_rest.scan.slot_harmonics': 'slot_harmonics',
+    'at_rest.scan.slot_periods': 'slot_periods',
+    'at_rest.scan.radius_std_factor': 'radius_std_factor',
+    'at_rest.scan.radius_min_rad': 'radius_min_rad',
+    'at_rest.scan.radius_max_rad': 'radius_max_rad',
+    'at_rest.scan.radius_link_down_rad': 'radius_link_down_rad',
+    'at_rest.scan.lock_std_rad': 'lock_std_rad',
+    'at_rest.control.max_std_rad': 'control_max_std_rad',
+    'scan.radius_resolution_rad': 'radius_resolution_rad',
+    'control.gain': 'proportional_gain',
+    'observability_window_samples': 'observability_window',
+    'search.max_rad': 'search_max_rad',
+    'link.lost_snr': 'lost_snr',
+    'link.acquire_snr': 'acquire_snr',
+    'link.lost_samples': 'lost_samples',
+}
+
+
+def estimator_defaults() -> dict[str, object]:
+    """Each ``field.estimator.*`` key's built-in value (the value of an absent key)."""
+    base = ScanningAgentConfig()
+    return {ESTIMATOR_PREFIX + key: TURN_TAKING.get(name, getattr(base, name))
+            if key.startswith('turns.') else getattr(base, name)
+            for key, name in ESTIMATOR_KEYS.items()}
+
+
+def estimator_tuning(config: FieldConfig) -> dict[str, dict[str, object]]:
+    """The entries of ``ScanningAgentConfig`` that the scenario's ``field.estimator.*`` keys
+    give, by where they apply (``turns``, ``at_rest``, ``everywhere``), checked against each
+    other (with the built-in value of an absent key).
+
+    Raises
+    ------
+    ValueError
+        One line naming the key and the file.
+    """
+    given = dict(config.estimator)
+    merged = {**estimator_defaults(), **given}
+    where = f' (in {config.source})' if config.source else ''
+
+    def check(ok: bool, key: str, relation: str, other: str) -> None:
+        name, other_name = ESTIMATOR_PREFIX + key, ESTIMATOR_PREFIX + other
+        if not ok:
+            raise ValueError(f'{name} = {merged[name]!r} must be {relation} {other_name} = '
+                             f'{merged[other_name]!r}{where}')
+
+    check(merged[ESTIMATOR_PREFIX + 'turns.return_samples']
+          < merged[ESTIMATOR_PREFIX + 'turns.block_samples'], 'turns.return_samples', '<',
+          'turns.block_samples')
+    check(merged[ESTIMATOR_PREFIX + 'link.lost_snr']
+          <= merged[ESTIMATOR_PREFIX + 'link.acquire_snr'], 'link.acquire_snr', '>=',
+          'link.lost_snr')
+    if merged[ESTIMATOR_PREFIX + 'turns.scan.radius_max_rad'] < FADING_SCAN['radius_min_rad']:
+        raise ValueError(f'{ESTIMATOR_PREFIX}turns.scan.radius_max_rad must be >= the scan '
+                         f'floor {FADING_SCAN["radius_min_rad"]!r} rad{where}')
+    check(merged[ESTIMATOR_PREFIX + 'at_rest.scan.radius_min_rad']
+          <= merged[ESTIMATOR_PREFIX + 'at_rest.scan.radius_max_rad'],
+          'at_rest.scan.radius_max_rad', '>=', 'at_rest.scan.radius_min_rad')
+    groups: dict[str, dict[str, object]] = {'turns': {}, 'at_rest': {}, 'everywhere': {}}
+    for name, value in given.items():
+        key = name[len(ESTIMATOR_PREFIX):]
+        group = key.split('.')[0] if key.split('.')[0] in groups else 'everywhere'
+        groups[group][ESTIMATOR_KEYS[key]] = value
+    return groups
 
 
 def window_mean_relative_std(scintillation_index: float, coherence_time_s: float,
@@ -176,15 +264,22 @@ def scanning_agent_config(config: FieldConfig, robot: int) -> ScanningAgentConfi
                             moving_s)
     # Vd averaged while the servo moves: take where the encoders say it pointed
     measured = 0.5 if window_s >= config.sample_period_s else None
-    moving = {} if measured is None else dict(MOVING_SERVO, **(
-        dict(FADING_SCAN, **TURN_TAKING) if relative > 0 else {}))
-    return ScanningAgentConfig(**moving,
-                               scan_slot=robot, signal_offset_v=offset_v,
-                               measured_offset_weight=measured,
-                               delayed_update=measured is not None,
-                               required_signal_v=required_v,
-                               max_step_rad=min(SCANNING_MAX_STEP_RAD, max(reach, 1e-6)),
-                               ekf=ekf)
+    tuning = estimator_tuning(config)
+    moving = tuning['at_rest'] if measured is None else dict(MOVING_SERVO, **(
+        {**FADING_SCAN, **TURN_TAKING, **tuning['turns']} if relative > 0 else {}))
+    try:
+        return ScanningAgentConfig(**{**moving, **tuning['everywhere']},
+                                   scan_slot=robot, signal_offset_v=offset_v,
+                                   measured_offset_weight=measured,
+                                   delayed_update=measured is not None,
+                                   required_signal_v=required_v,
+                                   max_step_rad=min(SCANNING_MAX_STEP_RAD, max(reach, 1e-6)),
+                                   ekf=ekf)
+    except ValueError as error:
+        if not config.estimator:
+            raise
+        where = f' (in {config.source})' if config.source else ''
+        raise ValueError(f'{ESTIMATOR_PREFIX}*{where}: {error}') from error
 
 
 def make_field_agents(name: str, config: FieldConfig) -> list:
@@ -211,5 +306,6 @@ def make_field_agents(name: str, config: FieldConfig) -> list:
     raise ValueError(f'unknown field agent {name!r}; known: {", ".join(FIELD_AGENT_NAMES)}')
 
 
-__all__ = ['DEFAULT_FIELD_AGENTS', 'FIELD_AGENT_NAMES', 'MESSAGE_WIDTH', 'make_field_agents',
+__all__ = ['DEFAULT_FIELD_AGENTS', 'ESTIMATOR_KEYS', 'FIELD_AGENT_NAMES', 'MESSAGE_WIDTH',
+           'estimator_defaults', 'estimator_tuning', 'make_field_agents',
            'scanning_agent_config', 'servo_reach_rad', 'window_mean_relative_std']
