@@ -352,8 +352,11 @@ def test_channel_restart_continues_its_run(tmp_path):
     ns, steps = f'/chdef{SUFFIX}', 800
     env = private_env(tmp_path / 'ros', PYTHONPATH=str(ROOT))
     bag, logs = tmp_path / 'bag', tmp_path / 'logs'
+    # deferred work 0.2 s late: the kill finds samples published whose record (truth, step)
+    # and checkpoint are still pending, as a busy machine leaves them now and then
     extra = ['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.3',
-             '-p', 'stale_estimate_timeout_s:=0.2', *probe_lead()]
+             '-p', 'stale_estimate_timeout_s:=0.2', '-p', 'deferred_publish_s:=0.2',
+             *probe_lead()]
     graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
                   controller='lqr', extra=extra)
     context = ros_context(env['ROS_DOMAIN_ID'])

@@ -35,10 +35,11 @@ transmitter's latched link message, which carries the motion profile, has arrive
 ``steps`` steps it publishes a final ``/diagnostics`` status ``run complete`` and, with
 ``exit_when_done``, exits after its subscribers acknowledged everything.
 
-Restart (issue 12 item 3): after each sample's deferred messages the channel writes its run
-(step k, t_0, x_k, generator state, Vd_k, last command, counters) to ``channel_checkpoint_path``
-(default ``$ROS_HOME/uwoc/checkpoints/<ns>/channel.json``; ``off``: none), ``ended`` at the end
-and on a clean stop. A channel started within ``channel_checkpoint_max_age_s`` of an unended
+Restart (issue 12 item 3): before it publishes sample k (and after sample k − 1's deferred
+messages) the channel writes its run (step k, t_0, x_k, generator state, Vd_k, last command,
+counters) to ``channel_checkpoint_path`` (default
+``$ROS_HOME/uwoc/checkpoints/<ns>/channel.json``; ``off``: none), ``ended`` at the end and on a
+clean stop. A channel started within ``channel_checkpoint_max_age_s`` of an unended
 checkpoint of the same run (steps, seed, mode, Δ, t_0) publishes sample k again (the estimator
 drops a duplicate stamp) and goes on: one time line, truth and noise sequence; its ``loop``
 status says ``run resumed from a checkpoint of step k`` (``resumed_from``, also in its stats).
@@ -278,14 +279,17 @@ class Channel(UwocNode):
         """t_k in nanoseconds."""
         return self.t0_ns + k * self.dt_ns
 
-    def publish_sample(self, vd: np.ndarray, applied: float) -> None:
-        """Photodiode (first: the loop's input), clock and truth of sample ``self.k``."""
+    def publish_sample(self, vd: np.ndarray, applied: float, resumed: bool = False) -> None:
+        """Photodiode (first: the loop's input), clock and truth of sample ``self.k``; the
+        run's checkpoint is written before any of them."""
         stamp = self.stamp(self.k)
         psi = scan_offset_rad(self.offsets, self.k)
         self.raw_vd = float(vd[0])
         measured, fault = inject_vd(self.raw_vd, self.k, self.faults)
-        if fault is not None:
+        if fault is not None and not resumed:    # a resumed sample k was counted already
             self.faults_injected[fault] += 1
+        if self.checkpoint is not None:   # ahead of the sample: a kill never forks the run
+            self.write_checkpoint_file(self.checkpoint, *self.run_checkpoint())
         self.publish('photodiode', msgs.pack_photodiode(stamp, measured, psi, applied, self.dt,
                                                         self.frame(topics.PHOTODIODE)))
         self.sample_rate.tick()
@@ -298,8 +302,6 @@ class Channel(UwocNode):
         step = self.step_figures()
         self.publish_deferred('step', lambda: msgs.pack_step(
             topics.CHANNEL_STEP, stamp, step, self.dt, self.frame(topics.CHANNEL_STEP)))
-        if self.checkpoint is not None:   # after the sample's deferred messages
-            self.defer_run_checkpoint()
 
     def step_figures(self) -> dict[str, float]:
         """The ``channel/step`` figures of sample ``self.k``."""
@@ -334,7 +336,9 @@ class Channel(UwocNode):
         self.missed_in_a_row = 0
 
     def advance(self, command: float) -> None:
-        """Apply u_k, publish sample k+1 (or finish after the last step)."""
+        """Apply u_k, publish sample k+1 (or finish after the last step). Sample k's deferred
+        messages go out first: the checkpoint of k+1 then stands for every sample before it."""
+        self.flush_deferred()
         w, v = step_noise(self.rng, self.scn.plant)
         self.truth, vd = channel_step(self.truth, np.array([command]), w[None, :],
                                       np.array([v]), scan_offset_rad(self.offsets, self.k + 1),
@@ -438,11 +442,6 @@ class Channel(UwocNode):
             'rejected_commands': dict(self.rejected_commands),
             'faults': dict(self.faults_injected)}
 
-    def defer_run_checkpoint(self) -> None:
-        """Checkpoint of ``self.k``, written after its deferred messages (a kill loses none)."""
-        stamp, content = self.run_checkpoint()
-        self.defer(lambda: self.write_checkpoint_file(self.checkpoint, stamp, content))
-
     def find_resume(self) -> dict | None:
         """The checkpoint of this run to continue, or None (a new run; logged why)."""
         if self.checkpoint is None or not self.checkpoint.is_file():
@@ -477,9 +476,9 @@ class Channel(UwocNode):
         self.answered = set(range(self.k))       # earlier samples had their commands
         self.resumed_from = f'checkpoint of step {self.k}'
         self.get_logger().warning(f'resumed the run at step {self.k} from {self.checkpoint}')
+        self.faults_injected.update(saved['faults'])
         self.publish_sample(np.array([float(saved['vd'])]),
-                            self.last_command if self.k > 0 else float('nan'))
-        self.faults_injected.update(saved['faults'])   # sample k was counted already
+                            self.last_command if self.k > 0 else float('nan'), resumed=True)
         # the restored counters were reported by the killed channel: not new (a WARN would
         # hide the resume); the status says 'run resumed', its values carry resumed_from
         self.reported = self.health_counters()
