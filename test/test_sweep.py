@@ -61,7 +61,8 @@ def test_the_default_grid_is_valid_and_every_registered_pair_is_placed():
     assert [p.name for p in protocols] == ['field', 'field_fast', 'field_sinusoid',
                                            'field_margin', 'tan', 'tan_speed']
     plan = sweep.plan_sweep(protocols, None, 1, None, {})
-    assert plan.applied['field'] == ['oracle', 'frozen']
+    assert plan.applied['field'] == ['oracle', 'frozen', 'scanning_mpc', 'scanning_lqr',
+                                     'scanning_pid', 'scanning_p']
     assert set(plan.skipped['field']) == {'anchor', 'extremum_seeking', 'scanning'}
     assert plan.applied['tan'] == plan.applied['tan_speed'] == list(agent_pair_names())
     speed = [t for t in plan.tasks if t.point.protocol == 'tan_speed']
@@ -153,7 +154,8 @@ def test_every_pair_of_a_point_runs_on_the_same_draws(tmp_path):
     at sample 0 (before any command acts) equals the frozen one's."""
     plan = small_plan(tmp_path, only=('field',))
     tasks = [t for t in plan.tasks if t.point.index == 3]        # 2 m, 20 °/s, fading 0.1
-    assert {t.agent for t in tasks} == {'oracle', 'frozen'}
+    assert {'oracle', 'frozen'} <= {t.agent for t in tasks}
+    tasks = [t for t in tasks if t.agent in ('oracle', 'frozen')]
     records = {}
     for task in tasks:
         params = sweep.scenario_params(task.params_path, {}, task.point)
@@ -176,7 +178,8 @@ def test_table_columns_csv_json_and_png(tmp_path):
     assert [p.name for p in paths] == ['sweep.csv', 'sweep.json', 'sweep.png']
     with open(out / 'sweep.csv') as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == len(plan.tasks) == 8 * 2 + 2 * len(AGENT_PAIRS)
+    on_field = [a for a in AGENT_PAIRS if a not in ('anchor', 'extremum_seeking', 'scanning')]
+    assert len(rows) == len(plan.tasks) == 8 * len(on_field) + 2 * len(AGENT_PAIRS)
     for column in ('protocol', 'distance_m', 'los_rate_deg_s', 'speed_m_per_s', 'motion', 'water',
                    'fading', 'led_margin_db', 'agent', 'runs', 'error_a_mean_deg',
                    'error_a_p95_deg', 'availability_both', 'availability_both_after_lock',
@@ -235,7 +238,10 @@ def test_serial_processes_and_dask_give_identical_results(tmp_path):
     from dask.distributed import Client, LocalCluster
 
     plan = small_plan(tmp_path, runs=2, only=('field',))
-    tasks = [t for t in plan.tasks if t.point.fading is not None][:4]
+    # not scanning_mpc: its figures depend on the BLAS thread count in the last bits
+    # (6.158974427399773 against ...780 deg with OPENBLAS_NUM_THREADS=1; docs/field.md)
+    tasks = [t for t in plan.tasks if t.point.fading is not None
+             and t.agent in ('oracle', 'frozen', 'scanning_lqr', 'scanning_p')][:4]
     serial = _scores(sweep.execute(tasks, jobs=1))
     parallel = _scores(sweep.execute(tasks, jobs=2))
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,

@@ -93,9 +93,13 @@ def run_task(task: SweepTask) -> TaskResult:
     started = time.perf_counter()
     params = scenario_params(task.params_path, task.scenario_overrides, task.point)
     config, waypoints = load_field_config(params, [task.params_path])
-    record = run_field(config, make_agent_pair(task.agent, config), range(task.runs),
+    agents = make_agent_pair(task.agent, config)
+    record = run_field(config, agents, range(task.runs),
                        steps=task.steps, waypoints=waypoints, agent_name=task.agent)
     scores = score_field(record, config.scoring)
+    for agent in agents:          # a controller's own counts (both robots summed)
+        for key, count in getattr(agent, 'control_counts', dict)().items():
+            scores[f'control_{key}'] = scores.get(f'control_{key}', 0) + count
     scores['pan_range_exceeded'] = int(task.pan_range_exceeded)
     return TaskResult(task.point, task.agent, scores, time.perf_counter() - started)
 
@@ -315,10 +319,30 @@ def format_sweep_table(plan: SweepPlan, results: Sequence[TaskResult]) -> str:
                if r.point.protocol == protocol.name):
             lines.append('  ! the LOS turns further over the run than the pan joint reaches: '
                          'such a point measures the cable wrap, not the tracking')
+        lines += _control_lines(protocol.name, agents, results)
         for name, reason in plan.skipped[protocol.name].items():
             lines.append(f'  not run on {protocol.name}: {name} ({reason})')
         lines.append('')
     return '\n'.join(lines)
+
+
+def _control_lines(protocol: str, agents: Sequence[str],
+                   results: Sequence[TaskResult]) -> list[str]:
+    """Per agent with controller counts: its MPC fallbacks, clipped axis-steps and the
+    share of samples in which the gimbal cut a command, over every point of the protocol."""
+    lines = []
+    for name in agents:
+        mine = [r.scores for r in results if r.point.protocol == protocol and r.agent == name]
+        if not any('control_fallbacks' in s for s in mine):
+            continue
+        total = {key: int(sum(s.get(f'control_{key}', 0) for s in mine))
+                 for key in ('fallbacks', 'saturations', 'nonfinite')}
+        cut = max(max(s.get('effort_a_limited_fraction', 0.0),
+                      s.get('effort_b_limited_fraction', 0.0)) for s in mine)
+        lines.append(f'  {name}: {total["fallbacks"]} fallbacks, {total["saturations"]} '
+                     f'clipped axis-steps, {total["nonfinite"]} non-finite inputs; gimbal '
+                     f'limit cut the command in at most {cut:.2%} of the samples of a point')
+    return lines
 
 
 def format_link_loss(losses: Sequence[Mapping[str, Any]], below: float) -> str:

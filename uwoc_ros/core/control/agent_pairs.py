@@ -16,6 +16,10 @@ policy: which protocols each pair applies to).
 * ``scanning`` (ours, issue 15: ``control/scanning_agent.py``, its defaults tuned for the tan
   model, position mode, messages of 5 numbers): ``config/tan.yaml`` with
   ``field.messages.slots: 5`` (the sweep's tan protocols set it) until tuned for 0.1 s;
+* ``scanning_mpc``, ``scanning_lqr``, ``scanning_pid``, ``scanning_p`` (ours, issue 16:
+  ``control/scanning_controlled.py``, the scanning EKF with the LOS rate estimated, its
+  scan centre planned by the field controller; position mode, messages of 5 numbers): any
+  sample period;
 * ``anchor`` (innovation-gated PI on the anchor's EKF, scan slots 0 and 1) and
   ``extremum_seeking`` (their perturb and observe, dither steps 120° and 90°): position mode,
   and only where Δ is their 0.5 s iteration (``config/tan.yaml``); their scan schedule, gains
@@ -35,8 +39,12 @@ from uwoc_ros.core.control.extremum_seeking import (
     ExtremumSeekingAgent,
     ExtremumSeekingConfig,
 )
-from uwoc_ros.core.control.field_agents import make_field_agents
+from uwoc_ros.core.control.field_agents import make_field_agents, scanning_agent_config
 from uwoc_ros.core.control.scanning_agent import MESSAGE_WIDTH as SCANNING_MESSAGE_WIDTH
+from uwoc_ros.core.control.scanning_controlled import (
+    CONTROLLED_NAMES,
+    ControlledScanningAgent,
+)
 from uwoc_ros.core.world.field_schema import FieldConfig
 
 #: Relative tolerance when matching a scenario's sample period to a pair's own.
@@ -129,6 +137,16 @@ def _extremum_seeking(config: FieldConfig) -> tuple:
         dither_step_rad=math.radians(step))) for step in DITHER_STEP_DEG)
 
 
+def _controlled(controller: str) -> Callable[[FieldConfig], tuple]:
+    """Our scanning estimator closed by the field controller ``controller``, both robots."""
+    def build(config: FieldConfig) -> tuple:
+        return tuple(ControlledScanningAgent(
+            controller, scanning_agent_config(config, i),
+            robot.gimbal.rate_limit_rad_per_s, robot.gimbal.accel_limit_rad_per_s2,
+            config.message_slots) for i, robot in enumerate(config.robots))
+    return build
+
+
 register(AgentPair('oracle', 'true LOS, deadbeat/time-optimal (the availability ceiling)',
                    _built('oracle')))
 register(AgentPair('frozen', 'gimbals held at their start angles (no control)',
@@ -140,3 +158,7 @@ register(AgentPair('scanning', 'ours (issue 15): 2-axis scanning EKF, P on the e
                    SCANNING_MESSAGE_WIDTH))
 register(AgentPair('extremum_seeking', "the anchor paper's perturb and observe on Vd "
                    '(dither steps 120° and 90°)', _extremum_seeking, ANCHOR_PERIOD_S))
+for _name in CONTROLLED_NAMES:
+    register(AgentPair(f'scanning_{_name}', f'ours: the scanning EKF and a LOS-rate tracker '
+                       f'closed by the field {_name.upper()} on the scan centre',
+                       _controlled(_name), message_slots=SCANNING_MESSAGE_WIDTH))

@@ -282,14 +282,10 @@ class ScanningAgent:
                                   other_scan, other_step, valid)
         self._lost_link(y)
         searching = self.mode == SEARCHING
-        estimate = self.ekf.x[:, ANGLES]
-        u = cfg.proportional_gain * estimate
-        norm = np.hypot(u[:, 0], u[:, 1])
-        u *= np.minimum(1.0, cfg.max_step_rad / np.maximum(norm, 1e-300))[:, None]
         hold = searching | (self.ekf.angle_std_rad() > cfg.control_max_std_rad)
         if not self._may_move(k, cfg.scan_slot):
             hold |= self.link_down
-        u[hold] = 0.0
+        u = self._centre_step(hold)
         self.step_rad = u
         self.centre_rad = rotate_centre(self.centre_rad, u)
         if searching.any():
@@ -311,9 +307,25 @@ class ScanningAgent:
         command = offset_angles(self.centre_rad, self.offset_rad)
         tx = np.zeros((self.runs, self.message_slots))
         sent_scan = own_scan if cfg.delayed_update else self.offset_rad
-        tx[:, :MESSAGE_WIDTH] = np.concatenate((sent_scan, self.step_rad, y[:, None]), axis=1)
+        tx[:, :MESSAGE_WIDTH] = np.concatenate((sent_scan, self._sent_step(), y[:, None]),
+                                               axis=1)
         return RobotAction(gimbal_command=command, tx_message=tx,
                            scan_offset_rad=command - self.centre_rad)
+
+    def _centre_step(self, hold: np.ndarray) -> np.ndarray:
+        """The centre step u_k (R, 2) (rad, centre frame): G e_hat clipped to
+        ``max_step_rad``, 0 where ``hold``. Subclasses put other controllers here
+        (``control/scanning_controlled.py``)."""
+        cfg = self.config
+        u = cfg.proportional_gain * self.ekf.x[:, ANGLES]
+        norm = np.hypot(u[:, 0], u[:, 1])
+        u *= np.minimum(1.0, cfg.max_step_rad / np.maximum(norm, 1e-300))[:, None]
+        u[hold] = 0.0
+        return u
+
+    def _sent_step(self) -> np.ndarray:
+        """The centre step the message carries (the other robot's u'_k): the step itself."""
+        return self.step_rad
 
     def _estimate(self, y: np.ndarray, encoder: np.ndarray, other_scan: np.ndarray,
                   other_step: np.ndarray, valid: np.ndarray) -> np.ndarray:

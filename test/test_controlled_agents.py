@@ -1,0 +1,67 @@
+"""Our scanning estimator closed by each field controller, both robots at once (issue 16)."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uwoc_ros.core.control.agent_pairs import get_agent_pair, make_agent_pair
+from uwoc_ros.core.control.scanning_controlled import (
+    CONTROLLED_NAMES,
+    LIMIT_SHARE,
+    ControlledScanningAgent,
+)
+from uwoc_ros.core.field_loop import run_field
+from uwoc_ros.core.world.field_schema import field_config_from_params
+from uwoc_ros.params import load_params
+
+ROOT = Path(__file__).resolve().parents[1]
+FIELD = ROOT / 'config' / 'field.yaml'
+
+
+def field_config(**overrides):
+    return field_config_from_params(load_params([FIELD], overrides), str(FIELD))
+
+
+def test_every_controller_is_a_registered_pair_of_two_agents():
+    config = field_config()
+    for name in CONTROLLED_NAMES:
+        pair = get_agent_pair(f'scanning_{name}')
+        assert pair.not_applicable(config) is None
+        agents = make_agent_pair(pair.name, config)
+        assert [type(a) for a in agents] == [ControlledScanningAgent] * 2
+        assert [a.config.scan_slot for a in agents] == [0, 1]
+        rate = np.asarray(config.robots[0].gimbal.rate_limit_rad_per_s)
+        np.testing.assert_allclose(agents[0].settings.rate_limit, LIMIT_SHARE * rate)
+        assert agents[0].settings.sample_period_s == config.sample_period_s
+    with pytest.raises(ValueError, match='controller one of'):
+        ControlledScanningAgent('pd', agents[0].config, rate, rate, 5)
+
+
+@pytest.mark.parametrize('name', CONTROLLED_NAMES)
+def test_each_controller_closes_the_loop_on_a_short_field_run(name):
+    """field.yaml with robot B static and no fading or bubbles, 3 deg start errors on both
+    robots: with each controller on our estimator both scan centres end within 2 % of
+    the receiver of the LOS (median over runs of the last 20 %), far under
+    the start error, and the link delivers both ways in most of the final part; the
+    controller's commands never left the gimbal's limits it was given (no fallback)."""
+    start = math.radians(3.0)
+    config = field_config(**{'field.robot_b.motion.kind': 'static',
+                             'field.fading.enabled': False, 'field.bubbles.enabled': False,
+                             'field.gimbal.initial_error_rad': start})
+    steps, runs = 100, 6
+    agents = make_agent_pair(f'scanning_{name}', config)
+    record = run_field(config, agents, range(runs), steps=steps)
+    final = int(round((1 - config.scoring.final_fraction) * steps))
+    centre = record.scan_centre_error_rad[final:].mean(axis=0)          # (2, R)
+    bound = 0.02 * config.robots[0].receiver.width_rad
+    assert bound < start / 2
+    assert np.median(centre) < bound, (np.degrees(np.median(centre)), np.degrees(bound))
+    both = record.delivered[final:].all(axis=1)                          # (F, R)
+    assert both.mean() > 0.9, both.mean()
+    for agent in agents:
+        counts = agent.control_counts()
+        assert counts['fallbacks'] == 0 and counts['nonfinite'] == 0, counts
+        assert np.all(np.isfinite(agent.centre_rate_rad_s))
+        assert np.all(np.abs(agent.centre_rate_rad_s) <= agent.settings.rate_limit + 1e-12)

@@ -1,0 +1,189 @@
+"""Our scanning estimator closed by a field controller (MPC, LQR, PID, P): one robot's agent.
+
+:class:`ControlledScanningAgent` is our scanning agent (``control/scanning_agent.py``: the
+2-axis scanning EKF, its scan, lost-link search and messages) with its centre step taken from
+a field controller (``control/field_controllers.py``, ``control/field_mpc.py``) instead of
+the P step u = G e_hat. The controller plans the *scan centre* as a double integrator per
+axis of the centre frame (M1 of ``field_model``): with the centre rate omega (rad/s, the
+agent's own state) and the controller's acceleration a_k held over the sample,
+
+    u_k = T omega_k + T^2 / 2 a_k,   omega_{k+1} = omega_k + T a_k                     (C1)
+
+is the centre step, flown by the gimbal's position servo together with the scan offset. The
+controller's inputs come from the estimator (``estimation/field_ekf`` in its static model,
+e = the LOS in the centre frame, with an angle process noise :data:`ANGLE_PROCESS_STD_RAD`
+so that it follows an unmodelled drift) and a LOS-rate tracker outside it:
+
+* error e_c = centre - LOS = -e_hat, its rate omega - w_hat, the LOS rate w_hat (a known
+  disturbance over the horizon for the MPC, the rate the others' omega is driven to);
+* w_hat (C2): once the angle std is under :data:`RATE_LOCK_STD_RAD`, w_hat += g / T x (the
+  filter's correction of e in this sample), g = :data:`RATE_GAIN` (a type-2 loop around the
+  filter; off by default, see there);
+* the filter and the message are told the step relative to that LOS motion, u_k - T w_hat
+  (C3): the filter's own model has no LOS rate, and the other robot's models f (the LOS in
+  this robot's centre frame) as moved by this robot's steps only;
+* the BER cone e_max = w_rx sqrt(ln(K_hat / V_req)), the receiver error that keeps the
+  aligned signal K_hat = exp(theta_hat + |e_hat|^2 / w_rx^2 + |f_hat|^2 / w_tx^2) over the
+  signal the FEC limit needs (floored at :data:`CONE_FLOOR_RAD`).
+
+Where the scanning agent holds the centre (angle std over its gate, searching, link-down
+blocks of the other robot) the step and the centre rate are zero. The controller's limits are
+a share (:data:`LIMIT_SHARE`) of the gimbal's rate and acceleration limits: the rest is left to
+the scan, which the servo flies on top of the centre.
+
+The filter's own LOS-rate states (``initial_rate_std_rad_s``, ``rate_process_std_rad_s``)
+were tried first and are not used: with them the estimate diverged on field.yaml even with a
+static LOS (6 of 6 runs lost from 3 deg, P controller as well).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from uwoc_ros.core.control.field_controllers import (
+    FIELD_CONTROLLER_NAMES,
+    make_field_controller,
+)
+from uwoc_ros.core.control.field_model import field_control_settings
+from uwoc_ros.core.control.scanning_agent import (
+    SEARCHING,
+    ScanningAgent,
+    ScanningAgentConfig,
+)
+from uwoc_ros.core.estimation.field_ekf import ANGLES, OTHER, THETA
+from uwoc_ros.core.world.robot_io import RobotAction, RobotObservation
+
+#: The field controllers that close our estimator (``field_controllers`` registry names).
+CONTROLLED_NAMES = FIELD_CONTROLLER_NAMES
+#: Share of the gimbal's rate and acceleration limits given to the centre (the rest: the scan).
+LIMIT_SHARE = 0.5
+#: Smallest BER cone handed to the controller (rad): a soft constraint, never a point.
+CONE_FLOOR_RAD = math.radians(0.5)
+#: Gain of the LOS-rate tracker (C2): the share of the filter's correction of e per sample
+#: taken as unmodelled LOS motion. 0 (off) by default: measured on field.yaml (6 runs, 3 deg
+#: starts), 0.05 made the static centre error 0.1-0.6 deg against 0.05 deg without it, and
+#: neither followed a LOS turning at 1 deg/s (docs/field.md, "Our estimator closed by the
+#: field controllers").
+RATE_GAIN = 0.0
+#: The tracker integrates only where the filter's angle std is under this (rad): before, the
+#: corrections are the filter learning the start error, not LOS motion.
+RATE_LOCK_STD_RAD = math.radians(0.3)
+#: Angle process noise per sample given to the filter (rad), so that it follows what the
+#: tracker has not yet learnt of the LOS motion (the static default is 0).
+ANGLE_PROCESS_STD_RAD = math.radians(0.05)
+
+
+class ControlledScanningAgent(ScanningAgent):
+    """Our scanning estimator with a field controller on the scan centre (``robot_io.Agent``).
+
+    Parameters
+    ----------
+    controller : str
+        One of :data:`CONTROLLED_NAMES`.
+    config : ScanningAgentConfig
+        The estimator, scan and search (as for :class:`ScanningAgent`).
+    rate_limit_rad_per_s, accel_limit_rad_per_s2 : array_like, shape (2,)
+        The gimbal's limits per axis; the controller gets :data:`LIMIT_SHARE` of them.
+    message_slots : int
+    settings : mapping, optional
+        Further ``field_control.*`` keys (gains, horizon).
+
+    Attributes (after :meth:`reset`)
+    ----------
+    controller : FieldController
+    centre_rate_rad_s : ndarray, shape (R, 2)
+        omega of (C1).
+    """
+
+    command_mode = 'position'
+
+    def __init__(self, controller: str, config: ScanningAgentConfig,
+                 rate_limit_rad_per_s, accel_limit_rad_per_s2, message_slots: int,
+                 settings: dict | None = None) -> None:
+        if controller not in CONTROLLED_NAMES:
+            raise ValueError(f'ControlledScanningAgent: controller one of {CONTROLLED_NAMES}, '
+                             f'got {controller!r}')
+        config = dataclasses.replace(config, ekf=dataclasses.replace(
+            config.ekf, angle_process_std_rad=max(config.ekf.angle_process_std_rad,
+                                                  ANGLE_PROCESS_STD_RAD)))
+        super().__init__(config, message_slots)
+        self.controller_name = controller
+        self.name = f'scanning_{controller}'
+        values = {'sample_period_s': config.ekf.sample_period_s,
+                  'rate_limit_rad_per_s': [LIMIT_SHARE * float(v)
+                                           for v in np.broadcast_to(rate_limit_rad_per_s, 2)],
+                  'accel_limit_rad_per_s2': [LIMIT_SHARE * float(v) for v in
+                                             np.broadcast_to(accel_limit_rad_per_s2, 2)]}
+        values.update(settings or {})
+        self.settings = field_control_settings(values)
+        self._log_required = (math.log(config.required_signal_v)
+                              if config.required_signal_v > 0 else None)
+
+    def reset(self, runs: int, seed: np.random.SeedSequence | None = None) -> None:
+        super().reset(runs, seed)
+        self.controller = make_field_controller(self.controller_name, self.settings, runs)
+        self.centre_rate_rad_s = np.zeros((runs, 2))
+        self.los_rate_rad_s = np.zeros((runs, 2))
+        self._rate_error = np.zeros((runs, 2))
+        self._expected = None
+
+    def cone_rad(self) -> np.ndarray:
+        """e_max per run (module docstring), at least :data:`CONE_FLOOR_RAD`."""
+        ekf = self.config.ekf
+        if self._log_required is None:
+            return np.full(self.runs, ekf.receiver_width_rad)
+        x = self.ekf.x
+        aligned = (x[:, THETA] + np.sum(x[:, ANGLES] ** 2, axis=1) / ekf.receiver_width_rad ** 2
+                   + np.sum(x[:, OTHER] ** 2, axis=1) / ekf.led_width_rad ** 2)
+        cone = ekf.receiver_width_rad * np.sqrt(np.maximum(aligned - self._log_required, 0.0))
+        return np.maximum(cone, CONE_FLOOR_RAD)
+
+    def _centre_step(self, hold: np.ndarray) -> np.ndarray:
+        """(C1) with the controller's acceleration; 0 (and the rate 0) where ``hold``."""
+        T = self.settings.sample_period_s
+        estimate = self.ekf.x[:, ANGLES]
+        los_rate = self.los_rate_rad_s
+        if self._expected is not None:                                   # (C2)
+            locked = self.ekf.angle_std_rad() < RATE_LOCK_STD_RAD
+            los_rate += np.where(locked[:, None], (RATE_GAIN / T)
+                                 * (estimate - self._expected), 0.0)
+        limit = self.settings.rate_limit
+        np.clip(los_rate, -limit, limit, out=los_rate)
+        los_rate[self.mode == SEARCHING] = 0.0
+        omega = self.centre_rate_rad_s
+        np.subtract(omega, los_rate, out=self._rate_error)
+        out = self.controller.compute(-estimate, self._rate_error, los_rate, self.cone_rad())
+        accel = out.command
+        step = T * omega + 0.5 * T * T * accel
+        omega = omega + T * accel
+        step[hold] = 0.0
+        omega[hold] = 0.0
+        self.centre_rate_rad_s = omega
+        return step
+
+    def _sent_step(self) -> np.ndarray:
+        """u_k - T w_hat: the step relative to the LOS motion this robot estimates."""
+        return self.step_rad - self.settings.sample_period_s * self.los_rate_rad_s
+
+    def step(self, observation: RobotObservation) -> RobotAction:
+        """The scanning agent's step with (C1); the filter is then told the step relative to
+        the estimated LOS motion, u_k - T w_hat (C3), and the e it should predict is kept for
+        (C2)."""
+        action = super().step(observation)
+        self.step_rad = self._sent_step()
+        self._expected = self.ekf.x[:, ANGLES] - self.step_rad
+        return action
+
+    def control_counts(self) -> dict[str, int]:
+        """Counters of the controller over the runs: clipped axis-steps, non-finite inputs
+        and (MPC) fallbacks to the saturated LQR."""
+        ctrl = self.controller
+        return {'saturations': int(ctrl.saturation_count.sum()),
+                'nonfinite': int(ctrl.nonfinite_count.sum()),
+                'fallbacks': int(np.sum(getattr(ctrl, 'fallback_count', 0)))}
+
+
+__all__ = ['CONTROLLED_NAMES', 'ControlledScanningAgent']
