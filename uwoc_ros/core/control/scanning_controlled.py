@@ -12,7 +12,8 @@ agent's own state) and the controller's acceleration a_k held over the sample,
 is the centre step, flown by the gimbal's position servo together with the scan offset. The
 controller's inputs come from the estimator (``estimation/field_ekf`` in its static model,
 e = the LOS in the centre frame, with an angle process noise :data:`ANGLE_PROCESS_STD_RAD`
-so that it follows an unmodelled drift) and a LOS-rate tracker outside it:
+and no innovation gate (:data:`GATE_NIS`) so that it follows an unmodelled drift) and a
+LOS-rate tracker outside it:
 
 * error e_c = centre - LOS = -e_hat, its rate omega - w_hat, the LOS rate w_hat (a known
   disturbance over the horizon for the MPC, the rate the others' omega is driven to);
@@ -65,15 +66,20 @@ CONE_FLOOR_RAD = math.radians(0.5)
 #: Gain of the LOS-rate tracker (C2): the share of the filter's correction of e per sample
 #: taken as unmodelled LOS motion. 0 (off) by default: measured on field.yaml (6 runs, 3 deg
 #: starts), 0.05 made the static centre error 0.1-0.6 deg against 0.05 deg without it, and
-#: neither followed a LOS turning at 1 deg/s (docs/field.md, "Our estimator closed by the
-#: field controllers").
+#: 0.1 (gate off, 0.5 deg process noise) lost 3 of 6 static runs that hold without it
+#: (docs/field.md, "Our estimator closed by the field controllers").
 RATE_GAIN = 0.0
 #: The tracker integrates only where the filter's angle std is under this (rad): before, the
 #: corrections are the filter learning the start error, not LOS motion.
 RATE_LOCK_STD_RAD = math.radians(0.3)
-#: Angle process noise per sample given to the filter (rad), so that it follows what the
-#: tracker has not yet learnt of the LOS motion (the static default is 0).
-ANGLE_PROCESS_STD_RAD = math.radians(0.05)
+#: Angle process noise per sample given to the filter (rad), so that it follows a LOS
+#: motion it does not model (the static default is 0), and its innovation gate (NIS; the
+#: default 9 down-weights exactly the samples that carry the motion). Measured on field.yaml
+#: (6 runs, 3 deg starts, LQR): 0.05 deg with the gate held the static centre at 0.05 deg and
+#: lost 1 deg/s in 6 of 6 runs; 0.5 deg without the gate: static 0.02 deg, 1 deg/s held in
+#: 6 of 6 (0.1-5 deg), 2 deg/s lost in 5 of 6; 1 deg lost 5 deg/s as well.
+ANGLE_PROCESS_STD_RAD = math.radians(0.5)
+GATE_NIS = 1.0e6
 
 
 class ControlledScanningAgent(ScanningAgent):
@@ -108,7 +114,7 @@ class ControlledScanningAgent(ScanningAgent):
                              f'got {controller!r}')
         config = dataclasses.replace(config, ekf=dataclasses.replace(
             config.ekf, angle_process_std_rad=max(config.ekf.angle_process_std_rad,
-                                                  ANGLE_PROCESS_STD_RAD)))
+                                                  ANGLE_PROCESS_STD_RAD), gate_nis=GATE_NIS))
         super().__init__(config, message_slots)
         self.controller_name = controller
         self.name = f'scanning_{controller}'
