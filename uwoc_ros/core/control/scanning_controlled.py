@@ -12,7 +12,7 @@ agent's own state) and the controller's acceleration a_k held over the sample,
 is the centre step, flown by the gimbal's position servo together with the scan offset. The
 controller's inputs come from the estimator (``estimation/field_ekf`` in its static model,
 e = the LOS in the centre frame, with an angle process noise :data:`ANGLE_PROCESS_STD_RAD`
-and no innovation gate (:data:`GATE_NIS`) so that it follows an unmodelled drift) and a
+and a wide innovation gate (:data:`GATE_NIS`) so that it follows an unmodelled drift) and a
 LOS-rate tracker outside it:
 
 * error e_c = centre - LOS = -e_hat, its rate omega - w_hat, the LOS rate w_hat (a known
@@ -74,12 +74,14 @@ RATE_GAIN = 0.0
 RATE_LOCK_STD_RAD = math.radians(0.3)
 #: Angle process noise per sample given to the filter (rad), so that it follows a LOS
 #: motion it does not model (the static default is 0), and its innovation gate (NIS; the
-#: default 9 down-weights exactly the samples that carry the motion). Measured on field.yaml
-#: (6 runs, 3 deg starts, LQR): 0.05 deg with the gate held the static centre at 0.05 deg and
-#: lost 1 deg/s in 6 of 6 runs; 0.5 deg without the gate: static 0.02 deg, 1 deg/s held in
-#: 6 of 6 (0.1-5 deg), 2 deg/s lost in 5 of 6; 1 deg lost 5 deg/s as well.
-ANGLE_PROCESS_STD_RAD = math.radians(0.5)
-GATE_NIS = 1.0e6
+#: default 9 down-weights the samples that carry the motion, none lets the bubbles in).
+#: Measured on field.yaml (LQR, 5 m, fading off, bubbles on, 10 deg starts, 20 runs; mean
+#: error A / both-ways availability at 0 and 1 deg/s): 0.25 deg, NIS 100: 0.40 deg / 95.1 %,
+#: 5.3 deg / 60.6 %; 0.5 deg, NIS 100: 0.78 / 94.7 %, 4.8 / 55.8 %; 0.5 deg, NIS 9: 0.80 /
+#: 94.5 %, 5.3 / 51.3 %; 0.5 deg, no gate (30 runs): 2.5 / 83.8 %, 6.6 / 77.8 %; 0.05 deg,
+#: NIS 9 (30 runs): 0.46 / 93.1 %, 25.8 / 12.4 %. Every setting lost 2 deg/s.
+ANGLE_PROCESS_STD_RAD = math.radians(0.25)
+GATE_NIS = 100.0
 
 
 class ControlledScanningAgent(ScanningAgent):
