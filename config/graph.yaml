@@ -21,6 +21,7 @@
                                   # <ns>/transmitter for the transmitter)
     diagnostics_period_s: 1.0     # /diagnostics updates (steady clock, also in lockstep)
     autostart: true               # configure + activate at start (the graph runner: false)
+    nice: 5                       # transmitter, recorder (off the loop): niceness added
     # transmitter
     motion:
       kind: none                  # none | step | ramp | sine (core/world/motion.py)

@@ -140,6 +140,35 @@ def test_cpu_affinity_parameter_pins_every_thread():
     assert node.returncode == 0
 
 
+def test_nice_parameter_lowers_every_thread_of_a_node_off_the_loop():
+    """``-p nice:=3`` (the transmitter, off the loop): every thread of its process 3 nicer,
+    DDS threads included; the loop's nodes do not declare it (they keep their priority)."""
+    from uwoc_ros.params import node_specs
+
+    base = os.getpriority(os.PRIO_PROCESS, 0)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(40 + (os.getpid() + next(_counter)) % 21),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+    node = subprocess.Popen([sys.executable, '-m', 'uwoc_ros.nodes.transmitter', '--ros-args',
+                             '-p', 'nice:=3'], env=env, cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        lines = []
+        for line in node.stdout:
+            lines.append(line)
+            if 'niceness' in line:
+                break
+        assert 'niceness +3' in lines[-1], ''.join(lines)
+        tids = [int(t) for t in os.listdir(f'/proc/{node.pid}/task')]
+        assert len(tids) > 3                          # Python + Fast DDS threads
+        assert all(os.getpriority(os.PRIO_PROCESS, t) == min(19, base + 3) for t in tids)
+    finally:
+        node.send_signal(2)
+        node.communicate(timeout=30)
+    assert node.returncode == 0
+    for loop_node in ('channel', 'estimator', 'controller'):
+        assert 'nice' not in {spec.name for spec in node_specs(loop_node)}
+
+
 @pytest.mark.graph
 def test_each_node_declares_only_the_parameters_it_uses():
     """The estimator lists its own and the scenario keys it uses, not the controller's; a key

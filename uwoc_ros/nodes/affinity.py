@@ -1,4 +1,5 @@
-"""CPU affinity of a node's process: the ``cpu_affinity`` parameter (taskset-style lists)."""
+"""CPU affinity of a node's process: the ``cpu_affinity`` parameter (taskset-style lists);
+its niceness (``nice``, the nodes off the loop)."""
 
 from __future__ import annotations
 
@@ -57,3 +58,21 @@ def apply_cpu_affinity(node) -> frozenset[int]:
         node.get_logger().info(f'CPU affinity {sorted(cpus)} on {threads} threads')
     return cpus
 
+
+
+def apply_nice(node) -> int:
+    """The node's ``nice`` (if it declares one) added to every thread of its process (Linux
+    niceness is per thread; threads created later inherit it); the niceness added."""
+    if not node.has_parameter('nice'):
+        return 0
+    increment = int(node.get_parameter('nice').value)
+    if increment <= 0:
+        return 0
+    for tid in os.listdir('/proc/self/task'):
+        try:
+            current = os.getpriority(os.PRIO_PROCESS, int(tid))
+            os.setpriority(os.PRIO_PROCESS, int(tid), min(19, current + increment))
+        except (OSError, ValueError):
+            pass   # the thread exited meanwhile
+    node.get_logger().info(f'niceness +{increment} (off the loop)')
+    return increment

@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping
+import gc
 import json
 import os
 from pathlib import Path
@@ -55,7 +56,7 @@ from uwoc_ros.core.schema import (
     Scenario,
     scenario_from_params,
 )
-from uwoc_ros.nodes.affinity import apply_cpu_affinity
+from uwoc_ros.nodes.affinity import apply_cpu_affinity, apply_nice
 from uwoc_ros.nodes.checkpoints import CheckpointFiles
 from uwoc_ros.nodes.health import FrequencyCheck, TimestampCheck
 from uwoc_ros.nodes.lifecycle import ManagedNode
@@ -105,6 +106,7 @@ class UwocNode(Node, ManagedNode, CheckpointFiles):
         self._local_subscriptions: list = []
         self._deferred: list[Callable[[], None]] = []
         self._deferred_timer = None
+        self._heap_frozen = False
         self._checkpoint_fds: dict[Path, int] = {}
         self.parameters = NodeParameters(self, packaged_defaults(self.get_fully_qualified_name()),
                                          command_line(self))
@@ -135,8 +137,9 @@ class UwocNode(Node, ManagedNode, CheckpointFiles):
         self.checks: list[FrequencyCheck | TimestampCheck] = []
         self.make_publisher('diagnostics', DIAGNOSTICS)
         self._last_health = -float('inf')
+        self._health_due = False         # real time: published with the next deferred work
         self.diagnostics_timer = self.create_timer(
-            self.get_parameter('diagnostics_period_s').value, self.publish_health,
+            self.get_parameter('diagnostics_period_s').value, self._health_timer,
             clock=self.steady_clock)
         self.lifecycle_active = False
         self._when_active: list[Callable[[], None]] = []
@@ -267,20 +270,33 @@ class UwocNode(Node, ManagedNode, CheckpointFiles):
         self.defer(lambda: self.publish(key, build()))
 
     def defer(self, work: Callable[[], None]) -> None:
-        """Run ``work()`` ``deferred_publish_s`` later, in order with the other deferred work
-        (and before draining); with intra-process delivery (every DDS publish already waits
-        for the end of the step's chain) at once."""
+        """Run ``work()`` :meth:`deferred_delay_s` later, in order with the other deferred
+        work (and before draining); with intra-process delivery (every DDS publish already
+        waits for the end of the step's chain) at once. A health update that fell due since
+        the last deferred work goes out with it (:meth:`_health_timer`)."""
         manager = UwocNode.intra_process
         if manager is not None and self.executor is manager.executor:
             work()
             return
         self._deferred.append(work)
+        if self._health_due:
+            self._health_due = False
+            self._deferred.append(self.publish_health)
         if self._deferred_timer is None:
             self._deferred_timer = self.create_timer(
-                self.get_parameter('deferred_publish_s').value, self.flush_deferred,
-                clock=self.steady_clock)
+                self.deferred_delay_s(), self.flush_deferred, clock=self.steady_clock)
         elif self._deferred_timer.is_canceled():
             self._deferred_timer.reset()
+
+    def deferred_delay_s(self) -> float:
+        """How long deferred work waits: ``deferred_publish_s``; in real time at least half
+        a sample period (``self.dt``), so that it runs between two samples, not while the
+        loop waits for the next node."""
+        delay = float(self.get_parameter('deferred_publish_s').value)
+        period = getattr(self, 'dt', None)
+        if self.mode == 'realtime' and period:
+            delay = max(delay, 0.5 * float(period))
+        return delay
 
     def flush_deferred(self) -> None:
         """Run every deferred work now (the timer's callback; also before draining)."""
@@ -289,6 +305,9 @@ class UwocNode(Node, ManagedNode, CheckpointFiles):
         pending, self._deferred = self._deferred, []
         for work in pending:
             work()
+        if not self._heap_frozen:   # after the first step: its lazy set-up (solvers) is done
+            self._heap_frozen = True
+            freeze_heap()
 
     def count_received(self, key: str) -> None:
         """Count one received message of ``key``."""
@@ -341,6 +360,18 @@ class UwocNode(Node, ManagedNode, CheckpointFiles):
         ns = self.get_namespace()
         return any(info.node_name == RECORDER and info.node_namespace == ns
                    for info in self.get_subscriptions_info_by_topic(DIAGNOSTICS.name))
+
+    def _health_timer(self) -> None:
+        """The ``diagnostics_period_s`` timer. In real time a node that defers work every step
+        (the loop's nodes) publishes its health with the next step's deferred work, between two
+        samples rather than while the loop waits for it; at once if no step deferred any since
+        the last tick (no loop running)."""
+        if self.mode == 'realtime' and self._deferred_timer is not None and \
+                not self._health_due:
+            self._health_due = True
+            return
+        self._health_due = False
+        self.publish_health()
 
     def publish_health(self, force: bool = False) -> None:
         """One ``/diagnostics`` array: the checks, then the node's own statuses. A timer call
@@ -401,6 +432,15 @@ class UwocNode(Node, ManagedNode, CheckpointFiles):
             stats['intra_process'] = {local.topic: local.stats()
                                       for local in self._local_subscriptions}
         return stats
+
+
+def freeze_heap() -> None:
+    """Collect, then move every object alive now to the collector's permanent generation
+    (``gc.freeze``): the node's start-up heap (rclpy, numpy, the solvers: ~50 000 objects) is
+    no longer traversed by the full collections that its steps' allocations trigger now and
+    then (~17 ms each on the 2-core machine, a loop-latency spike; then µs)."""
+    gc.collect()
+    gc.freeze()
 
 
 def make_executor(node: UwocNode):
@@ -521,9 +561,11 @@ def run(factory: Callable[[], UwocNode], args: list[str] | None = None) -> int:
         if not stop.is_set():
             node = factory()
             apply_cpu_affinity(node)
+            apply_nice(node)
             executor = make_executor(node)
             executor.add_node(node)
             node.autostart()
+            freeze_heap()
         while node is not None and rclpy.ok() and not stop.is_set() and not node.finished:
             executor.spin_once(timeout_sec=0.1)
         if node is not None and rclpy.ok():

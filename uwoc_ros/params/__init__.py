@@ -253,6 +253,10 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('cpu_affinity', 'string', "CPUs the node's process may run on, as taskset "
               "lists them ('1', '0,2-3'; empty: unchanged); applied to every thread at start "
               '(separate processes only: a container process keeps its own)'),
+    ParamSpec('nice', 'integer', "niceness added to every thread of the node's process at "
+              'start (0: unchanged; lower priority only, no privilege needed): the nodes off '
+              "the loop, so that they do not delay the loop's wake-ups (separate processes "
+              'only)', min_value=0, max_value=19),
     ParamSpec('autostart', 'bool', 'a managed (lifecycle) node configures and activates '
               'itself at start (true: a node started by hand); false: it waits unconfigured '
               'for its lifecycle services (the graph runner drives configure, then activate, '
@@ -262,7 +266,9 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               't_k = t_0 + k Δ', 's', min_value=0.0, exclusive_min=True),
     ParamSpec('deferred_publish_s', 'double', 'what a node publishes only for the record '
               "(the channel's truth, the per-step figures on <node>/step) goes out this long "
-              'after it was produced, so that the loop does not wait for it', 's', min_value=0.0),
+              'after it was produced, so that the loop does not wait for it (in real time at '
+              'least half a sample period: between two samples, with the 1 Hz health update)',
+              's', min_value=0.0),
     # transmitter
     ParamSpec('motion.kind', 'string', 'transmitter bearing schedule (core/world/motion.py)',
               choices=MOTION_KINDS),
@@ -372,7 +378,7 @@ COMMON_NODE_PARAMETERS = ('mode', 'heartbeat_period_s', 'ack_timeout_s', 'execut
 #: scenario parameters it uses (names, or prefixes ending in '.'). A node declares only these;
 #: the rest of its scenario comes from the packaged defaults and is not used by it.
 NODE_PARAMETER_NAMES: dict[str, tuple[str, ...]] = {
-    'transmitter': ('start_time_s', 'motion.'),
+    'transmitter': ('start_time_s', 'motion.', 'nice'),
     'channel': ('start_time_s', 'deferred_publish_s', 'command_timeout_s', 'exit_when_done',
                 'start_not_before_unix_s', 'missing_command.', 'actuator.', 'fault.',
                 'channel_checkpoint_path', 'channel_checkpoint_max_age_s'),
@@ -382,7 +388,7 @@ NODE_PARAMETER_NAMES: dict[str, tuple[str, ...]] = {
                    'controller_checkpoint_path', 'controller_checkpoint_max_gap_steps',
                    'stale_estimate_timeout_s', 'covariance_gate.'),
     'recorder': ('robots', 'bag_dir', 'discovery_period_s', 'chunk_size', 'flush_interval_s',
-                 'namespaces'),
+                 'namespaces', 'nice'),
 }
 SCENARIO_KEYS_OF: dict[str, tuple[str, ...]] = {
     'transmitter': ('sample_period_s', 'setpoint.', 'link.'),

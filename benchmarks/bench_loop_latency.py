@@ -1,0 +1,56 @@
+"""The loop-latency target row alone (issue 17 item 4): mpc at 10 Hz, five processes
+(``uwoc_graph``, real time, unpinned, no real-time priority), for a chosen sample count.
+
+Prints one line (p50, p99, max, misses, samples, load average before and after) and keeps the
+run's logs and bag under ``--work`` (the bag feeds ``loop_timeline.py``).
+
+Usage: ``python benchmarks/bench_loop_latency.py --samples 3000 [--controller mpc]
+[--period 0.1] [--work DIR] [-p name:=value ...]`` (after ``source scripts/env.sh``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+import json
+import os
+from pathlib import Path
+import tempfile
+
+from graph_runs import load_average, log, run_processes
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run the case once and print its figures."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--samples', type=int, default=3000, help='steps (default 3000)')
+    parser.add_argument('--controller', default='mpc')
+    parser.add_argument('--period', type=float, default=0.1, help='sample period, s')
+    parser.add_argument('--work', type=Path, default=None, help='logs and bag (kept)')
+    parser.add_argument('-p', dest='params', action='append', default=[],
+                        help='extra node parameter name:=value (all nodes)')
+    args = parser.parse_args(argv)
+    work = args.work or Path(tempfile.mkdtemp(prefix='uwoc_loop_latency_'))
+    extra = ['-p', f'steps:={args.samples}', '-p', f'sample_period_s:={args.period}']
+    for p in args.params:
+        extra += ['-p', p]
+    before = os.getloadavg()
+    log(f'{args.controller} at Δ = {args.period} s, {args.samples} steps, work {work}')
+    out = run_processes(['/lat'], work, 'realtime', extra, controller=args.controller,
+                        timeout=args.samples * args.period + 120.0)
+    after = os.getloadavg()
+    ch = out['channels'][0] if out['channels'] else {}
+    result = {'controller': args.controller, 'dt_s': args.period, 'steps': ch.get('steps'),
+              'p50_ms': 1e3 * ch.get('latency_p50_s', float('nan')),
+              'p99_ms': 1e3 * ch.get('latency_p99_s', float('nan')),
+              'max_ms': 1e3 * ch.get('latency_max_s', float('nan')),
+              'deadline_misses': ch.get('deadline_misses'),
+              'late_commands': ch.get('late_commands'), 'done': ch.get('done', False),
+              'load_before': [round(v, 2) for v in before],
+              'load_after': [round(v, 2) for v in after], 'load_now': load_average(),
+              'work': str(work)}
+    print(json.dumps(result))
+
+
+if __name__ == '__main__':
+    main()
