@@ -307,7 +307,7 @@ class UwocNode(Node, ManagedNode, CheckpointFiles):
             work()
         if not self._heap_frozen:   # after the first step: its lazy set-up (solvers) is done
             self._heap_frozen = True
-            freeze_heap()
+            gc.freeze()             # no collection here (µs): a container has not frozen yet
 
     def count_received(self, key: str) -> None:
         """Count one received message of ``key``."""
