@@ -65,7 +65,11 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
     """A recorder in /nest records /nest/* and /nest/<node>/*, not /nest/inner/*; one in the
     root namespace records /* and not the other pairs. The /nest recorder SIGKILLed and started
     again on its bag directory goes on in <bag>_1.mcap; rosbags reads the two files as one bag
-    whose MCAP sequence numbers continue."""
+    whose MCAP sequence numbers continue.
+
+    One function: one scenario end to end, the steps depend on each other (the restarted
+    recorder is checked against the file written before the kill).
+    """
     from sensor_msgs.msg import JointState
 
     estimate_type = msgs.message_class(ESTIMATE.type_name)
@@ -114,6 +118,13 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
         # on disk before the kill (flushed every flush_interval_s): what a SIGKILL keeps
         assert spin_until(executor, lambda: _on_disk(bags['nest'], f'{nest}/estimate') >= 20,
                           60.0, period_s=0.1)
+        # the killed recorder's subscriptions stay in the graph until their lease ends: the
+        # restarted one is known by a subscription GID of its own
+        def recorder_gids() -> set:
+            return {bytes(info.endpoint_gid) for topic in wanted if topic.startswith(nest)
+                    for info in node.get_subscriptions_info_by_topic(topic)}
+
+        old_gids = recorder_gids()
         graphs['nest'].send('recorder', signal.SIGKILL)
         assert graphs['nest'].wait_for('recorder', 10.0) == -signal.SIGKILL
         restarted = Graph(namespace=nest, log_dir=tmp_path / 'nest_logs2', bag_dir=bags['nest'],
@@ -124,6 +135,17 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
             assert restarted.poll()['recorder'] is None, restarted.log('recorder')
             assert time.monotonic() < deadline, restarted.log('recorder')
             spin_until(executor, lambda: False, 0.1)
+        assert spin_until(executor, lambda: len(recorder_gids() - old_gids) >= 2, 60.0), \
+            restarted.log('recorder')
+
+        def publishers_matched() -> bool:
+            # each publisher's own matches: the new subscription (plus the killed one's while
+            # its lease lasts)
+            stale = recorder_gids() & old_gids
+            return all(publishers[t].get_subscription_count() >= 1 + bool(stale)
+                       for t in wanted if t.startswith(nest))
+
+        assert spin_until(executor, publishers_matched, 60.0), restarted.log('recorder')
         spin_until(executor, lambda: False, 0.5)
         publish_batch(20)
         spin_until(executor, lambda: False, 1.0)
