@@ -11,19 +11,26 @@ photodiode k, estimate k and command k, and prints percentiles (p50 / p90 / p99 
 * ``photodiode -> command``: the sum; the channel's own latency (its stats: photodiode
   published → command received) minus this is the last hop (delivery to the channel).
 
-Usage: ``python benchmarks/loop_timeline.py BAG [--skip 10]``.
+With ``--channel-log`` (the channel's log of the run: its ``UWOC_STATS`` line lists the
+slowest samples, ``latency_worst_ms``) each of those samples is split into its three hops, the
+last one (command published → received by the channel) being the channel's latency minus
+photodiode → command published.
+
+Usage: ``python benchmarks/loop_timeline.py BAG [--skip 10] [--channel-log LOG]``.
 """
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+import json
 from pathlib import Path
 
 import numpy as np
 
 from uwoc_ros.bag.reader import BagReader
 from uwoc_ros.contract import messages as msgs
+from uwoc_ros.contract.topics import STATS_PREFIX
 
 WANTED = ('photodiode', 'estimate', 'command', 'controller/step', 'estimator/step')
 
@@ -56,8 +63,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('bag', type=Path)
     parser.add_argument('--skip', type=int, default=10, help='first samples left out')
+    parser.add_argument('--channel-log', type=Path, default=None,
+                        help="the channel's log (its slowest samples, split into hops)")
     args = parser.parse_args(argv)
     t = publish_times(args.bag)
+    every_sample = sorted(t['photodiode'])    # index: step k
     stamps = sorted(set(t['photodiode']) & set(t['estimate']) & set(t['command']))
     stamps = stamps[args.skip:]
     pd = np.array([t['photodiode'][s][0] for s in stamps], dtype=float)
@@ -75,6 +85,34 @@ def main(argv: Sequence[str] | None = None) -> None:
     for i in worst:
         print(f'  slow sample {i + args.skip}: pd->est {(est[i] - pd[i]) / 1e6:.3f}, '
               f'est->cmd {(cmd[i] - est[i]) / 1e6:.3f} ms')
+    if args.channel_log is not None:
+        print_worst(t, every_sample, args.channel_log)
+
+
+def print_worst(t: dict, every_sample: list[int], channel_log: Path) -> None:
+    """The channel's slowest samples (its stats), each split into its three hops (ms)."""
+    stats = [json.loads(text[len(STATS_PREFIX):])
+             for text in channel_log.read_text(errors='replace').splitlines()
+             if text.startswith(STATS_PREFIX)]
+    worst = stats[-1].get('latency_worst_ms', {}) if stats else {}
+    print(f"the channel's {len(worst)} slowest samples (ms): total = pd->est + est->cmd + "
+          'cmd->channel (the channel times from the end of its publish call, the hops from '
+          "the publishers' source timestamps: a slow publish makes the last term negative)")
+    hops = {'pd->est': [], 'est->cmd': [], 'cmd->channel': []}
+    for step, total in sorted(worst.items(), key=lambda item: -item[1]):
+        k = int(step)
+        stamp = every_sample[k] if k < len(every_sample) else None
+        if stamp is None or stamp not in t['estimate'] or stamp not in t['command']:
+            print(f'  step {k}: {total:.3f} (not in the bag)')
+            continue
+        pd, est, cmd = (t[key][stamp][0] for key in ('photodiode', 'estimate', 'command'))
+        split = ((est - pd) / 1e6, (cmd - est) / 1e6, total - (cmd - pd) / 1e6)
+        for key, value in zip(hops, split):
+            hops[key].append(value)
+        print(f'  step {k:5d}: {total:7.3f} = {split[0]:7.3f} + {split[1]:7.3f} + '
+              f'{split[2]:7.3f}')
+    for key, values in hops.items():
+        print(line(f'  {key} (slowest samples)', np.asarray(values)))
 
 
 if __name__ == '__main__':

@@ -73,6 +73,7 @@ from uwoc_ros.core.world.paper_plant import (
     step_noise,
 )
 from uwoc_ros.nodes.base import UwocNode, run
+from uwoc_ros.nodes.latency import latency_summary, latency_worst
 
 # Who must be matched on which topic before step 0: what the expected nodes publish and
 # always subscribe to (the clock, which only exists in lockstep, and the recorder, which
@@ -81,18 +82,6 @@ _PUBLISHED_BY = {node: tuple(t.name for t in topics.published_by(node) if t is n
                  for node in ('transmitter', 'estimator', 'controller')}
 _SUBSCRIBED_BY = {node: tuple(t.name for t in topics.subscribed_by(node)
                               if t is not topics.CLOCK) for node in ('estimator', 'controller')}
-
-
-def latency_summary(latencies_ns) -> dict:
-    """Median, p99 and maximum (s) of the loop latencies in nanoseconds (NaN when none)."""
-    if not len(latencies_ns):
-        return {'latency_count': 0, 'latency_p50_s': float('nan'),
-                'latency_p99_s': float('nan'), 'latency_max_s': float('nan')}
-    seconds = np.asarray(latencies_ns, dtype=float) * 1e-9
-    return {'latency_count': int(seconds.size),
-            'latency_p50_s': float(np.percentile(seconds, 50)),
-            'latency_p99_s': float(np.percentile(seconds, 99)),
-            'latency_max_s': float(seconds.max())}
 
 
 class Channel(UwocNode):
@@ -145,7 +134,7 @@ class Channel(UwocNode):
         # Loop latency (issue 7): steady-clock time from publishing photodiode k to the arrival
         # of the command stamped t_k; reported in diagnostics and stats (latency_summary).
         self.sample_sent_ns: list[int | None] = []
-        self.latencies_ns: list[int] = []
+        self.latencies_ns: dict[int, int] = {}   # step -> ns (first valid command)
 
         if self.mode == 'lockstep':
             self.make_publisher('clock', topics.CLOCK)
@@ -373,7 +362,7 @@ class Channel(UwocNode):
                 f'{self.duplicate_commands} so far', throttle_duration_sec=1.0)
             return
         if 0 <= step < len(self.sample_sent_ns) and self.sample_sent_ns[step] is not None:
-            self.latencies_ns.append(time.monotonic_ns() - self.sample_sent_ns[step])
+            self.latencies_ns[step] = time.monotonic_ns() - self.sample_sent_ns[step]
         if step < self.k:
             self.late_commands += 1
             return
@@ -588,6 +577,7 @@ class Channel(UwocNode):
                       'duplicate_commands': self.duplicate_commands,
                       'resumed_from': self.resumed_from})
         stats.update(latency_summary(self.latencies_ns))
+        stats['latency_worst_ms'] = latency_worst(self.latencies_ns)
         return stats
 
 
