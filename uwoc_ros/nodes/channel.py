@@ -285,15 +285,8 @@ class Channel(UwocNode):
         self.publish_deferred('truth', lambda: msgs.pack_truth(stamp, truth, self.dt,
                                                                self.frame(topics.TRUTH)))
         step = self.step_figures()
-
-        def build_step():
-            return msgs.pack_step(topics.CHANNEL_STEP, stamp, step, self.dt,
-                                  self.frame(topics.CHANNEL_STEP))
-
-        if self.published['step'] == 0:   # at once: it gives the transmitter t_0, which
-            self.publish('step', build_step())   # the controller's schedule waits for
-        else:
-            self.publish_deferred('step', build_step)
+        self.publish_deferred('step', lambda: msgs.pack_step(
+            topics.CHANNEL_STEP, stamp, step, self.dt, self.frame(topics.CHANNEL_STEP)))
         if self.checkpoint is not None:   # after the sample's deferred messages
             self.defer_run_checkpoint()
 
