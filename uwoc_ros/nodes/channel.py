@@ -74,6 +74,7 @@ from uwoc_ros.core.world.paper_plant import (
     step_noise,
 )
 from uwoc_ros.nodes.base import UwocNode, run
+from uwoc_ros.nodes.latency import latency_summary, latency_worst
 
 # Who must be matched on which topic before step 0: what the expected nodes publish and
 # always subscribe to (the clock, which only exists in lockstep, and the recorder, which
@@ -82,18 +83,6 @@ _PUBLISHED_BY = {node: tuple(t.name for t in topics.published_by(node) if t is n
                  for node in ('transmitter', 'estimator', 'controller')}
 _SUBSCRIBED_BY = {node: tuple(t.name for t in topics.subscribed_by(node)
                               if t is not topics.CLOCK) for node in ('estimator', 'controller')}
-
-
-def latency_summary(latencies_ns) -> dict:
-    """Median, p99 and maximum (s) of the loop latencies in nanoseconds (NaN when none)."""
-    if not len(latencies_ns):
-        return {'latency_count': 0, 'latency_p50_s': float('nan'),
-                'latency_p99_s': float('nan'), 'latency_max_s': float('nan')}
-    seconds = np.asarray(latencies_ns, dtype=float) * 1e-9
-    return {'latency_count': int(seconds.size),
-            'latency_p50_s': float(np.percentile(seconds, 50)),
-            'latency_p99_s': float(np.percentile(seconds, 99)),
-            'latency_max_s': float(seconds.max())}
 
 
 class Channel(UwocNode):
@@ -146,7 +135,7 @@ class Channel(UwocNode):
         # Loop latency (issue 7): steady-clock time from publishing photodiode k to the arrival
         # of the command stamped t_k; reported in diagnostics and stats (latency_summary).
         self.sample_sent_ns: list[int | None] = []
-        self.latencies_ns: list[int] = []
+        self.latencies_ns: dict[int, int] = {}   # step -> ns (first valid command)
 
         if self.mode == 'lockstep':
             self.make_publisher('clock', topics.CLOCK)
@@ -377,7 +366,7 @@ class Channel(UwocNode):
                 f'{self.duplicate_commands} so far', throttle_duration_sec=1.0)
             return
         if 0 <= step < len(self.sample_sent_ns) and self.sample_sent_ns[step] is not None:
-            self.latencies_ns.append(time.monotonic_ns() - self.sample_sent_ns[step])
+            self.latencies_ns[step] = time.monotonic_ns() - self.sample_sent_ns[step]
         if step < self.k:
             self.late_commands += 1
             return
@@ -487,7 +476,7 @@ class Channel(UwocNode):
     def close(self) -> None:
         """A clean stop: the checkpoint is marked ``ended`` (a later start is a new run)."""
         if self.checkpoint is not None and self.started:
-            self.flush_deferred()     # a pending checkpoint must not overwrite this one
+            self.flush_deferred()     # the last sample's record first, then the end
             self.write_checkpoint_file(self.checkpoint, *self.run_checkpoint(ended=True))
         super().close()
 
@@ -568,7 +557,7 @@ class Channel(UwocNode):
             f'({self.steps / max(self.run_wall_s, 1e-9):.0f} steps/s), '
             f'{self.deadline_misses} deadline misses, {self.late_commands} late commands')
         self.publish_health(force=True)    # the final status: run complete
-        if self.checkpoint is not None:   # after the pending one of the last sample
+        if self.checkpoint is not None:   # after the last sample's deferred record
             self.flush_deferred()
             self.write_checkpoint_file(self.checkpoint, *self.run_checkpoint(ended=True))
         if self.exit_when_done:
@@ -587,6 +576,7 @@ class Channel(UwocNode):
                       'duplicate_commands': self.duplicate_commands,
                       'resumed_from': self.resumed_from})
         stats.update(latency_summary(self.latencies_ns))
+        stats['latency_worst_ms'] = latency_worst(self.latencies_ns)
         return stats
 
 
