@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from uwoc_ros.core.control import scanning_controlled
 from uwoc_ros.core.control.agent_pairs import get_agent_pair, make_agent_pair
 from uwoc_ros.core.control.scanning_controlled import (
     CONTROLLED_NAMES,
@@ -65,3 +66,34 @@ def test_each_controller_closes_the_loop_on_a_short_field_run(name):
         assert counts['fallbacks'] == 0 and counts['nonfinite'] == 0, counts
         assert np.all(np.isfinite(agent.centre_rate_rad_s))
         assert np.all(np.abs(agent.centre_rate_rad_s) <= agent.settings.rate_limit + 1e-12)
+
+
+def _turning_run(monkeypatch, rate_deg_s, window):
+    """LQR on field.yaml, robot B circling robot A at ``rate_deg_s`` (no fading), 3 deg
+    starts, 200 samples, 6 runs, with the LOS-rate fit of ``window`` samples (0: none)."""
+    monkeypatch.setattr(scanning_controlled, 'RATE_WINDOW', window)
+    config = field_config(**{'field.robot_b.motion.kind': 'los_turn',
+                             'field.robot_b.motion.rate_rad_per_s': math.radians(rate_deg_s),
+                             'field.fading.enabled': False,
+                             'field.gimbal.initial_error_rad': math.radians(3.0)})
+    steps = 200
+    agents = make_agent_pair('scanning_lqr', config)
+    record = run_field(config, agents, range(6), steps=steps)
+    final = int(round((1 - config.scoring.final_fraction) * steps))
+    return record.delivered[final:].all(axis=1).mean(), agents
+
+
+def test_the_los_rate_fit_keeps_a_turning_link_and_a_still_los_at_zero_rate(monkeypatch):
+    """At 1 deg/s of LOS rotation the loop with the LOS-rate fit (C2) delivers both ways in
+    more than 70 % of the final samples; without it (w_hat = 0) only about half (measured:
+    83 % with, 51 % without). With a still LOS the fit's significance test keeps w_hat at
+    exactly 0 on both robots, so the static loop is the regulator it was."""
+    with_fit, agents = _turning_run(monkeypatch, 1.0, scanning_controlled.RATE_WINDOW)
+    without, _ = _turning_run(monkeypatch, 1.0, 0)
+    assert with_fit > 0.7 and without < 0.6, (with_fit, without)
+    rates = np.degrees(np.concatenate([a.los_rate_rad_s for a in agents]))
+    locked = rates[:, 0] != 0
+    assert locked.sum() >= 6 and np.all(rates[locked, 0] > 0.5), rates   # the LOS turns +az
+    _, still = _turning_run(monkeypatch, 0.0, scanning_controlled.RATE_WINDOW)
+    for agent in still:
+        assert np.all(agent.los_rate_rad_s == 0.0), agent.los_rate_rad_s

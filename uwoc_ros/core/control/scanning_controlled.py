@@ -17,9 +17,11 @@ LOS-rate tracker outside it:
 
 * error e_c = centre - LOS = -e_hat, its rate omega - w_hat, the LOS rate w_hat (a known
   disturbance over the horizon for the MPC, the rate the others' omega is driven to);
-* w_hat (C2): once the angle std is under :data:`RATE_LOCK_STD_RAD`, w_hat += g / T x (the
-  filter's correction of e in this sample), g = :data:`RATE_GAIN` (a type-2 loop around the
-  filter; off by default, see there);
+* w_hat (C2): the slope of a line fitted to the filter's last :data:`RATE_WINDOW` LOS
+  estimates (centre + e_hat, ``estimation/los_rate``), where the angle std is under
+  :data:`RATE_LOCK_STD_RAD` (the fit starts again where it is not) and the slope is
+  significant (:data:`RATE_SIGNIFICANCE`); with the exact LOS rate as w_hat the loop holds
+  2 deg/s at 0.41 deg mean error, so what limits it is this estimate;
 * the filter and the message are told the step relative to that LOS motion, u_k - T w_hat
   (C3): the filter's own model has no LOS rate, and the other robot's models f (the LOS in
   this robot's centre frame) as moved by this robot's steps only;
@@ -55,6 +57,7 @@ from uwoc_ros.core.control.scanning_agent import (
     ScanningAgentConfig,
 )
 from uwoc_ros.core.estimation.field_ekf import ANGLES, OTHER, THETA
+from uwoc_ros.core.estimation.los_rate import LosRateEstimator
 from uwoc_ros.core.world.robot_io import RobotAction, RobotObservation
 
 #: The field controllers that close our estimator (``field_controllers`` registry names).
@@ -63,15 +66,28 @@ CONTROLLED_NAMES = FIELD_CONTROLLER_NAMES
 LIMIT_SHARE = 0.5
 #: Smallest BER cone handed to the controller (rad): a soft constraint, never a point.
 CONE_FLOOR_RAD = math.radians(0.5)
-#: Gain of the LOS-rate tracker (C2): the share of the filter's correction of e per sample
-#: taken as unmodelled LOS motion. 0 (off) by default: measured on field.yaml (6 runs, 3 deg
+#: Gain of the earlier LOS-rate tracker (used only with :data:`RATE_WINDOW` 0): w_hat += g / T
+#: x the filter's correction of e per sample. 0 (off): measured on field.yaml (6 runs, 3 deg
 #: starts), 0.05 made the static centre error 0.1-0.6 deg against 0.05 deg without it, and
-#: 0.1 (gate off, 0.5 deg process noise) lost 3 of 6 static runs that hold without it
-#: (docs/field.md, "Our estimator closed by the field controllers").
+#: 0.1 (gate off, 0.5 deg process noise) lost 3 of 6 static runs that hold without it; with
+#: its lock at 0.5 deg std (the filter's settled std is 0.40 deg, so 0.3 never locks) 0.02
+#: gave 1.3 deg static mean error, 0.05 8.5 deg (8 runs, 300 samples; docs/field.md).
 RATE_GAIN = 0.0
-#: The tracker integrates only where the filter's angle std is under this (rad): before, the
-#: corrections are the filter learning the start error, not LOS motion.
-RATE_LOCK_STD_RAD = math.radians(0.3)
+#: The LOS-rate fit takes only samples where the filter's angle std is under this (rad) and
+#: starts again where it is over: before, the estimate is the filter learning the start
+#: error, not LOS motion.
+RATE_LOCK_STD_RAD = math.radians(1.0)
+#: Samples of the LOS-rate line fit (C2, ``estimation/los_rate``; 0: the gain tracker).
+#: Measured (LQR, 20 runs, 300 samples, fading off; mean error A, both ways available, at 0 /
+#: 1 / 2 deg/s): 40: 0.403 / 2.79 / 10.4 deg, 88.6 / 74.6 / 23.2 %; 60: 0.399 / 2.91 / 13.4
+#: deg, 88.8 / 73.1 / 16.0 %; without (w_hat 0): 0.398 / 3.54 / 12.1 deg, 88.8 / 61.0 /
+#: 18.3 %. A lock at 1.5 deg (or a restart only above 2 deg) let the acquisition into the
+#: fit: 2.4-8 deg static mean error.
+RATE_WINDOW = 40
+#: w_hat per axis is the fit's slope only where it exceeds this many of its stds (from the
+#: fit's residuals), else 0: a static LOS keeps w_hat = 0 (3: static p95 0.499 deg against
+#: 0.495 deg without the test, 1 deg/s p95 8.3 deg against 12.3 deg).
+RATE_SIGNIFICANCE = 3.0
 #: Angle process noise per sample given to the filter (rad), so that it follows a LOS
 #: motion it does not model (the static default is 0), and its innovation gate (NIS; the
 #: default 9 down-weights the samples that carry the motion, none lets the bubbles in).
@@ -137,6 +153,10 @@ class ControlledScanningAgent(ScanningAgent):
         self.los_rate_rad_s = np.zeros((runs, 2))
         self._rate_error = np.zeros((runs, 2))
         self._expected = None
+        self._acquired = np.zeros(runs, dtype=bool)
+        self.rate_fit = (LosRateEstimator(runs, RATE_WINDOW, self.settings.sample_period_s,
+                                          RATE_SIGNIFICANCE)
+                         if RATE_WINDOW else None)
 
     def cone_rad(self) -> np.ndarray:
         """e_max per run (module docstring), at least :data:`CONE_FLOOR_RAD`."""
@@ -154,8 +174,12 @@ class ControlledScanningAgent(ScanningAgent):
         T = self.settings.sample_period_s
         estimate = self.ekf.x[:, ANGLES]
         los_rate = self.los_rate_rad_s
-        if self._expected is not None:                                   # (C2)
-            locked = self.ekf.angle_std_rad() < RATE_LOCK_STD_RAD
+        locked = self.ekf.angle_std_rad() < RATE_LOCK_STD_RAD
+        if self.rate_fit is not None:                                    # (C2)
+            fit = self.rate_fit
+            fit.restart(~locked | (self.mode == SEARCHING))
+            los_rate[:] = fit.update(self.centre_rad, estimate, self.ekf.angle_std_rad())
+        elif self._expected is not None:
             los_rate += np.where(locked[:, None], (RATE_GAIN / T)
                                  * (estimate - self._expected), 0.0)
         limit = self.settings.rate_limit
