@@ -332,3 +332,17 @@ def test_field_recorder_namespaces_match_exactly():
     per_robot = [topic for topic in ft.FIELD_TOPICS if topic.per_robot and topic.name[0] != '/']
     assert sorted(recorded) == sorted(['/clock', '/world/link',
                                        *(f'/robot_a/{topic.name}' for topic in per_robot)])
+
+
+def test_realtime_world_takes_the_newest_complete_answer():
+    """Realtime: the newest sample answered by both a command and a frame is applied, older
+    complete answers are dropped, half answers wait, and a sample without a complete answer
+    is late."""
+    from uwoc_ros.nodes.world import newest_answer
+
+    commands = {3: 'c3', 4: 'c4', 5: 'c5', 7: 'c7'}
+    frames = {3: 'f3', 5: 'f5', 6: 'f6'}
+    assert newest_answer(commands, frames, 5) == (5, [3], False)
+    assert newest_answer(commands, frames, 6) == (5, [3], True)     # 6 has no command yet
+    assert newest_answer({}, frames, 0) == (None, [], True)
+    assert newest_answer({0: 'c'}, {0: 'f'}, 0) == (0, [], False)

@@ -20,6 +20,7 @@ the samples frequency, the late samples and the link of the latest sample.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 import time
 
 import numpy as np
@@ -33,6 +34,30 @@ from uwoc_ros.core.world.robot_io import RobotAction
 from uwoc_ros.nodes.field_common import FieldNode
 
 ROBOTS = ft.ROBOT_NAMESPACES
+
+
+def newest_answer(commands: Mapping[int, object], frames: Mapping[int, object],
+                  k: int) -> tuple[int | None, list[int], bool]:
+    """Realtime: which of a robot's answers to apply at sample ``k``.
+
+    Parameters
+    ----------
+    commands, frames : mapping of int
+        The robot's commands and LED frames received so far, by the sample they answer.
+    k : int
+        The sample being stepped.
+
+    Returns
+    -------
+    newest : int or None
+        The newest sample answered by both a command and a frame (None: none yet).
+    older : list of int
+        The older complete answers, superseded (to be dropped).
+    late : bool
+        Sample ``k`` has no complete answer (the robot keeps its previous one).
+    """
+    answers = sorted(set(commands) & set(frames))
+    return (answers[-1] if answers else None), answers[:-1], k not in answers
 
 
 class WorldNode(FieldNode):
@@ -145,14 +170,12 @@ class WorldNode(FieldNode):
             return
         actions = []
         for i in (0, 1):
-            answers = sorted(set(self.commands[i]) & set(self.frames[i]))
-            if self.k not in answers:
-                self.late_samples[i] += 1
-            if answers:
-                latest = self.action(i, answers[-1])
-                for old in answers[:-1]:
-                    self.action(i, old)
-                self.latest[i] = latest
+            newest, older, late = newest_answer(self.commands[i], self.frames[i], self.k)
+            self.late_samples[i] += int(late)
+            for old in older:
+                self.action(i, old)
+            if newest is not None:
+                self.latest[i] = self.action(i, newest)
             if self.latest[i] is None:
                 self.latest[i] = RobotAction(np.zeros((1, 2)),
                                              np.zeros((1, self.config.message_slots)),
