@@ -1,6 +1,8 @@
 """The main job's field table (issue 14 DoD: the paper table stays, the field scenario's
 follows it); in-process, so no ROS graph is started."""
 
+import pytest
+
 from uwoc_ros.analysis.field_sim import MAIN_JOB_AGENTS, main_job_field_table
 from uwoc_ros.graph import main_job
 from uwoc_ros.params import config_dir
@@ -28,3 +30,38 @@ def test_the_field_table_is_the_oracle_ceiling():
     rows = {line[:33].strip(): line[33:].split() for line in table.splitlines()[3:]}
     oracle, frozen = (float(v.rstrip('%')) for v in rows['availability a_to_b, after lock'])
     assert oracle > 90.0 and frozen == 0.0
+
+
+@pytest.mark.graph
+def test_the_field_graph_table_is_scored_from_the_bags(tmp_path, ros_domain_id, capsys):
+    """Issue 16 DoD: the main job's field table for the controllers from bags of the
+    two-robot graph, beside the in-process run: both difference rows print 0."""
+    from uwoc_ros.analysis.field_bag import main as score_main
+    from uwoc_ros.graph.field_check import field_agents, graph_field_table
+
+    applied, skipped = field_agents(config_dir() / 'field.yaml')
+    assert {'oracle', 'frozen', 'scanning_mpc', 'scanning_lqr', 'scanning_pid',
+            'scanning_p'} <= set(applied)
+    assert not set(applied) & set(skipped)
+    table, failures = graph_field_table(config_dir() / 'field.yaml', tmp_path, 20,
+                                        ['oracle', 'scanning_p'])
+    assert failures == []
+    lines = table.splitlines()
+    assert lines[1].split() == ['figure', 'oracle', 'scanning_p']
+    rows = {line[:33].strip(): line[33:].split() for line in lines[3:]}
+    assert rows['graph vs in-process: record'] == ['0.0e+00', '0.0e+00']
+    assert rows['graph vs in-process: figures'] == ['0.0e+00', '0.0e+00']
+    # the figures are the scorer's, read from each bag alone
+    capsys.readouterr()
+    assert score_main([str(tmp_path / 'scanning_p')]) == 0
+    scored = {line[:33].strip(): line[33:].split()
+              for line in capsys.readouterr().out.splitlines()[3:]}
+    for label in ('availability a_to_b', 'error a: mean of last 20 % [°]',
+                  'measured BER b_to_a'):
+        assert rows[label][1] == scored[label][0], label
+
+
+def test_bad_field_graph_steps_are_refused_in_one_line(capsys):
+    assert main_job.main(['--in-process', '-c', 'p', '--field-graph-steps', '-2']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ['uwoc_main: --field-graph-steps must be >= 0, got -2']

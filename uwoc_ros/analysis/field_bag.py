@@ -14,8 +14,9 @@ scenario (recorded before it was stored) needs ``--params``.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 import json
+import math
 from pathlib import Path
 import sys
 
@@ -107,6 +108,43 @@ def record_from_bag(bag: str | Path, config: FieldConfig, agent: str = '',
     return FieldRecord(agent=agent, run_indices=np.zeros(1, dtype=int),
                        sample_period_s=config.sample_period_s, bits_per_sample=bits,
                        fec_ber_limit=config.fec_ber_limit, **arrays)
+
+
+#: The arrays of a :class:`FieldRecord` a graph's bag holds (what graph = in-process compares).
+RECORD_ARRAYS = ('pointing_error_rad', 'scan_centre_error_rad', 'vd_v', 'gimbal_angle_rad',
+                 'gimbal_accel_rad_per_s2', 'gimbal_limited', 'bit_errors', 'window_ber',
+                 'delivered', 'mean_power_w', 'snr_db')
+
+
+def relative_difference(a, b) -> float:
+    """Largest |a − b| / max(|b|, tiny) elementwise; equal values (inf, NaN too) count 0, and
+    arrays of different shapes (a run cut short) count inf."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.shape != b.shape:
+        return math.inf
+    same = (a == b) | (np.isnan(a) & np.isnan(b))
+    with np.errstate(invalid='ignore'):
+        diff = np.abs(a - b) / np.maximum(np.abs(b), np.finfo(float).tiny)
+    diff = np.where(same, 0.0, np.nan_to_num(diff, nan=math.inf, posinf=math.inf))
+    return float(np.max(diff)) if diff.size else 0.0
+
+
+def record_difference(graph: FieldRecord, reference: FieldRecord) -> float:
+    """Largest relative difference (:func:`relative_difference`) over every recorded array
+    of two records of the same run: a graph's bag against the in-process loop."""
+    return max(relative_difference(getattr(graph, name), getattr(reference, name))
+               for name in RECORD_ARRAYS)
+
+
+def figures_difference(graph: Mapping[str, float], reference: Mapping[str, float]) -> float:
+    """Largest relative difference over the numeric figures of two field tables (a figure
+    in one only counts inf)."""
+    worst = 0.0
+    for key in set(graph) | set(reference):
+        if key not in graph or key not in reference:
+            return math.inf
+        worst = max(worst, relative_difference(graph[key], reference[key]))
+    return worst
 
 
 def score_bag(bag: str | Path, config: FieldConfig, agent: str = '') -> dict[str, float]:

@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+import os
 from pathlib import Path
 import signal
 import sys
@@ -31,6 +33,8 @@ from typing import Any
 from uwoc_ros.contract import field_topics as ft
 from uwoc_ros.params import MODES, config_dir
 
+#: The environment variable of ROS 2's discovery range (LOCALHOST, SUBNET, OFF, SYSTEM_DEFAULT).
+DISCOVERY_RANGE_ENV = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 
 @dataclass
 class FieldGraphResult:
@@ -101,10 +105,13 @@ def run_field_graph(params_files: Sequence[str] = (), agent: str = 'oracle',
                     steps: int | None = None, run_index: int = 0, mode: str = 'lockstep',
                     bag_dir: str | Path | None = None, timeout_s: float = 600.0,
                     domain_id: int | None = None, processes: bool = False,
-                    log_dir: str | Path | None = None) -> FieldGraphResult:
+                    log_dir: str | Path | None = None, private: bool = False
+                    ) -> FieldGraphResult:
     """Run the field graph in this process on its own rclpy context (``processes``: every
     node in its own process, :mod:`uwoc_ros.graph.field_processes`, on the environment's
-    ROS_DOMAIN_ID); its result.
+    ROS_DOMAIN_ID); its result. ``private`` (one process only): discovery off
+    (:func:`private_discovery`), so no other process on the host and domain can join the graph
+    (its namespaces are fixed: two field graphs on one domain would exchange messages).
 
     Raises
     ------
@@ -122,8 +129,30 @@ def run_field_graph(params_files: Sequence[str] = (), agent: str = 'oracle',
     files = list(params_files) or [str(config_dir() / 'field.yaml')]
     make_agent_pair(agent, load_field_scenario(files))     # a bad input stops here
     if processes:
+        if private:
+            raise ValueError('a private field graph runs in one process, not --processes')
         return _run_processes(files, agent, steps, run_index, mode, bag, timeout_s, log_dir)
-    return _run_in_process(files, agent, steps, run_index, mode, bag, timeout_s, domain_id)
+    return _run_in_process(files, agent, steps, run_index, mode, bag, timeout_s, domain_id,
+                           private)
+
+
+@contextmanager
+def private_discovery(private: bool = True):
+    """While inside (``private``): ``ROS_AUTOMATIC_DISCOVERY_RANGE=OFF``, read when a context
+    is initialised and its nodes are created: the context's nodes then match only each
+    other (one process, one participant), never another process on the host."""
+    if not private:
+        yield
+        return
+    before = os.environ.get(DISCOVERY_RANGE_ENV)
+    os.environ[DISCOVERY_RANGE_ENV] = 'OFF'
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(DISCOVERY_RANGE_ENV, None)
+        else:
+            os.environ[DISCOVERY_RANGE_ENV] = before
 
 
 def _run_processes(files, agent, steps, run_index, mode, bag, timeout_s, log_dir
@@ -148,22 +177,24 @@ def _run_processes(files, agent, steps, run_index, mode, bag, timeout_s, log_dir
                                              failures.items()] + [f'logs in {logs}'])
 
 
-def _run_in_process(files, agent, steps, run_index, mode, bag, timeout_s, domain_id
-                    ) -> FieldGraphResult:
+def _run_in_process(files, agent, steps, run_index, mode, bag, timeout_s, domain_id,
+                    private=False) -> FieldGraphResult:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
     context = rclpy.Context()
     init = {} if domain_id is None else {'domain_id': int(domain_id)}
-    rclpy.init(context=context, **init)
+    with private_discovery(private):
+        rclpy.init(context=context, **init)
     stop = {'signal': False}
     previous = {sig: signal.signal(sig, lambda *_: stop.update(signal=True))
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     nodes: dict[str, Any] = {}
     started = time.monotonic()
     try:
-        nodes = build_nodes(context, node_parameters(files, agent, steps, run_index, mode,
-                                                     bag is not None), bag)
+        with private_discovery(private):
+            nodes = build_nodes(context, node_parameters(files, agent, steps, run_index, mode,
+                                                         bag is not None), bag)
         executor = SingleThreadedExecutor(context=context)
         for node in nodes.values():
             executor.add_node(node)

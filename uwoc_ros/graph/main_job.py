@@ -7,10 +7,14 @@ recorder as separate processes, :mod:`uwoc_ros.graph.runner`), records a bag und
 simulator: the graph reproduces it to 1e-9. ``--in-process`` skips the graph and prints the
 simulator's table (``uwoc_sim``).
 
-After the paper's table comes the field scenario's (``config/field.yaml``, issue 14): the
-in-process field world with the oracle (fed the true pointing error: the availability
-ceiling) and frozen gimbals, ``--field-runs`` runs (0: none), until the estimator and
-controllers of issues 15 and 16 land in it.
+After the paper's table come the field scenario's (``config/field.yaml``, issues 14 and 16):
+first every controller pair that applies to it (oracle, frozen, our scanning EKF closed by
+the MPC, LQR, PID and P) through the two-robot lockstep graph, one run of
+``--field-graph-steps`` samples each (0: none), in this process, a bag per pair under
+``runs/<date>/field/<pair>``, the table scored from the bags with two rows against the
+in-process loop on the same run (:mod:`uwoc_ros.graph.field_check`); then the in-process
+Monte Carlo of the oracle (fed the true pointing error: the availability ceiling) and frozen
+gimbals, ``--field-runs`` runs (0: none).
 
 The ROS domain is ``ROS_DOMAIN_ID`` (as for every node); discovery stays on localhost unless
 ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise. The pair's namespace carries the process id
@@ -32,6 +36,7 @@ import numpy as np
 from uwoc_ros.core.schema import CONTROLLER_NAMES
 from uwoc_ros.core.sim import simulate
 from uwoc_ros.core.units import round_trip_state
+from uwoc_ros.graph.field_check import MAIN_JOB_GRAPH_STEPS
 from uwoc_ros.params import load_scenario
 
 #: Runs of the field table (6.5 s of CPU on this machine; docs/field.md has 1000).
@@ -68,7 +73,28 @@ def build_parser() -> argparse.ArgumentParser:
                         help='runs of the field table after the paper table (config/field.yaml '
                         f'in-process, oracle and frozen; default {FIELD_RUNS}; 0: no field '
                         'table)')
+    parser.add_argument('--field-graph-steps', type=int, default=MAIN_JOB_GRAPH_STEPS,
+                        metavar='N', help='samples of the one field graph run per controller '
+                        f'pair, its table from the bags (default {MAIN_JOB_GRAPH_STEPS}; 0: '
+                        'none; not with --in-process)')
     return parser
+
+
+def print_field_graph_table(steps: int, run_dir: Path) -> list[str]:
+    """Print the field table from the bags of the two-robot graph
+    (:func:`~uwoc_ros.graph.field_check.graph_field_table`); its failures."""
+    if steps == 0:
+        return []
+    from uwoc_ros.graph.field_check import graph_field_table
+    from uwoc_ros.params import config_dir
+
+    started = time.perf_counter()
+    table, failures = graph_field_table(config_dir() / 'field.yaml', run_dir / 'field', steps)
+    if table:
+        print()
+        print(table)
+    print(f'    field graph table: {time.perf_counter() - started:.1f} s wall', file=sys.stderr)
+    return failures
 
 
 def print_field_table(runs: int) -> int:
@@ -91,9 +117,11 @@ def print_field_table(runs: int) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     names = args.controller or list(CONTROLLER_NAMES)
-    if args.field_runs < 0:
-        print(f'uwoc_main: --field-runs must be >= 0, got {args.field_runs}', file=sys.stderr)
-        return 2
+    for option, value in (('--field-runs', args.field_runs),
+                          ('--field-graph-steps', args.field_graph_steps)):
+        if value < 0:
+            print(f'uwoc_main: {option} must be >= 0, got {value}', file=sys.stderr)
+            return 2
     if args.in_process:
         from uwoc_ros.analysis import sim_cli
 
@@ -144,6 +172,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         written = write_outputs(scores, run_dir)
         print('bags and scores: ' + str(run_dir) + ' (' + ', '.join(p.name for p in written)
               + ')')
+    if scores:
+        failures += print_field_graph_table(args.field_graph_steps, run_dir)
     field_code = print_field_table(args.field_runs) if scores else 0
     for failure in failures:
         print(f'uwoc_main: {failure}', file=sys.stderr)
