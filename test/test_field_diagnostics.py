@@ -101,3 +101,70 @@ def test_field_nodes_publish_diagnostics_with_their_counters(ros_domain_id):
         assert int(delivery['Samples']) == steps + 1
         assert 0 <= int(delivery['Frames received']) <= steps
         assert statuses[f'{robot}/transmitter: parameters'][-1][0] == 0     # OK: none refused
+
+
+def test_the_field_recorder_records_the_graphs_diagnostics(tmp_path, ros_domain_id):
+    """Issue 14 gap: /diagnostics is in the field bag. realtime, 30 samples (3 s, 6 periods of
+    0.5 s): every node's statuses are in the bag, several arrays each, hardware_id its
+    namespace; a probe on the domain publishes arrays mixing a status of robot_a and one of
+    another robot: the bag holds the first without the second, the recorder counts each one
+    left out, and nothing of another robot is written."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from uwoc_ros.bag.reader import read_bag
+    from uwoc_ros.contract.messages import Status, message_class, pack_statuses
+    from uwoc_ros.contract.topics import DIAGNOSTICS
+    from uwoc_ros.graph.field_graph import build_nodes, node_parameters
+    from uwoc_ros.nodes.qos import qos_profile
+
+    steps, bag = 30, tmp_path / 'bag'
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    nodes = {}
+    try:
+        probe = rclpy.create_node('diagnostics_probe', context=context)
+        publisher = probe.create_publisher(message_class(DIAGNOSTICS.type_name),
+                                           DIAGNOSTICS.name, qos_profile(DIAGNOSTICS.qos))
+        mixed = [Status('probe: mine', 'ok', 'of robot_a', 'robot_a', {}),
+                 Status('probe: theirs', 'warn', 'of another robot', 'elsewhere', {})]
+        probe.create_timer(0.2, lambda: publisher.publish(pack_statuses(0, mixed)))
+        overrides = [*node_parameters([FIELD], 'oracle', steps, 0, 'realtime', True),
+                     Parameter('diagnostics_period_s', Parameter.Type.DOUBLE, PERIOD_S)]
+        nodes = build_nodes(context, overrides, bag)
+        nodes['probe'] = probe
+        executor = SingleThreadedExecutor(context=context)
+        for node in nodes.values():
+            executor.add_node(node)
+        deadline = time.monotonic() + 300.0
+        while not nodes['world'].finished and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        after = time.monotonic() + 3 * PERIOD_S          # the updates after the last sample
+        while time.monotonic() < after:
+            executor.spin_once(timeout_sec=0.05)
+        stats = nodes['recorder'].stats()
+        assert nodes['world'].stats()['done']
+    finally:
+        for node in nodes.values():
+            if hasattr(node, 'close'):
+                node.close()
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    arrays, names = {}, []
+    for _, _, _, msg in read_bag(bag, [DIAGNOSTICS.name]):
+        assert msg.status
+        for status in msg.status:
+            assert status.hardware_id in ('world', 'robot_a', 'robot_b'), status
+            names.append(status.name)
+        for node in {status.name.split(':')[0] for status in msg.status}:
+            arrays[node] = arrays.get(node, 0) + 1
+    expected = ['world/world', *(f'{ns.strip("/")}/{node}' for ns in ft.ROBOT_NAMESPACES
+                                 for node in ('estimator', 'controller', 'transmitter'))]
+    for node in expected:
+        assert arrays.get(node, 0) >= 2, (node, arrays)
+    assert stats['diagnostics'] == sum(1 for _ in read_bag(bag, [DIAGNOSTICS.name]))
+    assert 'probe: theirs' not in names
+    assert 0 < names.count('probe: mine') == stats['foreign_statuses_skipped']
+    # the run's own topics are complete beside it
+    assert stats['received'][ft.TRUTH.full_names()[0]] == steps + 1

@@ -23,6 +23,7 @@ import pytest
 from uwoc_ros.analysis.field_bag import record_from_bag
 from uwoc_ros.contract import field_messages as fm
 from uwoc_ros.contract import field_topics as ft
+from uwoc_ros.contract.topics import DIAGNOSTICS
 from uwoc_ros.core.control.agent_pairs import AGENT_PAIRS, AgentPair, make_agent_pair
 from uwoc_ros.core.control.reference_agents import OracleAgent
 from uwoc_ros.core.field_loop import run_field
@@ -176,7 +177,9 @@ def test_lockstep_scanning_agent_on_tan_equals_in_process_and_bag_opens_in_rosba
             counts[connection.topic] += 1
             reader.deserialize(raw, connection.msgtype)
     expected = _expected_counts(steps)
+    diagnostics = counts.pop(DIAGNOSTICS.name)       # health at 1 Hz: as many as came
     assert counts == expected
+    assert diagnostics == result.stats['recorder']['diagnostics']
     limits = [fm.values_of(msg)
               for _, _, _, msg in read_bag(bag, [ft.GIMBAL_LIMITS.full_names()[0]])]
     gimbal = _config(TAN).robots[0].gimbal

@@ -9,7 +9,8 @@ the node's namespace (``robot_a``, ``world``), a level that says why. The checks
 commands, LED frames; expected 1 / Δ in realtime, any rate in lockstep), its parameter
 refusals, then its own statuses (:meth:`FieldNode.node_status`: the world's late samples
 and link, a robot's message delivery and controller steps). ``/diagnostics`` is not waited
-for and not recorded in the bag (the bag holds the run's numbers).
+for; the field recorder records the statuses of its namespaces
+(:mod:`uwoc_ros.nodes.field_recorder`).
 """
 
 from __future__ import annotations
