@@ -21,13 +21,13 @@ CONSOLE_SCRIPTS = [
     'uwoc_replay = uwoc_ros.graph.replay:main',
     'uwoc_foxglove = uwoc_ros.graph.foxglove_bridge:main',   # live Foxglove bridge (issue 13)
     'uwoc_field_graph = uwoc_ros.graph.field_graph:main',    # two-robot field graph (issue 14)
+    'uwoc_sweep = uwoc_ros.graph.sweep_check:main',   # field sweep (+ --graph-check: ROS)
     # offline analysis (no rclpy)
     'uwoc_sim = uwoc_ros.analysis.sim_cli:main',
     'uwoc_score = uwoc_ros.analysis.score.cli:main',
     'uwoc_bag = uwoc_ros.bag.cli:main',              # recover / info (no rclpy)
     'uwoc_ablation = uwoc_ros.analysis.ablation:main',
     'uwoc_reproduce = uwoc_ros.analysis.reproduce.cli:main',
-    'uwoc_sweep = uwoc_ros.analysis.sweep:main',      # field Monte Carlo sweep (issue 16)
     'uwoc_field_score = uwoc_ros.analysis.field_bag:main',   # field table of a field bag
 ]
 

@@ -3,4 +3,4 @@
 set -euo pipefail
 # shellcheck disable=SC1091
 source "$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/env.sh"
-exec python3 -m uwoc_ros.analysis.sweep "$@"
+exec python3 -m uwoc_ros.graph.sweep_check "$@"
