@@ -65,3 +65,30 @@ def test_bad_field_graph_steps_are_refused_in_one_line(capsys):
     assert main_job.main(['--in-process', '-c', 'p', '--field-graph-steps', '-2']) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ['uwoc_main: --field-graph-steps must be >= 0, got -2']
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+def test_the_main_job_prints_the_field_graph_table_between_its_tables(tmp_path, ros_domain_id,
+                                                                      capsys):
+    """``uwoc_main -c p --field-graph-steps 10 --field-runs 2``: the paper table from the
+    graph, then the field table of every field controller pair from the bags of the
+    two-robot graph (each equal to the in-process run), then the in-process Monte Carlo."""
+    from uwoc_ros.graph.field_check import field_agents
+
+    code = main_job.main(['-c', 'p', '--runs-dir', str(tmp_path), '--field-graph-steps', '10',
+                          '--field-runs', '2'])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    paper = out.index('lockstep ROS graph')
+    graph = out.index('field scenario: field.yaml through the two-robot ROS graph')
+    monte_carlo = out.index('field scenario: field.yaml, 2 runs')
+    assert paper < graph < monte_carlo
+    lines = out[graph:monte_carlo].splitlines()
+    applied, _ = field_agents(config_dir() / 'field.yaml')
+    assert lines[1].split() == ['figure', *applied]
+    rows = {line[:33].strip(): line[33:].split() for line in lines[3:]}
+    assert rows['graph vs in-process: record'] == ['0.0e+00'] * len(applied)
+    assert rows['graph vs in-process: figures'] == ['0.0e+00'] * len(applied)
+    run_dir = next(tmp_path.iterdir())
+    assert sorted(p.name for p in (run_dir / 'field').iterdir()) == sorted(applied)
