@@ -61,9 +61,9 @@ def test_the_default_grid_is_valid_and_every_registered_pair_is_placed():
     assert [p.name for p in protocols] == ['field', 'field_fast', 'field_sinusoid',
                                            'field_margin', 'tan', 'tan_speed']
     plan = sweep.plan_sweep(protocols, None, 1, None, {})
-    assert plan.applied['field'] == ['oracle', 'frozen', 'scanning_mpc', 'scanning_lqr',
-                                     'scanning_pid', 'scanning_p']
-    assert set(plan.skipped['field']) == {'anchor', 'extremum_seeking', 'scanning'}
+    assert plan.applied['field'] == ['oracle', 'frozen', 'anchor', 'extremum_seeking',
+                                     'scanning_mpc', 'scanning_lqr', 'scanning_pid', 'scanning_p']
+    assert set(plan.skipped['field']) == {'scanning'}
     assert plan.applied['tan'] == plan.applied['tan_speed'] == list(agent_pair_names())
     speed = [t for t in plan.tasks if t.point.protocol == 'tan_speed']
     assert {t.steps for t in speed} == {200}
@@ -178,7 +178,7 @@ def test_table_columns_csv_json_and_png(tmp_path):
     assert [p.name for p in paths] == ['sweep.csv', 'sweep.json', 'sweep.png']
     with open(out / 'sweep.csv') as handle:
         rows = list(csv.DictReader(handle))
-    on_field = [a for a in AGENT_PAIRS if a not in ('anchor', 'extremum_seeking', 'scanning')]
+    on_field = [a for a in AGENT_PAIRS if a != 'scanning']
     assert len(rows) == len(plan.tasks) == 8 * len(on_field) + 2 * len(AGENT_PAIRS)
     for column in ('protocol', 'distance_m', 'los_rate_deg_s', 'speed_m_per_s', 'motion', 'water',
                    'fading', 'led_margin_db', 'agent', 'runs', 'error_a_mean_deg',
@@ -189,8 +189,7 @@ def test_table_columns_csv_json_and_png(tmp_path):
     assert {row['fading'] for row in rows if row['protocol'] == 'field'} == {'off', '0.1'}
     assert all(int(float(row['runs'])) == RUNS for row in rows)
     document = json.loads((out / 'sweep.json').read_text())
-    assert document['grid']['field']['skipped_agents'].keys() == {'anchor', 'extremum_seeking',
-                                                                  'scanning'}
+    assert document['grid']['field']['skipped_agents'].keys() == {'scanning'}
     assert len(document['rows']) == len(rows)
     losses = document['link_loss']
     frozen = [x for x in losses if x['agent'] == 'frozen' and x['protocol'] == 'field'
@@ -199,7 +198,7 @@ def test_table_columns_csv_json_and_png(tmp_path):
     assert (out / 'sweep.png').stat().st_size > 10_000
     text = sweep.format_sweep_table(plan, results)
     assert 'protocol field' in text and 'protocol tan' in text
-    assert 'not run on field: anchor' in text
+    assert 'not run on field: scanning' in text
     assert len([line for line in text.splitlines() if line.startswith('  5.00')]) == 4
     assert {row['motion'] for row in rows} == {'los_turn'}
 
@@ -238,10 +237,11 @@ def test_serial_processes_and_dask_give_identical_results(tmp_path):
     from dask.distributed import Client, LocalCluster
 
     plan = small_plan(tmp_path, runs=2, only=('field',))
-    # not scanning_mpc: its figures depend on the BLAS thread count in the last bits
-    # (6.158974427399773 against ...780 deg with OPENBLAS_NUM_THREADS=1; docs/field.md)
+    # scanning_mpc included: its plan no longer depends on the BLAS thread count
+    # (test_mpc_determinism)
     tasks = [t for t in plan.tasks if t.point.fading is not None
-             and t.agent in ('oracle', 'frozen', 'scanning_lqr', 'scanning_p')][:4]
+             and t.agent in ('oracle', 'scanning_mpc', 'scanning_lqr')][:4]
+    assert 'scanning_mpc' in {t.agent for t in tasks}
     serial = _scores(sweep.execute(tasks, jobs=1))
     parallel = _scores(sweep.execute(tasks, jobs=2))
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
@@ -315,7 +315,7 @@ def test_bad_grid_input_is_a_one_line_error_naming_the_key(tmp_path, capsys, gri
 @pytest.mark.parametrize('argv, key', [
     (['--distance-m', '5,x'], '--distance-m'),
     (['--agent', 'nobody'], 'nobody'),
-    (['--agent', 'anchor', '--protocol', 'field'], '--agent anchor'),
+    (['--agent', 'scanning', '--protocol', 'field'], '--agent scanning'),
     (['--protocol', 'deep'], 'deep'),
     (['--runs', '0'], '--runs'),
     (['--quick', '--runs', '5'], '--quick'),

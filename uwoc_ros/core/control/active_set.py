@@ -126,6 +126,8 @@ class CondensedQp:
         for _ in range(max_updates + 1):
             w, lam = w_u, np.zeros(self.n_rows)
             rows = np.concatenate((upper, lower))
+            if rows.size > self.n_w:
+                return None          # more rows than variables: dependent, S singular (K2)
             wrong_up = wrong_lo = rows[:0]
             if rows.size:
                 hc_w = self.hc[:, rows]

@@ -22,9 +22,10 @@ policy: which protocols each pair applies to).
   sample period;
 * ``anchor`` (innovation-gated PI on the anchor's EKF, scan slots 0 and 1) and
   ``extremum_seeking`` (their perturb and observe, dither steps 120° and 90°): position mode,
-  and only where Δ is their 0.5 s iteration (``config/tan.yaml``); their scan schedule, gains
-  and high-pass window are counted in iterations of 0.5 s, so on ``config/field.yaml``
-  (0.1 s) they would be a different, untuned controller.
+  at their own 0.5 s iteration wherever Δ divides it (their scan schedule, gains and
+  high-pass window count iterations of 0.5 s): as they are on ``config/tan.yaml`` (Δ = 0.5 s),
+  and on ``config/field.yaml`` (0.1 s) every 5th sample, the command held in between and Vd
+  averaged over their iteration (``control.iteration_hold``).
 """
 
 from __future__ import annotations
@@ -34,12 +35,14 @@ from dataclasses import dataclass
 import math
 
 from uwoc_ros.core.control.anchor import SAMPLE_PERIOD_S as ANCHOR_PERIOD_S
+from uwoc_ros.core.control.anchor import AnchorAgent, AnchorConfig
 from uwoc_ros.core.control.extremum_seeking import (
     DITHER_STEP_DEG,
     ExtremumSeekingAgent,
     ExtremumSeekingConfig,
 )
 from uwoc_ros.core.control.field_agents import make_field_agents, scanning_agent_config
+from uwoc_ros.core.control.iteration_hold import IterationHoldAgent, iteration_ratio
 from uwoc_ros.core.control.scanning_agent import MESSAGE_WIDTH as SCANNING_MESSAGE_WIDTH
 from uwoc_ros.core.control.scanning_controlled import (
     CONTROLLED_NAMES,
@@ -63,6 +66,9 @@ class AgentPair:
         ``build(config) -> (agent_a, agent_b)``, fresh agents (``robot_io.Agent``).
     sample_period_s : float or None
         The only Δ the pair is designed for (None: any).
+    iteration_s : float or None
+        The pair's own iteration, run on any Δ that divides it wholly (None: the pair's
+        period is the scenario's); ``build`` receives D = iteration_s / Δ.
     message_slots : int or None
         The message width its agents send (None: any, or the scenario's).
     """
@@ -72,6 +78,7 @@ class AgentPair:
     build: Callable[[FieldConfig], tuple]
     sample_period_s: float | None = None
     message_slots: int | None = None
+    iteration_s: float | None = None
 
     def not_applicable(self, config: FieldConfig) -> str | None:
         """Why the pair does not apply to a scenario, or None if it does."""
@@ -80,6 +87,11 @@ class AgentPair:
                                                     rel_tol=PERIOD_RTOL):
             return (f'designed for sample_period_s = {period:g} s (its schedule and gains '
                     f'count iterations), the scenario has {config.sample_period_s:g} s')
+        iteration = self.iteration_s
+        if iteration is not None and iteration_ratio(iteration, config.sample_period_s) is None:
+            return (f'runs at its own iteration of {iteration:g} s (its schedule and gains '
+                    f'count iterations), which sample_period_s = {config.sample_period_s:g} s '
+                    'does not divide')
         if self.message_slots is not None and config.message_slots != self.message_slots:
             return (f'sends messages of {self.message_slots} numbers, the scenario has '
                     f'field.messages.slots = {config.message_slots}')
@@ -132,9 +144,30 @@ def _built(name: str) -> Callable[[FieldConfig], tuple]:
     return build
 
 
+def _held(agents: tuple, config: FieldConfig, calibrated: bool = False) -> tuple:
+    """The agents at their own 0.5 s iteration: as they are where Δ is 0.5 s, else each run
+    every D-th sample with its command held (``control.iteration_hold``); ``calibrated``:
+    there, Vd less the robot's dark level (the one our agent's configuration subtracts)."""
+    ratio = iteration_ratio(ANCHOR_PERIOD_S, config.sample_period_s)
+    if ratio == 1:
+        return agents
+    offsets = [scanning_agent_config(config, i).signal_offset_v if calibrated else 0.0
+               for i in (0, 1)]
+    return tuple(IterationHoldAgent(agent, ratio, offset)
+                 for agent, offset in zip(agents, offsets))
+
+
+def _anchor(config: FieldConfig) -> tuple:
+    iteration_s = config.sample_period_s * iteration_ratio(ANCHOR_PERIOD_S,
+                                                           config.sample_period_s)
+    return _held(tuple(AnchorAgent(AnchorConfig(
+        scan_slot=i, sample_period_s=iteration_s, message_width=config.message_slots))
+        for i in (0, 1)), config, calibrated=True)
+
+
 def _extremum_seeking(config: FieldConfig) -> tuple:
-    return tuple(ExtremumSeekingAgent(ExtremumSeekingConfig(
-        dither_step_rad=math.radians(step))) for step in DITHER_STEP_DEG)
+    return _held(tuple(ExtremumSeekingAgent(ExtremumSeekingConfig(
+        dither_step_rad=math.radians(step))) for step in DITHER_STEP_DEG), config)
 
 
 def _controlled(controller: str) -> Callable[[FieldConfig], tuple]:
@@ -152,12 +185,14 @@ register(AgentPair('oracle', 'true LOS, deadbeat/time-optimal (the availability 
 register(AgentPair('frozen', 'gimbals held at their start angles (no control)',
                    _built('frozen')))
 register(AgentPair('anchor', "the anchor's EKF, circular scan and innovation-gated PI "
-                   '(scan slots 0 and 1)', _built('anchor'), ANCHOR_PERIOD_S))
+                   '(scan slots 0 and 1) at its 0.5 s iteration', _anchor,
+                   iteration_s=ANCHOR_PERIOD_S))
 register(AgentPair('scanning', 'ours (issue 15): 2-axis scanning EKF, P on the estimate, '
                    'messages (configured from the hardware)', _built('scanning'), ANCHOR_PERIOD_S,
                    SCANNING_MESSAGE_WIDTH))
 register(AgentPair('extremum_seeking', "the anchor paper's perturb and observe on Vd "
-                   '(dither steps 120° and 90°)', _extremum_seeking, ANCHOR_PERIOD_S))
+                   '(dither steps 120° and 90°) at its 0.5 s iteration', _extremum_seeking,
+                   iteration_s=ANCHOR_PERIOD_S))
 for _name in CONTROLLED_NAMES:
     register(AgentPair(f'scanning_{_name}', f'ours: the scanning EKF and a LOS-rate tracker '
                        f'closed by the field {_name.upper()} on the scan centre',

@@ -94,6 +94,12 @@ class FieldController(ABC):
         self._rate_limit = settings.rate_limit
         self._accel_limit = settings.accel_limit
 
+    def skip_unused(self, unused: np.ndarray) -> None:
+        """Declare the runs whose command the caller will not use in the next :meth:`compute`
+        (bool, shape (R,)): a controller may spend nothing on them (the MPC solves no QP
+        there; its command is then the unconstrained plan's). The explicit laws compute
+        every run, so their state and counts are those of a call without it."""
+
     # -- switching and memory -----------------------------------------------------------------
 
     def reset(self, error_rad=None, error_rate_rad_per_s=None, last_command=None) -> None:

@@ -28,7 +28,10 @@ solution is linear in x̂ (z = G x̂, the LQR closed loop); every inequality row
 that plan is linear in x̂ and its bounds are affine in (a, λ̇₀, e_max), so one product per run
 decides whether the plan meets every row (slacks zero). When it does, it is the QP's optimum
 (KKT with zero multipliers on every inequality row and c1 on s ≥ 0) and OSQP is not called.
-Otherwise OSQP, set up once per run, only l and u updated, warm-started from the run's last
+Runs that the caller declared unused for the step (:meth:`FieldController.skip_unused`: our
+agent holds its centre there, its estimate not trusted) get the plan's command and no solve
+(``skipped_count``); their warm starts are cleared, as they would be stale. Otherwise OSQP,
+set up once per run, only l and u updated, warm-started from the run's last
 solution (else the plan), polished; a solve that does not end ``solved`` with a finite u(0)
 is replaced by the saturated LQR command and counted (``fallback_count``, status
 ``'fallback:<reason>'``).
@@ -208,16 +211,24 @@ class FieldQp:
             rows.add([(self._is(i), 1.0)], 0.0, OSQP_INFINITY)
 
     def _unconstrained_map(self) -> np.ndarray:
-        """z* = G x̂ of the QP with its equality rows only and the slacks at zero (n, 4)."""
-        nxv = self.n_x + self.n_v
-        P = self.P[:nxv, :nxv].toarray()
-        E = self.A[:self.n_eq, :nxv].toarray()
-        kkt = np.block([[P, E.T], [E, np.zeros((self.n_eq, self.n_eq))]])
-        rhs = np.zeros((nxv + self.n_eq, N_STATE))
-        rhs[nxv:nxv + N_STATE] = np.eye(N_STATE)
-        solution = np.linalg.solve(kkt, rhs)
+        """z* = G x̂ of the QP with its equality rows only and the slacks at zero (n, 4).
+
+        With the terminal cost the DARE's X that plan is the LQR's closed loop, v(i) = −K x(i),
+        x(i+1) = A x(i) + B v(i), x(0) = x̂ (the KKT system of (F1)-(F2) has this unique
+        solution). It is built by that recursion in fixed-order products (``einsum``, no BLAS)
+        rather than by an LU of the KKT matrix: LAPACK's threaded LU gave last bits that
+        depended on the BLAS thread count (test_mpc_determinism).
+        """
+        k4 = np.kron(np.eye(2), self.axis_gain)                     # (2, 4), scaled
         G = np.zeros((self.n, N_STATE))
-        G[:nxv] = solution[:nxv]
+        state = np.eye(N_STATE)
+        for i in range(self.horizon + 1):
+            G[self._ix(i):self._ix(i) + N_STATE] = state
+            if i < self.horizon:
+                v = -np.einsum('ij,jk->ik', k4, state)
+                G[self._iv(i):self._iv(i) + 2] = v
+                state = (np.einsum('ij,jk->ik', self.A4, state)
+                         + np.einsum('ij,jk->ik', self.B4, v))
         return G
 
     def _plan_check(self) -> None:
@@ -238,8 +249,15 @@ class FieldMpcController(FieldController):
 
     Counters per run: ``shortcut_count``, ``active_set_count`` (steps solved on the previous
     OSQP solve's active set, verified), ``solve_count`` (OSQP calls), ``fallback_count``,
-    ``refine_count`` (OSQP solves refined after a polish that failed verification).
+    ``refine_count`` (OSQP solves refined after a polish that failed verification),
+    ``skipped_count`` (steps declared unused: no solve).
+
+    ``solve_unused`` (False) is the reference of the skip: True solves the unused runs as well
+    and then clears their warm starts as the skip does, so that every used command is the same
+    bit for bit (test_mpc_determinism).
     """
+
+    solve_unused = False
 
     name = 'mpc'
 
@@ -270,6 +288,10 @@ class FieldMpcController(FieldController):
         self.shortcut = np.zeros(runs, dtype=bool)
         self.refine_count = np.zeros(runs, dtype=int)
         self.active_set_count = np.zeros(runs, dtype=int)
+        self.skipped_count = np.zeros(runs, dtype=int)
+        self._unused: np.ndarray | None = None
+        self._rho0 = float(self.solvers[0].settings.rho)
+        self._rho_moved = np.zeros(runs, dtype=bool)
         self.condensed = CondensedQp(qp, settings.mpc_cone_facets)
         self._slack_rows = np.arange(qp.row_slack, qp.A.shape[0]) - qp.n_eq
         self._rate_reachable = settings.rate_limit + T * settings.accel_limit + 1e-12
@@ -297,6 +319,7 @@ class FieldMpcController(FieldController):
                 'fallback_count': self.fallback_count.tolist(),
                 'refine_count': self.refine_count.tolist(),
                 'active_set_count': self.active_set_count.tolist(),
+                'skipped_count': self.skipped_count.tolist(),
                 'saturation_count': self.saturation_count.tolist()}
 
     def _fallback(self, run: int, p: np.ndarray, lo: np.ndarray, hi: np.ndarray, reason: str,
@@ -326,6 +349,24 @@ class FieldMpcController(FieldController):
         eps = self.settings.mpc_refine_eps
         return info.prim_res <= eps and info.dual_res <= eps
 
+    def skip_unused(self, unused: np.ndarray) -> None:
+        unused = np.asarray(unused, dtype=bool)
+        if unused.shape != (self.runs,):
+            raise ValueError(f'mpc field controller (runs {self.runs}): skip_unused needs a '
+                             f'mask of shape ({self.runs},), got {unused.shape}')
+        self._unused = unused.copy()
+
+    def _forget(self, runs: np.ndarray) -> None:
+        """Clear the warm starts of ``runs`` (their last solve is stale after a skip), and
+        put back the initial ρ of each solver that OSQP has run since (adaptive ρ is memory:
+        the next solve then starts as from a fresh set-up)."""
+        for run in runs:
+            self.last_solution[run] = None
+            self.last_active[run] = None
+            if self._rho_moved[run]:
+                self.solvers[run]._solver.update_rho(self._rho0)
+                self._rho_moved[run] = False
+
     def parameters(self, error_rad, error_rate_rad_per_s, los_rate_rad_per_s,
                    los_accel_rad_per_s2, cone_rad) -> np.ndarray:
         """p (R, N_PARAM) of the step: x̂ in QP units, then a, λ̇₀, e_max in SI."""
@@ -354,17 +395,32 @@ class FieldMpcController(FieldController):
                         & (p @ qp.check_lo >= qp.check_l).all(axis=1))
         else:
             feasible = np.zeros(self.runs, dtype=bool)
+        unused, self._unused = self._unused, None
+        skip = None
+        if unused is not None and unused.any():
+            skip = unused & ~feasible
+            self.skipped_count += skip
         self.shortcut[:] = feasible
         self.shortcut_count += feasible
         if feasible.all():
             self.iterations[:] = 0
             self.last_solution = [None] * self.runs
             return
-        for run in np.flatnonzero(~feasible):
+        solve = ~feasible if skip is None or self.solve_unused else ~feasible & ~skip
+        plan = raw.copy() if skip is not None and self.solve_unused else None
+        for run in np.flatnonzero(solve):
             raw[run] = self._solve(run, p[run], lo[run], hi[run])
+        if plan is not None:                 # the reference: the same commands as the skip
+            raw[skip] = plan[skip]
         for run in np.flatnonzero(feasible):
             self.last_solution[run] = None
             self.iterations[run] = 0
+        if skip is not None:
+            skipped = np.flatnonzero(skip)
+            self._forget(skipped)
+            self.iterations[skipped] = 0
+            # an unused command is not clipped (nor counted as clipped): inside its interval
+            raw[skip] = np.minimum(np.maximum(raw[skip], lo[skip]), hi[skip])
 
     def _solve(self, run: int, p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """u(0) (2,) of one run from OSQP; the saturated LQR command when it fails."""
@@ -386,6 +442,7 @@ class FieldMpcController(FieldController):
                 self.solve_time_s[run] = perf_counter() - started
                 return z[qp.n_x:qp.n_x + 2] * self._to_si + p[4:6]
         self.solve_count[run] += 1
+        self._rho_moved[run] = True
         engine = self.solvers[run]._solver
         engine.update_data_vec(q=None, l=l_vec, u=u_vec)
         forced = self.forced_failures > 0

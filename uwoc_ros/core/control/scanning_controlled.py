@@ -187,6 +187,7 @@ class ControlledScanningAgent(ScanningAgent):
         los_rate[self.mode == SEARCHING] = 0.0
         omega = self.centre_rate_rad_s
         np.subtract(omega, los_rate, out=self._rate_error)
+        self.controller.skip_unused(hold)              # held runs: no solve (field_mpc)
         out = self.controller.compute(-estimate, self._rate_error, los_rate, self.cone_rad())
         accel = out.command
         step = T * omega + 0.5 * T * T * accel
