@@ -215,7 +215,7 @@ def test_realtime_field_graph_one_sample_per_period(tmp_path, ros_domain_id):
 
 @pytest.mark.parametrize('argv, says', [
     (['--agent', 'nope'], "unknown agent 'nope'"),
-    (['--agent', 'anchor'], "agent 'anchor' does not apply"),
+    (['--agent', 'scanning'], "agent 'scanning' does not apply"),
     (['--mode', 'lockstep', '--params', '/no/such/file.yaml'], '/no/such/file.yaml'),
 ], ids=['unknown-agent', 'agent-not-for-scenario', 'missing-params-file'])
 def test_field_graph_bad_input_one_line_exit_2(tmp_path, ros_domain_id, capsys, argv, says):
