@@ -336,12 +336,14 @@ def _control_lines(protocol: str, agents: Sequence[str],
         if not any('control_fallbacks' in s for s in mine):
             continue
         total = {key: int(sum(s.get(f'control_{key}', 0) for s in mine))
-                 for key in ('fallbacks', 'saturations', 'nonfinite')}
+                 for key in ('fallbacks', 'saturations', 'nonfinite', 'skipped')}
         cut = max(max(s.get('effort_a_limited_fraction', 0.0),
                       s.get('effort_b_limited_fraction', 0.0)) for s in mine)
         lines.append(f'  {name}: {total["fallbacks"]} fallbacks, {total["saturations"]} '
                      f'clipped axis-steps, {total["nonfinite"]} non-finite inputs; gimbal '
-                     f'limit cut the command in at most {cut:.2%} of the samples of a point')
+                     f'limit cut the command in at most {cut:.2%} of the samples of a point'
+                     + (f'; {total["skipped"]} held run-steps solved nothing'
+                        if total['skipped'] else ''))
     return lines
 
 

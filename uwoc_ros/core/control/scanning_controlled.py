@@ -212,11 +212,12 @@ class ControlledScanningAgent(ScanningAgent):
 
     def control_counts(self) -> dict[str, int]:
         """Counters of the controller over the runs: clipped axis-steps, non-finite inputs
-        and (MPC) fallbacks to the saturated LQR."""
+        and (MPC) fallbacks to the saturated LQR and run-steps held with no solve."""
         ctrl = self.controller
         return {'saturations': int(ctrl.saturation_count.sum()),
                 'nonfinite': int(ctrl.nonfinite_count.sum()),
-                'fallbacks': int(np.sum(getattr(ctrl, 'fallback_count', 0)))}
+                'fallbacks': int(np.sum(getattr(ctrl, 'fallback_count', 0))),
+                'skipped': int(np.sum(getattr(ctrl, 'skipped_count', 0)))}
 
 
 __all__ = ['CONTROLLED_NAMES', 'ControlledScanningAgent']
