@@ -4,7 +4,8 @@ A pair is what the field tools run against one world: ``uwoc_sweep`` (and any to
 ``--agent NAME``) builds both robots' agents through :func:`make_agent_pair`. Adding a
 controller is one :func:`register` line: a name, a description, a builder taking the
 :class:`FieldConfig` and returning the two agents, and, if the controller is tied to one
-sample period (the anchor's 0.5 s iteration), that period.
+sample period, that period (``sample_period_s``), or, if it runs at its own iteration on any
+period that divides it (the anchor's 0.5 s), that iteration (``iteration_s``).
 
 Which pairs apply to which protocol (:meth:`AgentPair.not_applicable`):
 
