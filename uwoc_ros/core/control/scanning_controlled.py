@@ -187,6 +187,7 @@ class ControlledScanningAgent(ScanningAgent):
         los_rate[self.mode == SEARCHING] = 0.0
         omega = self.centre_rate_rad_s
         np.subtract(omega, los_rate, out=self._rate_error)
+        self.controller.skip_unused(hold)              # held runs: no solve (field_mpc)
         out = self.controller.compute(-estimate, self._rate_error, los_rate, self.cone_rad())
         accel = out.command
         step = T * omega + 0.5 * T * T * accel
@@ -211,11 +212,12 @@ class ControlledScanningAgent(ScanningAgent):
 
     def control_counts(self) -> dict[str, int]:
         """Counters of the controller over the runs: clipped axis-steps, non-finite inputs
-        and (MPC) fallbacks to the saturated LQR."""
+        and (MPC) fallbacks to the saturated LQR and run-steps held with no solve."""
         ctrl = self.controller
         return {'saturations': int(ctrl.saturation_count.sum()),
                 'nonfinite': int(ctrl.nonfinite_count.sum()),
-                'fallbacks': int(np.sum(getattr(ctrl, 'fallback_count', 0)))}
+                'fallbacks': int(np.sum(getattr(ctrl, 'fallback_count', 0))),
+                'skipped': int(np.sum(getattr(ctrl, 'skipped_count', 0)))}
 
 
 __all__ = ['CONTROLLED_NAMES', 'ControlledScanningAgent']
