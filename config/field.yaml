@@ -150,6 +150,9 @@
             spacing_rad: 0.17453292519943295           # 10° between the spiral's turns
           max_step_rad: 0.05235987755982989            # 3° centre step per sample in a turn
           log_gain_std: 1.0         # the log gain restarts at each own turn (the other moved)
+          two_way:                  # the "heard you" rule (needs field.messages.slots: 6)
+            radius_max_rad: 0.0     # off: measured worse (docs/estimator.md, "Two-way")
+            uncertain_samples: 2    # after a two-way sample, a lost message: sample not used
         scan:
           radius_resolution_rad: 0.026179938779914945  # radius in 1.5° quanta (assumption)
         control:
@@ -157,6 +160,8 @@
         observability_window_samples: 8                # the observability figure's window
         search:
           max_rad: 0.6981317007977318                  # 40°: the spiral's reach (assumption)
+          block_samples: 20         # not taking turns: the spirals advance in alternate
+                                    # blocks of 20 samples (here only with the fading off)
         link:
           lost_snr: 10.0            # a sample under 10 photodiode noise stds is weak
           acquire_snr: 20.0         # back to tracking over 20 stds (assumption)

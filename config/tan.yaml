@@ -146,6 +146,8 @@
         observability_window_samples: 8                # the observability figure's window
         search:
           max_rad: 0.6981317007977318                  # 40°: the spiral's reach (assumption)
+          block_samples: 20         # the two spirals advance in alternate blocks of 20
+                                    # samples, so that two searching robots meet (run 442)
         link:
           lost_snr: 10.0            # a sample under 10 photodiode noise stds is weak
           acquire_snr: 20.0         # back to tracking over 20 stds (assumption)

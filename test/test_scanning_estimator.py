@@ -295,7 +295,8 @@ def test_short_run_reduces_a_ten_degree_offset():
 
 def test_lost_link_starts_a_search_and_returns_to_tracking():
     runs = 2
-    agent = ScanningAgent(ScanningAgentConfig())
+    # one robot's spiral alone (the alternate spirals of two: test_two_way.py)
+    agent = ScanningAgent(ScanningAgentConfig(search_block=0))
     agent.reset(runs)
     zero = np.zeros(runs)
     encoder = np.zeros((runs, 2))

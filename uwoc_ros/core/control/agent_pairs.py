@@ -64,7 +64,8 @@ class AgentPair:
     sample_period_s : float or None
         The only Δ the pair is designed for (None: any).
     message_slots : int or None
-        The message width its agents send (None: any, or the scenario's).
+        The least message width its agents need (None: any, or the scenario's); a wider
+        message is accepted (the scanning agent's heard bit is an optional sixth slot).
     """
 
     name: str
@@ -80,8 +81,8 @@ class AgentPair:
                                                     rel_tol=PERIOD_RTOL):
             return (f'designed for sample_period_s = {period:g} s (its schedule and gains '
                     f'count iterations), the scenario has {config.sample_period_s:g} s')
-        if self.message_slots is not None and config.message_slots != self.message_slots:
-            return (f'sends messages of {self.message_slots} numbers, the scenario has '
+        if self.message_slots is not None and config.message_slots < self.message_slots:
+            return (f'sends messages of at least {self.message_slots} numbers, the scenario has '
                     f'field.messages.slots = {config.message_slots}')
         return None
 

@@ -50,6 +50,13 @@ from uwoc_ros.core.control.gimbal_frames import (
     offset_angles,
     rotate_centre,
 )
+from uwoc_ros.core.control.two_way import (
+    HEARD_SLOT,
+    heard_bits,
+    other_uncertain,
+    samples_since,
+    two_way_links,
+)
 from uwoc_ros.core.estimation.field_ekf import (
     ANGLES,
     F_AZ,
@@ -111,6 +118,11 @@ class ScanningAgentConfig:
         Consecutive weak samples before searching.
     search_spacing_rad, search_step_rad, search_max_rad : float
         The spiral (P3).
+    search_block : int
+        0: both robots' spirals advance at once. Else, where the robots do not take turns,
+        the spirals advance in alternate blocks of this many samples on each robot's own
+        clock (slot 0 in the even blocks, ``scan_patterns.turn_schedule``); out of its block
+        a searching robot holds its spiral point, so that two searching robots can meet.
     observability_window : int
         Samples stacked for the observability figure.
     radius_link_down_rad : float
@@ -145,6 +157,16 @@ class ScanningAgentConfig:
         Largest centre step per sample during an active turn (rad).
     turn_log_gain_std : float
         Std added to the log gain at the start of each own turn with the link down.
+    two_way_radius_max_rad : float
+        0: off. Else, taking turns with a message of more than :data:`HEARD_SLOT` slots: the
+        *two-way* rule (``two_way``, H1): once this sample's message is valid and carries the
+        other's "heard you" bit, both robots scan and move in every sample (not only in their
+        own block), each using its own samples with the other's measured scan, at the
+        adaptive radius capped to this (rad) so that the scan keeps the link up. The cap also
+        applies wherever a valid message arrived.
+    two_way_uncertain_samples : int
+        After a two-way sample, for this many samples a sample without the other's message is
+        not used and the other's step is unknown (it may have scanned or moved).
     delayed_update : bool
         Use the own sample one sample late, with the scan the other robot measured during it
         (sent in its message instead of its next commanded offset): for a servo that does not
@@ -171,6 +193,7 @@ class ScanningAgentConfig:
     search_spacing_rad: float = math.radians(8.0)
     search_step_rad: float = math.radians(4.0)
     search_max_rad: float = math.radians(40.0)
+    search_block: int = 20
     observability_window: int = 8
     radius_link_down_rad: float = math.radians(0.5)
     link_down_block: int = 0
@@ -180,6 +203,8 @@ class ScanningAgentConfig:
     turn_return_samples: int | None = None
     turn_max_step_rad: float = math.radians(3.0)
     turn_log_gain_std: float = 1.0
+    two_way_radius_max_rad: float = 0.0
+    two_way_uncertain_samples: int = 2
     delayed_update: bool = False
     ekf: ScanningEkfConfig = field(default_factory=ScanningEkfConfig)
 
@@ -211,6 +236,8 @@ class ScanningAgentConfig:
                              f'got {self.measured_offset_weight!r}')
         spiral_search_offset(np.zeros(1, dtype=int), self.search_spacing_rad,
                              self.search_step_rad, self.search_max_rad)
+        if self.search_block:
+            turn_schedule(0, self.scan_slot, self.search_block)
         if self.turn_return_samples is not None:
             turn_schedule(0, self.scan_slot, self.link_down_block or self.scan_points,
                           self.turn_return_samples)
@@ -218,6 +245,11 @@ class ScanningAgentConfig:
                 raise ValueError('ScanningAgentConfig: need turn_max_step_rad > 0 and '
                                  f'turn_log_gain_std >= 0, got {self.turn_max_step_rad!r}, '
                                  f'{self.turn_log_gain_std!r}')
+        if not (self.two_way_radius_max_rad >= 0 and self.two_way_uncertain_samples >= 1):
+            raise ValueError('ScanningAgentConfig: need two_way_radius_max_rad >= 0 and '
+                             'two_way_uncertain_samples >= 1, got '
+                             f'{self.two_way_radius_max_rad!r}, '
+                             f'{self.two_way_uncertain_samples!r}')
 
 
 class ScanningAgent:
@@ -249,6 +281,11 @@ class ScanningAgent:
                              f'{message_slots} (field.messages.slots)')
         self.message_slots = int(message_slots)
         self.config = config or ScanningAgentConfig()
+        if (self.config.turn_return_samples is not None and self.config.two_way_radius_max_rad > 0
+                and self.message_slots <= HEARD_SLOT):
+            raise ValueError(f'ScanningAgent: the two-way rule needs a heard bit, a message of '
+                             f'{HEARD_SLOT + 1} slots, got {message_slots} '
+                             '(field.messages.slots)')
         self.ekf = ScanningEkf(self.config.ekf)
         slot, cfg = self.config.scan_slot, self.config
         self.harmonic = cfg.slot_harmonics[slot]
@@ -256,6 +293,10 @@ class ScanningAgent:
         self.points = cfg.scan_points * cfg.slot_periods[slot]
         self.other_points = cfg.scan_points * cfg.slot_periods[1 - slot]
         self.runs = 0
+        #: The two-way rule applies (turn-taking, a cap, and a heard bit in the message).
+        self.two_way_enabled = (self.config.turn_return_samples is not None
+                                and self.config.two_way_radius_max_rad > 0
+                                and self.message_slots > HEARD_SLOT)
 
     def reset(self, runs: int, seed: np.random.SeedSequence | None = None) -> None:
         """Start ``runs`` runs (nothing is drawn at random: ``seed`` is unused)."""
@@ -277,6 +318,10 @@ class ScanningAgent:
         self.search_origin_rad = np.zeros((runs, 2))
         self.searches = np.zeros(runs, dtype=np.int64)
         self.messages_missed = np.zeros(runs, dtype=np.int64)
+        self.two_way = np.zeros(runs, dtype=bool)
+        self.two_way_since = np.full(runs, 1 << 30, dtype=np.int64)
+        self.other_uncertain = np.zeros(runs, dtype=bool)
+        self.two_way_samples = np.zeros(runs, dtype=np.int64)
         self._rows = np.zeros((runs, cfg.observability_window, 5))
         self._observability = np.full(runs, np.inf)
         self._observability_stale = False
@@ -308,6 +353,12 @@ class ScanningAgent:
         scan = np.where(valid[:, None], message[:, 0:2], guess)
         other_step = np.where(valid[:, None], message[:, 2:4], 0.0)
         self.messages_missed += ~valid
+        if self.two_way_enabled:
+            self.other_uncertain = other_uncertain(valid, self.two_way_since,
+                                                   self.config.two_way_uncertain_samples)
+            self.two_way = two_way_links(valid, message)
+            self.two_way_since = samples_since(self.two_way, self.two_way_since)
+            self.two_way_samples += self.two_way
         self.other_sample_v = np.where(valid, message[:, 4], np.nan)
         return scan, other_step, valid
 
@@ -327,7 +378,7 @@ class ScanningAgent:
                                   other_scan, other_step, valid)
         self._lost_link(y)
         searching = self.mode == SEARCHING
-        turns = self.turning
+        turns = self.turning & ~self.two_way       # two-way: both scan and move at once
         hold = searching | (self.ekf.angle_std_rad() > cfg.control_max_std_rad)
         if not self._active(k, cfg.scan_slot):
             hold |= self.link_down | turns
@@ -337,11 +388,16 @@ class ScanningAgent:
         if searching.any():
             spiral = spiral_search_offset(self.search_step[searching], cfg.search_spacing_rad,
                                           cfg.search_step_rad, cfg.search_max_rad)
-            self.centre_rad[searching] = offset_angles(self.search_origin_rad[searching],
-                                                       spiral)
             # taking turns, the spiral advances in the own block only (the other holds still)
             paused = turns & (not turn_schedule(k, cfg.scan_slot,
                                                 cfg.link_down_block or cfg.scan_points)[0])
+            if cfg.search_block:      # not taking turns: the spirals advance in alternate
+                waiting = ~self.turning & (    # blocks; out of its own a robot waits at its
+                    not turn_schedule(k, cfg.scan_slot, cfg.search_block)[0])   # origin
+                paused = paused | waiting
+                spiral[waiting[searching]] = 0.0
+            self.centre_rad[searching] = offset_angles(self.search_origin_rad[searching],
+                                                       spiral)
             self.search_step[searching & ~paused] += 1
         self.scan_radius_rad = np.where(searching | (
             turns & (not self._active(k + 1, cfg.scan_slot))), 0.0, np.where(
@@ -352,6 +408,9 @@ class ScanningAgent:
             min_rad=cfg.radius_min_rad, max_rad=cfg.radius_max_rad,
             resolution_rad=cfg.radius_resolution_rad,
             required_signal_v=cfg.required_signal_v, lock_std_rad=cfg.lock_std_rad)))
+        if self.two_way_enabled:              # a message came: keep the scan within the link
+            self.scan_radius_rad = np.where(valid, np.minimum(
+                self.scan_radius_rad, cfg.two_way_radius_max_rad), self.scan_radius_rad)
         self.iteration = k + 1
         self.offset_rad = circular_scan_offset(k + 1, self.scan_radius_rad, self.points,
                                                self.harmonic)
@@ -360,6 +419,8 @@ class ScanningAgent:
         sent_scan = own_scan if cfg.delayed_update else self.offset_rad
         tx[:, :MESSAGE_WIDTH] = np.concatenate((sent_scan, self._sent_step(), y[:, None]),
                                                axis=1)
+        if self.message_slots > HEARD_SLOT:
+            tx[:, HEARD_SLOT] = heard_bits(valid)
         return RobotAction(gimbal_command=command, tx_message=tx,
                            scan_offset_rad=command - self.centre_rad)
 
@@ -412,15 +473,17 @@ class ScanningAgent:
             if cfg.delayed_update:
                 rows = self.ekf.update(self._usable(self.prev_y, k - 1, valid),
                                        self.prev_own_scan_rad, other_scan)
-            # link down: the other moved its centre only in its own blocks (own clock)
-            other_quiet = not self._active(k - 1, 1 - cfg.scan_slot)
+            # link down: the other moved its centre only in its own blocks (own clock), or
+            # anywhere just after a two-way sample
+            other_quiet = np.full(self.runs, not self._active(k - 1, 1 - cfg.scan_slot))
+            other_quiet &= ~self.other_uncertain
             turns = self.turning
-            if not other_quiet:           # it moved by about G f_hat once f_hat is certain
+            if not other_quiet.all():     # it moved by about G f_hat once f_hat is certain
                 expected = np.where(turns[:, None], 0.0, self._expected_other_step())
-                other_step = np.where(valid[:, None], other_step, expected)
+                other_step = np.where((valid | other_quiet)[:, None], other_step, expected)
             self.ekf.predict(self.step_rad, other_step, valid | other_quiet)
-            if not other_quiet:           # taking turns: its step is unknown, up to the max
-                moved = ~valid & turns
+            moved = ~valid & turns & ~other_quiet   # taking turns: its step is unknown
+            if moved.any():
                 for i in OTHER_AXES:
                     self.ekf.P[moved, i, i] += cfg.turn_max_step_rad ** 2
         self.prev_encoder_rad = encoder
@@ -465,7 +528,12 @@ class ScanningAgent:
         mine = turn_schedule(step, cfg.scan_slot, block, cfg.turn_return_samples)[0]
         if mine and step % block == 0:
             self.ekf.P[~valid & self.turning, THETA, THETA] += cfg.turn_log_gain_std ** 2
-        return y if mine else np.where(self.turning, np.nan, y)
+        if not self.two_way_enabled:
+            return y if mine else np.where(self.turning, np.nan, y)
+        # two-way rule: with the other's message its measured scan is known, so the own
+        # sample is usable in any block; without it, not just after a two-way sample
+        usable = (valid | mine) & ~self.other_uncertain
+        return np.where(self.turning & ~usable, np.nan, y)
 
     def _turning(self) -> np.ndarray:
         """Runs that take turns this sample (R,): all of them with ``turn_return_samples``
@@ -487,6 +555,8 @@ class ScanningAgent:
             self.search_step[start] = 0
             self.searches += start
         found = (self.mode == SEARCHING) & np.isfinite(y) & (y > cfg.acquire_snr * sigma)
+        if cfg.search_block:       # alternate spirals: a strong sample with a message (the
+            found &= self.turning | ~self.link_down   # other's LED alone is seen from afar)
         if found.any():
             self.mode[found] = TRACKING
             self.ekf.x[found, THETA] = np.log(y[found])

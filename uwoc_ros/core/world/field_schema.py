@@ -202,6 +202,12 @@ ESTIMATOR_SCHEMA: tuple[ParamSpec, ...] = (
          'rad', high=math.pi / 2, positive=True),
     _est('turns.log_gain_std', _TURNS + 'std added to the log gain at the start of an own '
          'turn with the link down', '-'),
+    _est('turns.two_way.radius_max_rad', _TURNS + 'two-way rule (heard bit, needs '
+         'field.messages.slots >= 6): largest scan radius once a message arrives (0: off)',
+         'rad', high=math.pi / 2),
+    _est('turns.two_way.uncertain_samples', _TURNS + 'two-way rule: samples after a two-way '
+         'one in which a sample without a message is not used', 'samples', 1, 10000,
+         kind='integer'),
     _est('at_rest.scan.points', _AT_REST + 'points of one scan circle', 'samples', 3, 10000,
          kind='integer'),
     _est('at_rest.scan.slot_harmonics', _AT_REST + 'circle harmonic of slot 0 and 1 (P1; '
@@ -227,6 +233,8 @@ ESTIMATOR_SCHEMA: tuple[ParamSpec, ...] = (
          'samples', 1, 10000, kind='integer'),
     _est('search.max_rad', 'spiral search: largest distance from its origin (P3)', 'rad',
          high=math.pi, positive=True),
+    _est('search.block_samples', 'not taking turns: the two spirals advance in alternate '
+         'blocks of this many samples (0: at once)', 'samples', 0, 100000, kind='integer'),
     _est('link.lost_snr', 'lost link: a sample under this many photodiode noise stds is weak',
          '-', positive=True),
     _est('link.acquire_snr', 'back to tracking at the first sample over this many noise stds '
