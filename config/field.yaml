@@ -140,11 +140,14 @@
           scan:
             points: 16              # a slow 16-point circle (flown by this servo)
             slot_periods: [1, 1]    # both robots on the same circle, in their own turns
-            radius_link_down_rad: 0.17453292519943295  # 10° while no message arrives
-            radius_max_rad: 0.17453292519943295        # at most 10° with the link up
+            radius_link_down_rad: 0.24434609527920614  # 14° while no message arrives
+            radius_max_rad: 0.24434609527920614        # at most 14° with the link up (the
+                                                       # information grows as r²; the circle
+                                                       # is flown: 5.5° a sample, the rate
+                                                       # limit 6°; docs/field.md)
             radius_std_factor: 16.0                    # radius = 16 angle std (fading: a scan
                                                        # of radius r learns ~ r² through it)
-            lock_std_rad: 0.007853981633974483         # 0.45°: under it the scan floor (0.3°)
+            lock_std_rad: 0.008726646259971648         # 0.5°: under it the scan floor (0.3°)
           search:
             step_rad: 0.10471975511965978              # 6° of spiral per sample
             spacing_rad: 0.17453292519943295           # 10° between the spiral's turns

@@ -83,10 +83,11 @@ FADING_SCAN = {
 }
 
 #: With fading on top (field.yaml), the robots take turns (``scan_patterns.turn_schedule``):
-#: blocks of 16 samples, the last 4 to return to the centre, a slow 16-point circle of 10 deg
-#: (flown by this servo) while the link is down and at most 10 deg after, and a spiral search
-#: of 6 deg per sample and 10 deg between turns, advancing in the own block only; once
-#: the link is up 16 std (not 8) up to 10 deg until the std is under 0.45 deg (not 0.4).
+#: blocks of 16 samples, the last 4 to return to the centre, a slow 16-point circle of 14 deg
+#: (flown by this servo; 10 deg before session 6) while the link is down and at most 14 deg
+#: after, and a spiral search of 6 deg per sample and 10 deg between turns, advancing in the
+#: own block only; once the link is up 16 std (not 8) up to 14 deg until the std is under
+#: 0.5 deg (0.45 before session 6; docs/field.md, "Where the seconds go").
 #: Measured against the simultaneous scans above: docs/estimator.md, "Turn-taking". These are
 #: the built-in values of the ``field.estimator.turns.*`` keys (:data:`ESTIMATOR_KEYS`), which
 #: a scenario may set (config/field.yaml does, with these values).
@@ -95,12 +96,12 @@ TURN_TAKING = {
     'link_down_block': 16,
     'scan_points': 16,
     'slot_periods': (1, 1),
-    'radius_link_down_rad': math.radians(10.0),
-    'radius_max_rad': math.radians(10.0),
+    'radius_link_down_rad': math.radians(14.0),
+    'radius_max_rad': math.radians(14.0),
     'search_step_rad': math.radians(6.0),
     'search_spacing_rad': math.radians(10.0),
     'radius_std_factor': 16.0,
-    'lock_std_rad': math.radians(0.45),
+    'lock_std_rad': math.radians(0.5),
 }
 
 
