@@ -15,7 +15,9 @@ Per sample k of one robot (R runs at once):
    ``search_max_rad``) and back to tracking, with the angle estimate restarted, at the first
    sample over ``acquire_snr``;
 4. send [s_{k+1}, u_k, y_k] (rad, rad, V) to the other robot (``tx_message``, 5 columns),
-   which updates with y_k as a second measurement before its next prediction (X6).
+   which updates with y_k as a second measurement before its next prediction (X6); with a
+   sixth slot, the "heard you" bit (``two_way``: 1 where the other's message of this sample
+   arrived), used by the optional two-way rule.
 
 Both robots scan all the time, on orthogonal circles (slot 0 at harmonic 1, slot 1 at 3, of an
 8-point circle), so each one's signal carries both errors and neither waits for a turn; the
@@ -122,7 +124,9 @@ class ScanningAgentConfig:
         0: both robots' spirals advance at once. Else, where the robots do not take turns,
         the spirals advance in alternate blocks of this many samples on each robot's own
         clock (slot 0 in the even blocks, ``scan_patterns.turn_schedule``); out of its block
-        a searching robot holds its spiral point, so that two searching robots can meet.
+        a searching robot waits at its search origin, so that two searching robots can meet,
+        and a search ends on a strong sample only together with a valid message (the other's
+        LED is seen from far off, where no bit gets through).
     observability_window : int
         Samples stacked for the observability figure.
     radius_link_down_rad : float
