@@ -140,16 +140,22 @@
           scan:
             points: 16              # a slow 16-point circle (flown by this servo)
             slot_periods: [1, 1]    # both robots on the same circle, in their own turns
-            radius_link_down_rad: 0.17453292519943295  # 10° while no message arrives
-            radius_max_rad: 0.17453292519943295        # at most 10° with the link up
+            radius_link_down_rad: 0.24434609527920614  # 14° while no message arrives
+            radius_max_rad: 0.24434609527920614        # at most 14° with the link up (the
+                                                       # information grows as r²; the circle
+                                                       # is flown: 5.5° a sample, the rate
+                                                       # limit 6°; docs/field.md)
             radius_std_factor: 16.0                    # radius = 16 angle std (fading: a scan
                                                        # of radius r learns ~ r² through it)
-            lock_std_rad: 0.007853981633974483         # 0.45°: under it the scan floor (0.3°)
+            lock_std_rad: 0.008726646259971648         # 0.5°: under it the scan floor (0.3°)
           search:
             step_rad: 0.10471975511965978              # 6° of spiral per sample
             spacing_rad: 0.17453292519943295           # 10° between the spiral's turns
           max_step_rad: 0.05235987755982989            # 3° centre step per sample in a turn
           log_gain_std: 1.0         # the log gain restarts at each own turn (the other moved)
+          two_way:                  # the "heard you" rule (needs field.messages.slots: 6)
+            radius_max_rad: 0.0     # off: measured worse (docs/estimator.md, "Two-way")
+            uncertain_samples: 2    # after a two-way sample, a lost message: sample not used
         scan:
           radius_resolution_rad: 0.026179938779914945  # radius in 1.5° quanta (assumption)
         control:
@@ -157,6 +163,8 @@
         observability_window_samples: 8                # the observability figure's window
         search:
           max_rad: 0.6981317007977318                  # 40°: the spiral's reach (assumption)
+          block_samples: 20         # not taking turns: the spirals advance in alternate
+                                    # blocks of 20 samples (here only with the fading off)
         link:
           lost_snr: 10.0            # a sample under 10 photodiode noise stds is weak
           acquire_snr: 20.0         # back to tracking over 20 stds (assumption)

@@ -71,7 +71,8 @@ class AgentPair:
         The pair's own iteration, run on any Δ that divides it wholly (None: the pair's
         period is the scenario's); ``build`` receives D = iteration_s / Δ.
     message_slots : int or None
-        The message width its agents send (None: any, or the scenario's).
+        The least message width its agents need (None: any, or the scenario's); a wider
+        message is accepted (the scanning agent's heard bit is an optional sixth slot).
     """
 
     name: str
@@ -93,8 +94,8 @@ class AgentPair:
             return (f'runs at its own iteration of {iteration:g} s (its schedule and gains '
                     f'count iterations), which sample_period_s = {config.sample_period_s:g} s '
                     'does not divide')
-        if self.message_slots is not None and config.message_slots != self.message_slots:
-            return (f'sends messages of {self.message_slots} numbers, the scenario has '
+        if self.message_slots is not None and config.message_slots < self.message_slots:
+            return (f'sends messages of at least {self.message_slots} numbers, the scenario has '
                     f'field.messages.slots = {config.message_slots}')
         return None
 
