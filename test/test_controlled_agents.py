@@ -80,20 +80,47 @@ def _turning_run(monkeypatch, rate_deg_s, window):
     agents = make_agent_pair('scanning_lqr', config)
     record = run_field(config, agents, range(6), steps=steps)
     final = int(round((1 - config.scoring.final_fraction) * steps))
-    return record.delivered[final:].all(axis=1).mean(), agents
+    return (record.delivered[final:].all(axis=1).mean(),
+            record.pointing_error_rad[final:, 0].mean(), agents)
 
 
 def test_the_los_rate_fit_keeps_a_turning_link_and_a_still_los_at_zero_rate(monkeypatch):
     """At 1 deg/s of LOS rotation the loop with the LOS-rate fit (C2) delivers both ways in
-    more than 70 % of the final samples; without it (w_hat = 0) only about half (measured:
-    83 % with, 51 % without). With a still LOS the fit's significance test keeps w_hat at
-    exactly 0 on both robots, so the static loop is the regulator it was."""
-    with_fit, agents = _turning_run(monkeypatch, 1.0, scanning_controlled.RATE_WINDOW)
-    without, _ = _turning_run(monkeypatch, 1.0, 0)
-    assert with_fit > 0.7 and without < 0.6, (with_fit, without)
+    more than 90 % of the final samples with robot A's mean error under 0.5 deg; without it
+    (w_hat = 0) the link holds too (the other robot's f follows by its process noise) but the
+    error lags by more (measured: 99.6 % both ways, 0.42 deg with the fit, 0.83 deg without).
+    With a still LOS the fit's significance test keeps w_hat
+    at exactly 0 on both robots, so the static loop is the regulator it was."""
+    with_fit, error_fit, agents = _turning_run(monkeypatch, 1.0, scanning_controlled.RATE_WINDOW)
+    _, error_without, _ = _turning_run(monkeypatch, 1.0, 0)
+    assert with_fit > 0.9 and error_fit < math.radians(0.5), (with_fit, error_fit)
+    assert error_without > error_fit + math.radians(0.2), (error_fit, error_without)
     rates = np.degrees(np.concatenate([a.los_rate_rad_s for a in agents]))
     locked = rates[:, 0] != 0
     assert locked.sum() >= 6 and np.all(rates[locked, 0] > 0.5), rates   # the LOS turns +az
-    _, still = _turning_run(monkeypatch, 0.0, scanning_controlled.RATE_WINDOW)
+    _, _, still = _turning_run(monkeypatch, 0.0, scanning_controlled.RATE_WINDOW)
     for agent in still:
         assert np.all(agent.los_rate_rad_s == 0.0), agent.los_rate_rad_s
+
+
+def test_a_two_degree_per_second_turn_keeps_the_link_and_the_error_small():
+    """Issue 16: at 2 deg/s of LOS rotation (fading off), LQR on our estimator, 3 deg starts,
+    200 samples, 6 runs: both ways deliver in > 90 % of the final 20 % and robot A's mean
+    pointing error there (scan included) stays under 0.5 deg (measured 0.42 deg, 100 %).
+    Before the other robot's LOS angle f was given process noise (its LOS turns with the same
+    rate in its own frame, unmodelled until the rate is found) the link was lost at 2 deg/s
+    (11.4 deg mean error, 21 % both ways on the 20-run sweep)."""
+    config = field_config(**{'field.robot_b.motion.kind': 'los_turn',
+                             'field.robot_b.motion.rate_rad_per_s': math.radians(2.0),
+                             'field.fading.enabled': False,
+                             'field.gimbal.initial_error_rad': math.radians(3.0)})
+    steps = 200
+    agents = make_agent_pair('scanning_lqr', config)
+    record = run_field(config, agents, range(6), steps=steps)
+    final = int(round((1 - config.scoring.final_fraction) * steps))
+    both = record.delivered[final:].all(axis=1).mean()
+    error = record.pointing_error_rad[final:, 0].mean()
+    assert both > 0.9, both
+    assert error < math.radians(0.5), math.degrees(error)
+    for agent in agents:
+        assert agent.control_counts()['fallbacks'] == 0

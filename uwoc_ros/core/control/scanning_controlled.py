@@ -12,8 +12,9 @@ agent's own state) and the controller's acceleration a_k held over the sample,
 is the centre step, flown by the gimbal's position servo together with the scan offset. The
 controller's inputs come from the estimator (``estimation/field_ekf`` in its static model,
 e = the LOS in the centre frame, with an angle process noise :data:`ANGLE_PROCESS_STD_RAD`
-and a wide innovation gate (:data:`GATE_NIS`) so that it follows an unmodelled drift) and a
-LOS-rate tracker outside it:
+and a wide innovation gate (:data:`GATE_NIS`) so that it follows an unmodelled drift, and
+the same freedom for f, the LOS in the other robot's frame, which turns with the LOS too:
+:data:`OTHER_ANGLE_PROCESS_STD_RAD`) and a LOS-rate tracker outside it:
 
 * error e_c = centre - LOS = -e_hat, its rate omega - w_hat, the LOS rate w_hat (a known
   disturbance over the horizon for the MPC, the rate the others' omega is driven to);
@@ -98,6 +99,17 @@ RATE_SIGNIFICANCE = 3.0
 #: NIS 9 (30 runs): 0.46 / 93.1 %, 25.8 / 12.4 %. Every setting lost 2 deg/s.
 ANGLE_PROCESS_STD_RAD = math.radians(0.25)
 GATE_NIS = 100.0
+#: Process noise per sample of f, the LOS in the *other* robot's centre frame (rad; the static
+#: default is 1e-3 deg). A turning LOS turns in the other robot's frame too (on los_turn at
+#: the same rate), and the filter learns that only through the other's message once the other
+#: has found its rate (C3): until then f must be free to follow, or the other's samples (X6)
+#: and the f-terms of the own samples pull e off. Measured (LQR, field.yaml 5 m, fading off,
+#: 10 deg starts, 20 runs, 600 samples; mean / p95 error A, deg, at 0 / 1 / 2 deg/s): the
+#: static 1e-3 deg: 0.399 / 0.460, 1.75 / 7.97, 11.4 / 21.4 (link lost at 2 deg/s); 0.25
+#: deg: 0.414 / 0.520, 0.417 / 0.546, 0.911 / 0.812 (held); 0.1 deg: 0.411 / 0.511 at 0,
+#: 2.83 / 0.998 at 2 deg/s. 5 deg/s is lost with every value (the acquisition does not
+#: follow the LOS before the fit has a rate).
+OTHER_ANGLE_PROCESS_STD_RAD = math.radians(0.25)
 
 
 class ControlledScanningAgent(ScanningAgent):
@@ -132,7 +144,9 @@ class ControlledScanningAgent(ScanningAgent):
                              f'got {controller!r}')
         config = dataclasses.replace(config, ekf=dataclasses.replace(
             config.ekf, angle_process_std_rad=max(config.ekf.angle_process_std_rad,
-                                                  ANGLE_PROCESS_STD_RAD), gate_nis=GATE_NIS))
+                                                  ANGLE_PROCESS_STD_RAD), gate_nis=GATE_NIS,
+            other_angle_process_std_rad=max(config.ekf.other_angle_process_std_rad,
+                                            OTHER_ANGLE_PROCESS_STD_RAD)))
         super().__init__(config, message_slots)
         self.controller_name = controller
         self.name = f'scanning_{controller}'
