@@ -37,7 +37,9 @@ the scan, which the servo flies on top of the centre.
 
 The filter's own LOS-rate states (``initial_rate_std_rad_s``, ``rate_process_std_rad_s``)
 were tried first and are not used: with them the estimate diverged on field.yaml even with a
-static LOS (6 of 6 runs lost from 3 deg, P controller as well).
+static LOS (6 of 6 runs lost from 3 deg, P controller as well); opened only once the angle
+std is under 0.6-2 deg, with theta decoupled from w or with the unscented prediction, they
+still lost the static LOS (docs/field.md, session 6).
 """
 
 from __future__ import annotations
