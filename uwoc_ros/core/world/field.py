@@ -49,6 +49,7 @@ from uwoc_ros.core.world.geometry import (
     wrap_angle_rad,
 )
 from uwoc_ros.core.world.gimbal import Gimbal
+from uwoc_ros.core.world.node_reuse import ForwardFill, changed_nodes, shared_along_nodes
 from uwoc_ros.core.world.optics import path_gain_per_m2, relative_pattern
 from uwoc_ros.core.world.photodiode import (
     BerTable,
@@ -262,7 +263,7 @@ class FieldWorld:
         self.gimbal_samples = [GimbalSample(np.zeros((runs, 2)), np.zeros(runs))
                                for _ in (0, 1)]
         return self._finish(nodes, psi, los_body, self._last_azel,
-                            [np.zeros((runs, 3)), np.zeros((runs, 3))], window_start=-1)
+                            [np.zeros((runs, 3)), np.zeros((runs, 3))], -1, self._last_azel)
 
     def _motion_normals(self, robot: int, nodes: int) -> np.ndarray | None:
         if not self.trajectories[robot].ou_draws_per_node:
@@ -342,15 +343,49 @@ class FieldWorld:
 
     def _gains(self, psi, distance) -> list[np.ndarray]:
         """On-level received power per direction (W) for pointing errors ψ_A, ψ_B."""
-        path = path_gain_per_m2(distance, self.config.attenuation_per_m)
-        led = [self._pattern(robot.led, psi[i]) for i, robot in enumerate(self.config.robots)]
-        rx = [self._pattern(robot.receiver, psi[i])
-              for i, robot in enumerate(self.config.robots)]
+        robots = self.config.robots
+        return self._link_gains([self._pattern(robot.led, psi[i]) for i, robot in
+                                 enumerate(robots)],
+                                [self._pattern(robot.receiver, psi[i]) for i, robot in
+                                 enumerate(robots)],
+                                path_gain_per_m2(distance, self.config.attenuation_per_m))
+
+    def _link_gains(self, led, rx, path) -> list[np.ndarray]:
+        """On-level received power per direction (W) from each robot's LED and receiver
+        pattern gains and the path gain."""
         robots = self.config.robots
         return [robots[0].led.intensity_w_per_sr * led[0] * robots[1].receiver.area_m2 * rx[1]
                 * path,
                 robots[1].led.intensity_w_per_sr * led[1] * robots[0].receiver.area_m2 * rx[0]
                 * path]
+
+    def _node_gains(self, angles, los_body):
+        """ψ at the last node and the on-level power per direction at the Q nodes.
+
+        Where the LOS is the same at every node (static robots), ψ and the patterns are
+        computed only at the nodes where the gimbal angle changed and copied forward
+        (:mod:`.node_reuse`: the same numbers), and the path gain once per run.
+        """
+        robots = self.config.robots
+        psi_end, led, rx = [], [], []
+        for i, robot in enumerate(robots):
+            if shared_along_nodes(los_body[i]):
+                fill = ForwardFill(changed_nodes(angles[i]))
+                at = (fill.rows, fill.columns)
+                psi = angle_between(boresight_body(angles[i][at]), los_body[i][at])
+                psi_end.append(fill.last(psi))
+                led.append(fill.fill(self._pattern(robot.led, psi)))
+                rx.append(fill.fill(self._pattern(robot.receiver, psi)))
+            else:
+                psi = angle_between(boresight_body(angles[i]), los_body[i])
+                psi_end.append(psi[:, -1])
+                led.append(self._pattern(robot.led, psi))
+                rx.append(self._pattern(robot.receiver, psi))
+        distance = self._distance
+        attenuation = self.config.attenuation_per_m
+        path = np.broadcast_to(path_gain_per_m2(distance[:, :1], attenuation), distance.shape) \
+            if shared_along_nodes(distance) else path_gain_per_m2(distance, attenuation)
+        return psi_end, self._link_gains(led, rx, path)
 
     @staticmethod
     def _pattern(part, psi):
@@ -406,19 +441,20 @@ class FieldWorld:
                 'rji,rjk->rik', self._rotation[i], rotation[:, -1])) / cfg.sample_period_s)
             self._rotation[i] = rotation[:, -1]
         los_body = self._los_body(positions, rotations)
-        psi = [angle_between(boresight_body(angles[i]), los_body[i]) for i in (0, 1)]
-        gains = self._gains(psi, self._distance)
+        psi_end, gains = self._node_gains(angles, los_body)
         nodes = [np.concatenate((self._last_gains[d][:, None], gains[d]), axis=1)
                  for d in (0, 1)]
         self._last_gains = [g[:, -1] for g in gains]
         azel_end = [azimuth_elevation(los_body[i][:, -1]) for i in (0, 1)]
-        azel_before = [azimuth_elevation(los_body[i][:, -2]) if q_nodes > 1
-                       else self._last_azel[i] for i in (0, 1)]
+        # the same LOS at the last two nodes (a broadcast view): the same azimuth/elevation
+        azel_before = [self._last_azel[i] if q_nodes == 1 else azel_end[i]
+                       if shared_along_nodes(los_body[i]) else
+                       azimuth_elevation(los_body[i][:, -2]) for i in (0, 1)]
         self._last_azel = azel_end
         self._distance = self._distance[:, -1]
         self.step_index += 1
-        return self._finish(nodes, [p[:, -1] for p in psi], [lb[:, -1] for lb in los_body],
-                            azel_before, body_rate, window_start)
+        return self._finish(nodes, psi_end, [lb[:, -1] for lb in los_body], azel_before,
+                            body_rate, window_start, azel_end)
 
     def _channel(self, direction: int, nodes: np.ndarray, window_start: int):
         """Per-sub-step on-level power of one direction through fading and bubbles."""
@@ -466,7 +502,7 @@ class FieldWorld:
                 power[hit] *= 1.0 - (1.0 - cfg.bubbles.transmission) * cover
         return power
 
-    def _finish(self, nodes, psi_end, los_end, azel_before, body_rate, window_start):
+    def _finish(self, nodes, psi_end, los_end, azel_before, body_rate, window_start, azel_end):
         cfg = self.config
         m_sub = self.channel_substeps
         self._draws = [stream.next() for stream in self.receiver_streams]
@@ -511,7 +547,7 @@ class FieldWorld:
                 step=self.step_index, time_s=self.step_index * cfg.sample_period_s,
                 vd_v=vd[i], encoder_rad=gimbal.encoder(sensors[:, :2]), gyro_rad_per_s=gyro,
                 rx_message=message, rx_valid=valid))
-            azel = azimuth_elevation(los_end[i])
+            azel = azel_end[i]
             centre = angle_between(boresight_body(gimbal.angle - self._scan[i]), los_end[i])
             truths.append(RobotTruth(
                 pointing_error_rad=psi_end[i], scan_centre_error_rad=centre,

@@ -74,10 +74,13 @@ class Gimbal:
         self.substeps = substeps
         self.dt = sample_period_s / substeps
         self.latency_substeps = int(round(config.command_latency_s / self.dt))
-        self.rate_max = np.asarray(config.rate_limit_rad_per_s, dtype=float)
-        self.accel_max = np.asarray(config.accel_limit_rad_per_s2, dtype=float)
-        self.lower = np.asarray(config.joint_lower_rad, dtype=float)
-        self.upper = np.asarray(config.joint_upper_rad, dtype=float)
+        # the per-axis limits materialised to the state's shape (R, 2): an operation that
+        # broadcasts a (2,) array along the rows runs an inner loop of 2 elements, ≈ 10×
+        # slower than the same operation on two (R, 2) arrays (the same numbers)
+        self.rate_max, self.accel_max, self.lower, self.upper = (
+            np.ascontiguousarray(np.broadcast_to(np.asarray(limit, dtype=float), (runs, 2)))
+            for limit in (config.rate_limit_rad_per_s, config.accel_limit_rad_per_s2,
+                          config.joint_lower_rad, config.joint_upper_rad))
         self.angle = np.zeros((runs, 2))
         self.rate = np.zeros((runs, 2))
         self._commands: deque[np.ndarray] = deque()
@@ -135,27 +138,36 @@ class Gimbal:
         accel_max, rate_max = self.accel_max, self.rate_max
         low_accel, low_rate = -accel_max, -rate_max
         position = self.mode == 'position'
+        scratch = np.empty((self.runs, 2))
         # Exact shortcuts: a clip whose input is within its bounds returns its input, so it is
-        # skipped when no element is out; a cut is counted only where some limit acted.
+        # skipped when no element is out; a cut is counted only where some limit acted. The
+        # sums and products are the reference's, operands swapped at most (IEEE + and ×
+        # commute), in buffers.
         for q in range(self.substeps):
             command = self._command_at(self._step * self.substeps + q)
             if position:
-                wanted, within = self._position_accel(command)
+                wanted, within = self._position_accel(command, scratch)
             else:
                 wanted, within = command, False
             accel = wanted if within else np.minimum(np.maximum(wanted, low_accel), accel_max)
-            unlimited_rate = self.rate + accel * dt
-            over_rate = np.abs(unlimited_rate) > rate_max
+            unlimited_rate = accel * dt
+            unlimited_rate += self.rate
+            over_rate = np.abs(unlimited_rate, out=scratch) > rate_max
             rate_cut = over_rate.any()
             rate = np.minimum(np.maximum(unlimited_rate, low_rate), rate_max) if rate_cut \
                 else unlimited_rate
-            angle = self.angle + 0.5 * (self.rate + rate) * dt
-            limited = (angle < self.lower) | (angle > self.upper)
+            angle = self.rate + rate
+            angle *= 0.5
+            angle *= dt
+            angle += self.angle
+            limited = angle < self.lower
+            limited |= angle > self.upper
             joint_cut = limited.any()
             if joint_cut:
                 np.minimum(np.maximum(angle, self.lower, out=angle), self.upper, out=angle)
                 rate[limited] = 0.0
-            applied = (rate - self.rate) / dt
+            applied = rate - self.rate
+            applied /= dt
             if position:
                 if not (within and not rate_cut and not joint_cut):
                     tolerance = np.abs(wanted)
@@ -164,23 +176,24 @@ class Gimbal:
                     off = np.abs(accel - wanted) > tolerance
                     off |= limited
                     off |= over_rate
-                    cut += off.any(axis=1)
+                    cut += off[:, 0] | off[:, 1]
             else:
                 tolerance = np.abs(wanted)
                 tolerance += 1.0
                 tolerance *= 1e-9
                 off = np.abs(applied - wanted) > tolerance
-                cut += off.any(axis=1)
+                cut += off[:, 0] | off[:, 1]
             accel_sum += applied
             self.angle, self.rate = angle, rate
             angles[:, q] = angle
         self._step += 1
         return angles, accel_sum / self.substeps, cut
 
-    def _position_accel(self, command: np.ndarray) -> tuple[np.ndarray, bool]:
+    def _position_accel(self, command: np.ndarray, scratch: np.ndarray | None = None
+                        ) -> tuple[np.ndarray, bool]:
         """The acceleration wanted towards ``command`` this sub-step (position mode), and
         whether the deadbeat law holds in every run (then the wanted acceleration is within
-        a_max everywhere).
+        a_max everywhere). ``scratch``: a float buffer of the state's shape.
 
         Near the target, the two-step deadbeat law of the sampled double integrator (rest
         exactly on the target after two sub-steps); elsewhere the braking curve (feasible
@@ -190,10 +203,16 @@ class Gimbal:
         dt = self.dt
         error = command - self.angle
         scaled = error / (dt * dt)
-        deadbeat = scaled - 1.5 * self.rate / dt
-        second = scaled - 0.5 * self.rate / dt
-        feasible = np.abs(deadbeat) <= self.accel_max
-        feasible &= np.abs(second) <= self.accel_max
+        damping = np.multiply(self.rate, 1.5, out=scratch)
+        damping /= dt
+        deadbeat = scaled - damping
+        np.multiply(self.rate, 0.5, out=damping)
+        damping /= dt
+        second = np.subtract(scaled, damping, out=damping)
+        size = np.abs(deadbeat, out=scaled)
+        np.abs(second, out=second)
+        feasible = size <= self.accel_max
+        feasible &= second <= self.accel_max
         if feasible.all():
             return deadbeat, True
         far = ~feasible
