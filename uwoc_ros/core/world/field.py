@@ -371,8 +371,9 @@ class FieldWorld:
         for i, robot in enumerate(robots):
             if shared_along_nodes(los_body[i]):
                 fill = ForwardFill(changed_nodes(angles[i]))
-                at = (fill.rows, fill.columns)
-                psi = angle_between(boresight_body(angles[i][at]), los_body[i][at])
+                psi = angle_between(
+                    boresight_body(angles[i].reshape(-1, 2).take(fill.flat, axis=0)),
+                    los_body[i][:, 0].take(fill.rows, axis=0))
                 psi_end.append(fill.last(psi))
                 led.append(fill.fill(self._pattern(robot.led, psi)))
                 rx.append(fill.fill(self._pattern(robot.receiver, psi)))

@@ -39,16 +39,19 @@ class ForwardFill:
     """
 
     def __init__(self, changed: np.ndarray) -> None:
-        self.changed = changed
         self.shape = changed.shape
-        runs, nodes = self.shape
-        self.rows, self.columns = np.nonzero(changed)
-        source = np.where(changed, np.arange(nodes), 0)
-        np.maximum.accumulate(source, axis=1, out=source)
-        source += (np.arange(runs) * nodes)[:, None]
-        # the position of each node's source among the changed nodes (row-major order)
-        position = np.cumsum(changed.ravel()) - 1
-        self._source = position.take(source)
+        flat = changed.ravel()
+        #: Row-major indices of the changed nodes in the flattened (R, Q) grid.
+        self.flat = np.flatnonzero(flat)
+        # Counting the changed nodes up to each node (row-major) gives the position of the
+        # last changed node at or before it, which is in its own row (node 0 is changed).
+        self._source = np.cumsum(flat).reshape(self.shape)
+        self._source -= 1
+
+    @property
+    def rows(self) -> np.ndarray:
+        """The run of each changed node."""
+        return self.flat // self.shape[1]
 
     def fill(self, values: np.ndarray) -> np.ndarray:
         """(R, Q) from the values (n,) at the changed nodes (row-major order)."""

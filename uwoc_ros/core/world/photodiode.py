@@ -289,8 +289,11 @@ def binomial_from_uniform(uniform, trials: int, probability) -> np.ndarray:
     counts = np.zeros(u.shape)
     mean = trials * p_low
     exact = mean <= EXACT_BINOMIAL_MEAN
-    if np.any(exact):
-        counts[exact] = _binomial_inverse_exact(u_low[exact], trials, p_low[exact])
+    # p = 0 gives 0 errors (its CDF is 1 from k = 0, above any u < 1): the inversion runs
+    # only where p > 0 (the same counts)
+    inverted = exact & (p_low > 0.0)
+    if np.any(inverted):
+        counts[inverted] = _binomial_inverse_exact(u_low[inverted], trials, p_low[inverted])
     if not np.all(exact):
         big = ~exact
         mu = mean[big]
@@ -314,11 +317,16 @@ def _binomial_inverse_exact(u, trials: int, p) -> np.ndarray:
     # Beyond mean + 12 σ + 30 the remaining tail is < 1e-30: stop there (rounding of cdf).
     largest_mean = float(np.max(trials * p)) if p.size else 0.0
     k_max = min(trials, int(largest_mean + 12.0 * math.sqrt(largest_mean) + 30.0))
+    # Only the elements still below u go on (the same recursion per element, on fewer).
+    active = np.flatnonzero(below)
+    pmf, cdf, u, odds = pmf[active], cdf[active], u[active], odds[active]
     k = 0
-    while k < k_max and below.any():
-        count += below
+    while k < k_max and active.size:
+        count[active] += 1.0
         pmf *= (trials - k) / (k + 1.0) * odds
         cdf += pmf
-        below &= cdf < u
+        still = cdf < u
         k += 1
+        if not still.all():
+            active, pmf, cdf, u, odds = (a[still] for a in (active, pmf, cdf, u, odds))
     return count

@@ -62,6 +62,7 @@ class NormalStream:
         self._block = np.empty((len(self._runs), self.block_steps, self.width),
                                dtype=np.float32)
         self._next = self.block_steps
+        self._view = self._block
 
     @property
     def generators(self) -> list[np.random.Generator]:
@@ -76,14 +77,15 @@ class NormalStream:
         return draws[self._rows] if self._repeated else draws
 
     def next(self) -> np.ndarray:
-        """The next step's normals, shape (R, width), float32 (a view into the block, or a
-        copy when run indices repeat)."""
+        """The next step's normals, shape (R, width), float32 (a view into the block, or
+        into its rows repeated when run indices repeat)."""
         if self._next == self.block_steps:
             if self.width:
                 for row, gen in enumerate(self.generators):
                     gen.standard_normal(out=self._block[row], dtype=np.float32)
+            # repeated runs: the block's rows repeated once per refill, not at every step
+            self._view = self._block[self._rows] if self._repeated else self._block
             self._next = 0
-        draws = self._block[self._rows, self._next] if self._repeated \
-            else self._block[:, self._next]
+        draws = self._view[:, self._next]
         self._next += 1
         return draws
