@@ -175,6 +175,9 @@ class Trajectory:
                 return starts, rpy      # read-only views, constant over the times
             pose = np.concatenate((starts, rpy), axis=-1)
         if not self._has_sinusoid and not self.ou_draws_per_node:
+            bits = pose.view(np.int64)
+            if t.size > 1 and (bits == bits[:, :1]).all():   # static: one node, broadcast
+                pose = pose[:, :1]
             pose = np.broadcast_to(pose, (self.runs, t.size, 6))
             return pose[..., :3], pose[..., 3:]
         if self._has_sinusoid:
