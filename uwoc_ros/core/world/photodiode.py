@@ -48,6 +48,8 @@ BER_TABLE_STEP_Q = 2.5e-4
 UNIFORM_MIN = float(np.nextafter(0.0, 1.0))
 UNIFORM_MAX = float(np.nextafter(1.0, 0.0))
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
+#: Largest (elements × k) table of the exact binomial inversion; beyond it, step by step.
+BINOMIAL_TABLE_MAX_ELEMENTS = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -317,8 +319,27 @@ def _binomial_inverse_exact(u, trials: int, p) -> np.ndarray:
     # Beyond mean + 12 σ + 30 the remaining tail is < 1e-30: stop there (rounding of cdf).
     largest_mean = float(np.max(trials * p)) if p.size else 0.0
     k_max = min(trials, int(largest_mean + 12.0 * math.sqrt(largest_mean) + 30.0))
-    # Only the elements still below u go on (the same recursion per element, on fewer).
+    # count = #{k < k_max : CDF(k) < u} (the CDF does not decrease): only the elements below
+    # u at k = 0 go on, their pmf and CDF for every k at once by running products and sums
+    # along k (the recursion's own multiplications and additions, in its order)
     active = np.flatnonzero(below)
+    if active.size == 0:
+        return count
+    if active.size * k_max > BINOMIAL_TABLE_MAX_ELEMENTS:
+        return _binomial_count_by_steps(count, active, pmf, cdf, u, odds, trials, k_max)
+    table = np.empty((active.size, k_max))
+    table[:, 0] = pmf[active]
+    factors = np.array([(trials - k) / (k + 1.0) for k in range(k_max - 1)])
+    np.multiply(factors, odds[active][:, None], out=table[:, 1:])
+    np.multiply.accumulate(table, axis=1, out=table)       # pmf(k)
+    table[:, 0] = cdf[active]
+    np.add.accumulate(table, axis=1, out=table)            # CDF(k)
+    count[active] = np.count_nonzero(table < u[active][:, None], axis=1)
+    return count
+
+
+def _binomial_count_by_steps(count, active, pmf, cdf, u, odds, trials: int, k_max: int):
+    """The recursion step by step on the elements still below u (many elements at once)."""
     pmf, cdf, u, odds = pmf[active], cdf[active], u[active], odds[active]
     k = 0
     while k < k_max and active.size:
