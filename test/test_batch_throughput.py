@@ -237,12 +237,12 @@ def _reference_binomial_inverse(u, trials, p):
     return count
 
 
-@pytest.mark.parametrize('table_limit', [photodiode.BINOMIAL_TABLE_MAX_ELEMENTS, 0])
+@pytest.mark.parametrize('table_steps', [photodiode.BINOMIAL_TABLE_STEPS, 1, 2, 1000])
 def test_binomial_inversion_on_fewer_elements_equals_the_full_recursion(monkeypatch,
-                                                                       table_limit):
-    """The count from running products and sums along k (or, past the table's size, the
-    recursion on the elements still below u) against the recursion on every element."""
-    monkeypatch.setattr(photodiode, 'BINOMIAL_TABLE_MAX_ELEMENTS', table_limit)
+                                                                       table_steps):
+    """The count from running products and sums along k, a block of k at a time on the
+    elements still below u, against the recursion on every element at every k."""
+    monkeypatch.setattr(photodiode, 'BINOMIAL_TABLE_STEPS', table_steps)
     rng = np.random.default_rng(11)
     n = 4000
     p = np.concatenate((np.zeros(300), 10.0 ** rng.uniform(-12, -1, 2000),

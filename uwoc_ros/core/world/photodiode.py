@@ -48,8 +48,8 @@ BER_TABLE_STEP_Q = 2.5e-4
 UNIFORM_MIN = float(np.nextafter(0.0, 1.0))
 UNIFORM_MAX = float(np.nextafter(1.0, 0.0))
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
-#: Largest (elements × k) table of the exact binomial inversion; beyond it, step by step.
-BINOMIAL_TABLE_MAX_ELEMENTS = 2_000_000
+#: The exact binomial inversion runs this many k at a time (one table of running products).
+BINOMIAL_TABLE_STEPS = 16
 
 
 @dataclass(frozen=True)
@@ -320,34 +320,50 @@ def _binomial_inverse_exact(u, trials: int, p) -> np.ndarray:
     largest_mean = float(np.max(trials * p)) if p.size else 0.0
     k_max = min(trials, int(largest_mean + 12.0 * math.sqrt(largest_mean) + 30.0))
     # count = #{k < k_max : CDF(k) < u} (the CDF does not decrease): only the elements below
-    # u at k = 0 go on, their pmf and CDF for every k at once by running products and sums
-    # along k (the recursion's own multiplications and additions, in its order)
+    # u at k = 0 go on; their pmf and CDF for BINOMIAL_TABLE_STEPS k at a time by running
+    # products and sums along k (the recursion's own multiplications and additions, in its
+    # order), the next block only for the elements still below u
     active = np.flatnonzero(below)
     if active.size == 0:
         return count
-    if active.size * k_max > BINOMIAL_TABLE_MAX_ELEMENTS:
-        return _binomial_count_by_steps(count, active, pmf, cdf, u, odds, trials, k_max)
-    table = np.empty((active.size, k_max))
+    steps = min(BINOMIAL_TABLE_STEPS, k_max)
+    table = np.empty((active.size, steps))
     table[:, 0] = pmf[active]
-    factors = np.array([(trials - k) / (k + 1.0) for k in range(k_max - 1)])
-    np.multiply(factors, odds[active][:, None], out=table[:, 1:])
+    odds = odds[active]
+    factors = np.array([(trials - k) / (k + 1.0) for k in range(steps - 1)])
+    np.multiply(factors, odds[:, None], out=table[:, 1:])
     np.multiply.accumulate(table, axis=1, out=table)       # pmf(k)
+    pmf_last = table[:, -1].copy()
     table[:, 0] = cdf[active]
     np.add.accumulate(table, axis=1, out=table)            # CDF(k)
-    count[active] = np.count_nonzero(table < u[active][:, None], axis=1)
+    u = u[active]
+    counted = np.count_nonzero(table < u[:, None], axis=1)
+    count[active] = counted
+    going = counted == steps                               # still below u at k = steps - 1
+    if steps < k_max and going.any():
+        _binomial_count_on(count, active[going], pmf_last[going], table[going, -1],
+                           u[going], odds[going], trials, steps, k_max)
     return count
 
 
-def _binomial_count_by_steps(count, active, pmf, cdf, u, odds, trials: int, k_max: int):
-    """The recursion step by step on the elements still below u (many elements at once)."""
-    pmf, cdf, u, odds = pmf[active], cdf[active], u[active], odds[active]
-    k = 0
+def _binomial_count_on(count, active, pmf, cdf, u, odds, trials: int, k: int, k_max: int):
+    """Go on from pmf(k − 1) and CDF(k − 1) of the elements ``active`` (all below u so far),
+    a block of k at a time: add every k < k_max with CDF(k) < u to their counts."""
     while k < k_max and active.size:
-        count[active] += 1.0
-        pmf *= (trials - k) / (k + 1.0) * odds
-        cdf += pmf
-        still = cdf < u
-        k += 1
-        if not still.all():
-            active, pmf, cdf, u, odds = (a[still] for a in (active, pmf, cdf, u, odds))
+        width = min(BINOMIAL_TABLE_STEPS, k_max - k)
+        table = np.empty((active.size, width + 1))
+        table[:, 0] = pmf
+        factors = np.array([(trials - j) / (j + 1.0) for j in range(k - 1, k - 1 + width)])
+        np.multiply(factors, odds[:, None], out=table[:, 1:])
+        np.multiply.accumulate(table, axis=1, out=table)   # pmf(k - 1 ... k + width - 1)
+        pmf = table[:, -1].copy()
+        table[:, 0] = cdf
+        np.add.accumulate(table, axis=1, out=table)        # CDF(k - 1 ... k + width - 1)
+        counted = np.count_nonzero(table[:, 1:] < u[:, None], axis=1)
+        count[active] += counted
+        cdf = table[:, -1]
+        k += width
+        going = counted == width
+        if not going.all():
+            active, pmf, cdf, u, odds = (a[going] for a in (active, pmf, cdf, u, odds))
     return count
