@@ -46,6 +46,7 @@ stays exactly as it is; a controller restarted mid-run in lockstep (first estima
 from __future__ import annotations
 
 from collections import deque
+import os
 from pathlib import Path
 import time
 
@@ -58,6 +59,7 @@ from uwoc_ros.core.control.controllers import make_controller
 from uwoc_ros.core.safety import safe_command, stale_command_stamp, untrusted_estimate
 from uwoc_ros.core.schema import scenario_from_params
 from uwoc_ros.nodes.base import UwocNode, run
+from uwoc_ros.nodes.newest import past_deadline, take_newest
 
 
 class ControllerNode(UwocNode):
@@ -77,7 +79,8 @@ class ControllerNode(UwocNode):
         self.switch_notes: list[str] = []        # switches since the last health update
         self.switches_at_command = 0             # switches when the last command was sent
         self.violations = 0
-        self.reported = (0, 0, 0, 0)    # fallbacks, violations, safe commands, gated estimates
+        # fallbacks, violations, safe commands, gated estimates, skipped (real time)
+        self.reported = (0, 0, 0, 0, 0)
         self.schedules: dict[int, dict[int, tuple[int, float, float]]] = {}
         self.schedule_counts: dict[int, int] = {}
         self.active: list[tuple[int, float, float]] | None = None
@@ -109,7 +112,11 @@ class ControllerNode(UwocNode):
         self.gated_estimate = None        # last trusted estimate, propagated while gated
         self.trusted_estimate = None
         self.gated_estimates = 0
+        # real time: estimates skipped (nodes/newest.py), the DDS subscription they come from
+        self.skipped_superseded, self.skipped_late, self.estimate_queue = 0, 0, None
         self.t0_ns = topics.period_ns(self.get_parameter('start_time_s').value)
+        # test hook (test_controller_skip.py): every compute takes this much longer
+        self.test_delay_s = float(os.environ.get('UWOC_TEST_COMPUTE_DELAY_S') or 0.0)
         # real time: how far the channel's samples lag their stamps (wall clock at arrival of
         # the estimate minus its stamp; the smallest of the last ones, robust to latency spikes)
         self.arrival_lags_ns: deque[int] = deque(maxlen=10)
@@ -134,7 +141,7 @@ class ControllerNode(UwocNode):
             'commands', 1.0 / self.dt if self.mode == 'realtime' else None)
         self.estimate_stamps = self.timestamp_check('estimate')
         self.subscribe(topics.SETPOINT, self.on_setpoint)
-        self.when_outputs_matched(lambda: self.subscribe_loop(topics.ESTIMATE, self.on_estimate))
+        self.when_outputs_matched(self.subscribe_estimates)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.get_logger().info(f'controller {initial!r}')
 
@@ -169,6 +176,14 @@ class ControllerNode(UwocNode):
                 self.own_specs[spec.name] = spec
         for name in sorted(names - set(self.own_specs)):
             self.parameters.declare_untyped(name, 'not an MPC parameter')
+
+    def subscribe_estimates(self) -> None:
+        """Subscribe ``estimate``; in real time over DDS, waiting estimates can be skipped."""
+        subscription = self.subscribe_loop(topics.ESTIMATE, self.on_estimate)
+        manager = UwocNode.intra_process
+        if self.mode == 'realtime' and (manager is None
+                                        or not manager.serves(topics.ESTIMATE.name)):
+            self.estimate_queue = subscription
 
     # ---- set-point schedule ----------------------------------------------------------------
 
@@ -206,16 +221,40 @@ class ControllerNode(UwocNode):
         """Estimate k → command k (deferred until the schedule is known)."""
         self.count_received('estimate')
         self.last_activity = time.monotonic()
+        late = False
+        if self.estimate_queue is not None:     # real time: the newest, if still on time
+            msg, superseded = take_newest(self.estimate_queue, msg)
+            self.received['estimate'] += superseded
+            superseded += len(self.pending)
+            self.pending.clear()
         if self.mode == 'realtime':
-            self.arrival_lags_ns.append(self.get_clock().now().nanoseconds
-                                        - msgs.header_stamp_ns(msg))
+            lag = self.get_clock().now().nanoseconds - msgs.header_stamp_ns(msg)
+            if self.estimate_queue is not None:
+                late = past_deadline(lag, self.arrival_lags_ns, self.dt_ns)
+                self.skip(superseded, late, msg)
+            self.arrival_lags_ns.append(lag)
         if self.stale_estimate is not None:
             self.get_logger().info(f'estimates resumed after {self.stale_issued} safe commands')
             self.stale_estimate = None
+        if late:
+            return
         if self.active is None:
             self.pending.append(msg)
             return
         self.process(msg)
+
+    def skip(self, superseded: int, late: bool, newest) -> None:
+        """Count (and log, throttled) estimates not answered in real time."""
+        if not (superseded or late):
+            return
+        self.skipped_superseded += superseded
+        self.skipped_late += late
+        what = 'and it is late (its sample replaced by the next): not answered' if late \
+            else 'answered'
+        self.get_logger().warning(
+            f'skipped {superseded} estimates superseded by the newest (stamp '
+            f'{msgs.header_stamp_ns(newest)}), {what}; so far {self.skipped_superseded} '
+            f'superseded, {self.skipped_late} late', throttle_duration_sec=1.0)
 
     def process(self, msg) -> None:
         """One core call: ``compute(x̂_k, r_k)``; publish the command and its figures."""
@@ -232,6 +271,8 @@ class ControllerNode(UwocNode):
         estimate = self.estimate_buffer
         estimate[0, 0], estimate[0, 1], estimate[0, 2] = x_hat
         started = time.perf_counter()
+        if self.test_delay_s:
+            time.sleep(self.test_delay_s)
         out = self.ctrl.compute(estimate, setpoint)
         elapsed = time.perf_counter() - started
         command = float(out.command[0])
@@ -350,8 +391,9 @@ class ControllerNode(UwocNode):
     def node_status(self) -> list[msgs.Status]:
         """``<node>: control``: WARN for fallbacks, violated bounds or safe commands (stale
         estimates) since the last update, else OK; every switch since then is listed."""
-        now = (self.fallbacks, self.violations, self.safe_commands, self.gated_estimates)
-        new_fallbacks, new_violations, new_safe, new_gated = (
+        now = (self.fallbacks, self.violations, self.safe_commands, self.gated_estimates,
+               self.skipped_superseded + self.skipped_late)
+        new_fallbacks, new_violations, new_safe, new_gated, new_skipped = (
             a - b for a, b in zip(now, self.reported))
         self.reported = now
         notes, self.switch_notes = self.switch_notes, []
@@ -359,6 +401,8 @@ class ControllerNode(UwocNode):
                   'fallbacks': self.fallbacks, 'violations': self.violations,
                   'safe_commands': self.safe_commands, 'stale_events': self.stale_events,
                   'gated_estimates': self.gated_estimates,
+                  'skipped_superseded': self.skipped_superseded,
+                  'skipped_late': self.skipped_late,
                   'switches': self.switches, 'switches_since_last_update': len(notes),
                   'started_from': self.restored,
                   'published.diagnostics': self.published['diagnostics'] + 1}
@@ -367,7 +411,9 @@ class ControllerNode(UwocNode):
                                                  (new_violations, 'violated bounds'),
                                                  (new_safe, 'safe commands (stale estimate)'),
                                                  (new_gated, 'untrusted estimates (safe '
-                                                             'command on the last trusted)'))
+                                                             'command on the last trusted)'),
+                                                 (new_skipped, 'estimates skipped (superseded '
+                                                               'or late)'))
                     if n]
         switched = f'; switched {", ".join(notes)}' if notes else ''
         if problems:
@@ -463,7 +509,9 @@ class ControllerNode(UwocNode):
         stats.update({'controller': self.name, 'switches': self.switches,
                       'safe_commands': self.safe_commands, 'stale_events': self.stale_events,
                       'started_from': self.restored,
-                      'gated_estimates': self.gated_estimates})
+                      'gated_estimates': self.gated_estimates,
+                      'skipped_superseded': self.skipped_superseded,
+                      'skipped_late': self.skipped_late})
         return stats
 
 
