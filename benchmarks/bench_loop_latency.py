@@ -1,8 +1,9 @@
 """The loop-latency target row alone (issue 17 item 4): mpc at 10 Hz, five processes
 (``uwoc_graph``, real time, unpinned, no real-time priority), for a chosen sample count.
 
-Prints the target, the measured figures (p50, p99, max, misses, samples), pass/fail and the
-load average before and after (one line, then the same as JSON) and keeps the run's logs and
+Prints the target, the measured figures (p50, p99, max, misses, samples, the estimates the
+controller skipped as superseded or late; the JSON also the five slowest steps), pass/fail and
+the load average before and after (one line, then the same as JSON) and keeps the run's logs and
 bag under ``--work`` (the bag and the channel's log feed ``loop_timeline.py``). ``--domain``
 picks the ROS domain (default: graph_runs' cycle from 91), so that two runs can go side by
 side on the same load (an A/B, e.g. ``-p executor:=single`` against the default).
@@ -53,12 +54,17 @@ def main(argv: Sequence[str] | None = None) -> None:
                         timeout=args.samples * args.period + 120.0)
     after = os.getloadavg()
     ch = out['channels'][0] if out['channels'] else {}
+    ctl = out['controllers'][0] if out.get('controllers') else {}
+    worst = sorted(ch.get('latency_worst_ms', {}).items(), key=lambda item: -item[1])
     result = {'controller': args.controller, 'dt_s': args.period, 'steps': ch.get('steps'),
               'p50_ms': 1e3 * ch.get('latency_p50_s', float('nan')),
               'p99_ms': 1e3 * ch.get('latency_p99_s', float('nan')),
               'max_ms': 1e3 * ch.get('latency_max_s', float('nan')),
               'deadline_misses': ch.get('deadline_misses'),
               'late_commands': ch.get('late_commands'), 'done': ch.get('done', False),
+              'skipped_superseded': ctl.get('skipped_superseded'),
+              'skipped_late': ctl.get('skipped_late'),
+              'slowest_ms': {step: ms for step, ms in worst[:5]},
               'load_before': [round(v, 2) for v in before],
               'load_after': [round(v, 2) for v in after], 'load_now': load_average(),
               'work': str(work)}
@@ -73,7 +79,8 @@ def verdict_line(result: dict) -> str:
     return (f'target p99 <= {TARGET_P99_MS:g} ms, 0 misses, >= {TARGET_SAMPLES} samples | '
             f'measured p50 {result["p50_ms"]:.2f} ms, p99 {result["p99_ms"]:.2f} ms, max '
             f'{result["max_ms"]:.2f} ms, {result["deadline_misses"]} misses / '
-            f'{result["steps"]} | {"PASS" if ok else "FAIL"} | load (1 min) '
+            f'{result["steps"]}, estimates skipped {result["skipped_superseded"]} superseded '
+            f'+ {result["skipped_late"]} late | {"PASS" if ok else "FAIL"} | load (1 min) '
             f'{result["load_before"][0]:.2f} -> {result["load_after"][0]:.2f}')
 
 

@@ -143,6 +143,7 @@ def processes_once(namespaces: Sequence[str], work: Path, mode: str, extra: Sequ
         for g in graphs:
             g.stop()
     return {'channels': [g.result().stats.get('channel', {}) for g in graphs],
+            'controllers': [g.result().stats.get('controller', {}) for g in graphs],
             'peak_rss_kib': peak, 'processes': 5 * len(graphs),
             'start_stalls': sum(start_incomplete(g.log('channel')) for g in graphs)}
 

@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 from uwoc_ros.bag.mcap_records import MCAP_MAGIC
-from uwoc_ros.bag.reader import bag_info, read_bag
+from uwoc_ros.bag.reader import BagReader, bag_info, read_bag
 from uwoc_ros.contract import messages as msgs
 from uwoc_ros.contract.topics import CONTROLLER_STEP
 from uwoc_ros.core.control.controllers import make_controller
@@ -395,6 +395,13 @@ def test_realtime_run(tmp_path, graph_env):
                 answers.append((stamp, values['setpoint']))
     assert started_ns < stamps[0] < time.time_ns()
     assert np.all(np.diff(stamps) == DT_NS)
+    # the channel's first channel/step gives the transmitter t_0, which the controller's first
+    # command waits for (the schedule): published at once, before that sample's deferred truth
+    first_published = {}
+    for _, bag_channel, _, record in BagReader(bag)._iter(
+            lambda name: name in (f'{RT}/truth', f'{RT}/channel/step')):
+        first_published.setdefault(bag_channel.topic, record.publish_time)
+    assert first_published[f'{RT}/channel/step'] < first_published[f'{RT}/truth']
     # the transmitter anchored its schedule at the channel's t_0: the change lands at 30
     setpoint = {round((stamp - stamps[0]) / DT_NS): value for stamp, value in answers}
     assert setpoint[0] == 0.0 and setpoint[29] == 0.0 and setpoint[30] == 5.0

@@ -51,6 +51,7 @@ the injected samples (``faults.nan``, ``faults.fade``).
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 
@@ -288,9 +289,12 @@ class Channel(UwocNode):
         truth = self.truth[0].copy()
         self.publish_deferred('truth', lambda: msgs.pack_truth(stamp, truth, self.dt,
                                                                self.frame(topics.TRUTH)))
-        step = self.step_figures()
-        self.publish_deferred('step', lambda: msgs.pack_step(
-            topics.CHANNEL_STEP, stamp, step, self.dt, self.frame(topics.CHANNEL_STEP)))
+        build = functools.partial(msgs.pack_step, topics.CHANNEL_STEP, stamp, self.step_figures(),
+                                  self.dt, self.frame(topics.CHANNEL_STEP))
+        if self.mode == 'realtime' and not self.published['step']:
+            self.publish('step', build())   # t_0 for the schedule that command 0 waits for
+        else:
+            self.publish_deferred('step', build)
 
     def step_figures(self) -> dict[str, float]:
         """The ``channel/step`` figures of sample ``self.k``."""
