@@ -9,7 +9,7 @@ picks the ROS domain (default: graph_runs' cycle from 91), so that two runs can 
 side on the same load (an A/B, e.g. ``-p executor:=single`` against the default).
 
 Usage: ``python benchmarks/bench_loop_latency.py --samples 3000 [--controller mpc]
-[--period 0.1] [--work DIR] [--domain N] [-p name:=value ...]`` (after
+[--period 0.1] [--work DIR] [--domain N] [--without-recorder] [-p name:=value ...]`` (after
 ``source scripts/env.sh``).
 """
 
@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+import functools
 import itertools
 import json
 import os
@@ -25,6 +26,8 @@ import tempfile
 
 import graph_runs
 from graph_runs import load_average, log, run_processes
+
+from uwoc_ros.graph.args import START_ORDER
 
 #: The issue's target (issue 17 item 4): p99 ≤ 5 ms over ≥ 3000 samples with 0 misses.
 TARGET_P99_MS = 5.0
@@ -41,11 +44,17 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument('--domain', type=int, default=None, help='ROS domain (retry: next)')
     parser.add_argument('-p', dest='params', action='append', default=[],
                         help='extra node parameter name:=value (all nodes)')
+    parser.add_argument('--without-recorder', action='store_true',
+                        help='a pair of four (an experiment: what the recorder costs the loop)')
     args = parser.parse_args(argv)
     work = args.work or Path(tempfile.mkdtemp(prefix='uwoc_loop_latency_'))
     extra = ['-p', f'steps:={args.samples}', '-p', f'sample_period_s:={args.period}']
     for p in args.params:
         extra += ['-p', p]
+    if args.without_recorder:
+        nodes = tuple(node for node in START_ORDER if node != 'recorder')
+        graph_runs.Graph = functools.partial(graph_runs.Graph, nodes=nodes)
+        extra += ['-p', f'expected_nodes:=[{", ".join(nodes)}]']
     if args.domain is not None:
         graph_runs.DOMAINS = itertools.count(args.domain)
     before = os.getloadavg()

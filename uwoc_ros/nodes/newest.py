@@ -9,11 +9,14 @@ Here, in the estimate callback:
   once (:func:`take_newest`); only the newest is answered, the others are counted as
   superseded (their commands could only be late: the channel applies the command of the
   sample it is at);
-* **late**: an estimate whose sample the channel has already replaced by the next one is not
-  answered either (:func:`past_deadline`): on the channel's time line, the arrival lag of an
-  estimate (wall clock at arrival minus its stamp) is at least the channel's phase plus the
-  pipeline's delay, so an estimate that arrives more than a sample period after the smallest
-  recent lag certainly arrived after the channel's next tick.
+* **late**: an estimate whose command can no longer be on time is not answered either
+  (:func:`past_deadline`): on the channel's time line, the arrival lag of an estimate (wall
+  clock at arrival minus its stamp) is at least the channel's phase plus the pipeline's
+  delay, so an estimate that arrives more than a sample period after the smallest recent lag
+  arrived after the channel's next tick, the command's deadline. One more period is allowed
+  for a channel whose tick is itself late (a starved process: a command that arrives before
+  the late tick still counts; measured under load 12, an estimate 127 ms behind, skipped
+  with a one-period rule, left its sample a miss).
 
 Neither applies in lockstep (one estimate in flight, each one drives a step) nor to
 intra-process delivery (single-process mode); a skipped estimate's sample is a deadline miss
@@ -46,8 +49,14 @@ def take_newest(subscription, msg) -> tuple[object, int]:
             msg, skipped = taken[0], skipped + 1
 
 
+#: How many sample periods behind the smallest recent arrival lag an estimate is late: its
+#: sample's next tick (the deadline) passed, plus one period for a late tick.
+LATE_PERIODS = 2
+
+
 def past_deadline(lag_ns: int, recent_lags_ns: Iterable[int], period_ns: int) -> bool:
     """Whether an estimate that arrived ``lag_ns`` after its stamp is past its deadline: more
-    than a sample period behind the smallest recent arrival lag (none: not late)."""
+    than :data:`LATE_PERIODS` sample periods behind the smallest recent arrival lag (none
+    yet: not late)."""
     reference = min(recent_lags_ns, default=None)
-    return reference is not None and lag_ns > reference + period_ns
+    return reference is not None and lag_ns > reference + LATE_PERIODS * period_ns
