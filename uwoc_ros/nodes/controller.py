@@ -23,6 +23,13 @@ once per timeout in lockstep (each drives one step), once per sample period in r
 stamped for the sample the channel waits for (lockstep: t_{k+n}; real time: the current
 sample), with a WARN health status; the next estimate ends it.
 
+Real time (DDS delivery): the newest estimate is answered, not a backlog
+(:mod:`uwoc_ros.nodes.newest`): estimates already waiting behind it are skipped as superseded,
+one more than two periods behind the smallest recent arrival lag as late; counted
+(``skipped_superseded``, ``skipped_late``: stats, ``/diagnostics`` with WARN, a throttled log
+line). Lockstep answers every estimate. Test hook: the environment variable
+``UWOC_TEST_COMPUTE_DELAY_S`` makes every compute that much longer (test_controller_skip.py).
+
 Restart: with ``controller_checkpoint_path`` the controller's memory
 (:meth:`uwoc_ros.core.control.controllers.Controller.state`: PID integral and last error, MPC warm
 start and set-point flags, the static laws' transfer offset) is written after every command
@@ -221,7 +228,7 @@ class ControllerNode(UwocNode):
         """Estimate k → command k (deferred until the schedule is known)."""
         self.count_received('estimate')
         self.last_activity = time.monotonic()
-        late = False
+        late, superseded = False, 0
         if self.estimate_queue is not None:     # real time: the newest, if still on time
             msg, superseded = take_newest(self.estimate_queue, msg)
             self.received['estimate'] += superseded
@@ -249,7 +256,7 @@ class ControllerNode(UwocNode):
             return
         self.skipped_superseded += superseded
         self.skipped_late += late
-        what = 'and it is late (its sample replaced by the next): not answered' if late \
+        what = 'and it is late (past the deadline of its command): not answered' if late \
             else 'answered'
         self.get_logger().warning(
             f'skipped {superseded} estimates superseded by the newest (stamp '
