@@ -54,6 +54,7 @@ from uwoc_ros.core.control.field_controllers import (
     make_field_controller,
 )
 from uwoc_ros.core.control.field_model import field_control_settings
+from uwoc_ros.core.control.gimbal_frames import rotate_centre
 from uwoc_ros.core.control.scanning_agent import (
     SEARCHING,
     ScanningAgent,
@@ -61,6 +62,7 @@ from uwoc_ros.core.control.scanning_agent import (
 )
 from uwoc_ros.core.estimation.field_ekf import ANGLES, OTHER, THETA
 from uwoc_ros.core.estimation.los_rate import LosRateEstimator
+from uwoc_ros.core.estimation.rate_bank import BankedEkf, RateBank
 from uwoc_ros.core.world.robot_io import RobotAction, RobotObservation
 
 #: The field controllers that close our estimator (``field_controllers`` registry names).
@@ -112,6 +114,22 @@ GATE_NIS = 100.0
 #: 2.83 / 0.998 at 2 deg/s. 5 deg/s is lost with every value (the acquisition does not
 #: follow the LOS before the fit has a rate).
 OTHER_ANGLE_PROCESS_STD_RAD = math.radians(0.25)
+#: The rate bank's hypotheses (deg/s, [pan, tilt] of the centre frame; ``estimation/rate_bank``):
+#: until the fit (C2) has a full window, w_hat is the bank's likelihood-weighted hypothesis
+#: (B2). Empty: no bank (w_hat 0 until the fit has a window, as before).
+RATE_HYPOTHESES_DEG_S = tuple((w, 0.0) for w in (-6.0, -3.0, 0.0, 3.0, 6.0))
+#: Samples of the bank's score (B1).
+RATE_BANK_WINDOW = 20
+#: The bank scores only samples taken while the agent's filter has an angle std under this
+#: (rad) and does not search: before, the acquisition's transient scores as a rate.
+RATE_BANK_STD_RAD = math.inf
+#: Where the agent holds its centre outside a search (angle std over its gate, link-down
+#: blocks), the centre still turns at w_hat (step T w_hat, rate w_hat): held relative to the
+#: LOS the filter is told about (C3), not to the body.
+HOLD_AT_LOS_RATE = True
+#: While the agent searches, the spiral's origin turns at the bank's rate (the rate found
+#: before the search: the bank does not score samples taken while searching).
+SEARCH_AT_LOS_RATE = True
 
 
 class ControlledScanningAgent(ScanningAgent):
@@ -150,6 +168,10 @@ class ControlledScanningAgent(ScanningAgent):
             other_angle_process_std_rad=max(config.ekf.other_angle_process_std_rad,
                                             OTHER_ANGLE_PROCESS_STD_RAD)))
         super().__init__(config, message_slots)
+        self.bank = (RateBank(self.config.ekf, np.radians(RATE_HYPOTHESES_DEG_S),
+                              RATE_BANK_WINDOW) if RATE_HYPOTHESES_DEG_S else None)
+        if self.bank is not None:
+            self.ekf = BankedEkf(self.config.ekf, self.bank)
         self.controller_name = controller
         self.name = f'scanning_{controller}'
         values = {'sample_period_s': config.ekf.sample_period_s,
@@ -170,6 +192,8 @@ class ControlledScanningAgent(ScanningAgent):
         self._rate_error = np.zeros((runs, 2))
         self._expected = None
         self._acquired = np.zeros(runs, dtype=bool)
+        if self.bank is not None:
+            self.ekf.told_rate_rad_s = self.los_rate_rad_s
         self.rate_fit = (LosRateEstimator(runs, RATE_WINDOW, self.settings.sample_period_s,
                                           RATE_SIGNIFICANCE)
                          if RATE_WINDOW else None)
@@ -194,13 +218,23 @@ class ControlledScanningAgent(ScanningAgent):
         if self.rate_fit is not None:                                    # (C2)
             fit = self.rate_fit
             fit.restart(~locked | (self.mode == SEARCHING))
-            los_rate[:] = fit.update(self.centre_rad, estimate, self.ekf.angle_std_rad())
+            fitted = fit.update(self.centre_rad, estimate, self.ekf.angle_std_rad())
+            if self.bank is None:
+                los_rate[:] = fitted
+            else:                          # the bank until the fit has its window (B2)
+                los_rate[:] = np.where((fit.count >= fit.window)[:, None], fitted,
+                                       self.bank.rate())
         elif self._expected is not None:
             los_rate += np.where(locked[:, None], (RATE_GAIN / T)
                                  * (estimate - self._expected), 0.0)
         limit = self.settings.rate_limit
         np.clip(los_rate, -limit, limit, out=los_rate)
-        los_rate[self.mode == SEARCHING] = 0.0
+        searching = self.mode == SEARCHING
+        los_rate[searching] = 0.0
+        if SEARCH_AT_LOS_RATE and self.bank is not None and searching.any():
+            # the spiral's origin turns at the bank's rate, with the LOS it searches for
+            self.search_origin_rad[searching] = rotate_centre(
+                self.search_origin_rad[searching], T * self.bank.rate()[searching])
         omega = self.centre_rate_rad_s
         np.subtract(omega, los_rate, out=self._rate_error)
         self.controller.skip_unused(hold)              # held runs: no solve (field_mpc)
@@ -210,6 +244,10 @@ class ControlledScanningAgent(ScanningAgent):
         omega = omega + T * accel
         step[hold] = 0.0
         omega[hold] = 0.0
+        if HOLD_AT_LOS_RATE:
+            held = hold & (self.mode != SEARCHING)
+            step[held] = T * los_rate[held]
+            omega[held] = los_rate[held]
         self.centre_rate_rad_s = omega
         return step
 
@@ -221,6 +259,9 @@ class ControlledScanningAgent(ScanningAgent):
         """The scanning agent's step with (C1); the filter is then told the step relative to
         the estimated LOS motion, u_k - T w_hat (C3), and the e it should predict is kept for
         (C2)."""
+        if self.bank is not None and self.iteration > 0:
+            self.bank.frozen = ((self.mode == SEARCHING)     # this sample's mode and std
+                                | (self.ekf.angle_std_rad() > RATE_BANK_STD_RAD))
         action = super().step(observation)
         self.step_rad = self._sent_step()
         self._expected = self.ekf.x[:, ANGLES] - self.step_rad

@@ -241,6 +241,8 @@ class ScanningEkf:
         Whether the last sample was used.
     gated, skipped : ndarray of int, shape (R,)
         Samples down-weighted by the gate (X4), samples skipped (too weak or non-finite).
+    innovation_variance : ndarray, shape (R,)
+        S of the last scalar update (own or other's sample; NaN where it was not used).
     """
 
     def __init__(self, config: ScanningEkfConfig | None = None) -> None:
@@ -441,6 +443,7 @@ class ScanningEkf:
         PH = np.einsum('rij,rj->ri', self.P, H)
         s = np.einsum('ri,ri->r', H, PH) + r
         nis = innovation ** 2 / s
+        self.innovation_variance = np.where(usable, s, np.nan)   # of the last update
         gate = usable & (nis > c.gate_nis)                                     # (X4)
         self.gated += gate
         s_eff = np.where(gate, innovation ** 2 / c.gate_nis, s)
