@@ -46,8 +46,8 @@ def test_a_planted_best_hypothesis_wins_and_ties_give_the_mean():
 def test_the_bank_refuses_a_bad_grid_in_one_line():
     with pytest.raises(ValueError, match='RateBank: hypotheses of shape'):
         RateBank(ScanningEkfConfig(), np.zeros(5), 20)
-    with pytest.raises(ValueError, match='window >= 1'):
-        RateBank(ScanningEkfConfig(), GRID, 0)
+    with pytest.raises(ValueError, match='temperature > 0 expected'):
+        RateBank(ScanningEkfConfig(), GRID, 20, 0.0)
 
 
 def _turn(rate_deg_s, runs, steps):

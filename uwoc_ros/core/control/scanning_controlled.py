@@ -119,7 +119,11 @@ OTHER_ANGLE_PROCESS_STD_RAD = math.radians(0.25)
 #: (B2). Empty: no bank (w_hat 0 until the fit has a window, as before).
 RATE_HYPOTHESES_DEG_S = tuple((w, 0.0) for w in (-6.0, -3.0, 0.0, 3.0, 6.0))
 #: Samples of the bank's score (B1).
-RATE_BANK_WINDOW = 20
+RATE_BANK_WINDOW = 80
+#: tau of (B2): the weights exp(-J_h / (2 tau)).
+RATE_BANK_TEMPERATURE = 1.0
+#: The gate of (B1): a sample's NIS counts at most this much.
+RATE_BANK_GATE_NIS = GATE_NIS
 #: The bank scores only samples taken while the agent's filter has an angle std under this
 #: (rad) and does not search: before, the acquisition's transient scores as a rate.
 RATE_BANK_STD_RAD = math.inf
@@ -169,7 +173,8 @@ class ControlledScanningAgent(ScanningAgent):
                                             OTHER_ANGLE_PROCESS_STD_RAD)))
         super().__init__(config, message_slots)
         self.bank = (RateBank(self.config.ekf, np.radians(RATE_HYPOTHESES_DEG_S),
-                              RATE_BANK_WINDOW) if RATE_HYPOTHESES_DEG_S else None)
+                              RATE_BANK_WINDOW, RATE_BANK_TEMPERATURE, RATE_BANK_GATE_NIS)
+                     if RATE_HYPOTHESES_DEG_S else None)
         if self.bank is not None:
             self.ekf = BankedEkf(self.config.ekf, self.bank)
         self.controller_name = controller

@@ -29,7 +29,7 @@ import numpy as np
 from uwoc_ros.core.estimation.field_ekf import ScanningEkf, ScanningEkfConfig
 
 
-def select_rate(scores: np.ndarray, hypotheses_rad_s: np.ndarray
+def select_rate(scores: np.ndarray, hypotheses_rad_s: np.ndarray, temperature: float = 1.0
                 ) -> tuple[np.ndarray, np.ndarray]:
     """(B2): the likelihood-weighted mean of the hypotheses, and the best one's index.
 
@@ -39,6 +39,9 @@ def select_rate(scores: np.ndarray, hypotheses_rad_s: np.ndarray
         J_h of (B1) (smaller is better; non-finite counts as the worst possible).
     hypotheses_rad_s : ndarray, shape (H, 2)
         w_h per axis (rad/s).
+    temperature : float
+        tau > 0: the weights are exp(-J_h / (2 tau)) (1: the likelihoods of (B2); larger
+        trusts each score less, for a filter whose innovations are not yet consistent).
 
     Returns
     -------
@@ -48,7 +51,7 @@ def select_rate(scores: np.ndarray, hypotheses_rad_s: np.ndarray
     j = np.where(np.isfinite(scores), scores, np.inf)
     low = np.min(j, axis=1, keepdims=True)
     low = np.where(np.isfinite(low), low, 0.0)
-    weights = np.exp(-0.5 * (j - low))
+    weights = np.exp(-0.5 / temperature * (j - low))
     total = weights.sum(axis=1, keepdims=True)
     weights = np.where(total > 0, weights / np.where(total > 0, total, 1.0),
                        1.0 / j.shape[1])
@@ -66,6 +69,10 @@ class RateBank:
         w_h per axis of the centre frame (rad/s).
     window : int
         Samples of (B1) (>= 1).
+    temperature : float
+        tau of :func:`select_rate`.
+    score_gate_nis : float, optional
+        The gate of (B1) (default: the filter's own gate).
 
     Attributes (after :meth:`reset`)
     ----------
@@ -77,11 +84,17 @@ class RateBank:
         acquiring, the acquisition's transient would be read as a rate).
     """
 
-    def __init__(self, config: ScanningEkfConfig, hypotheses_rad_s, window: int) -> None:
+    def __init__(self, config: ScanningEkfConfig, hypotheses_rad_s, window: int,
+                 temperature: float = 1.0, score_gate_nis: float | None = None) -> None:
         hyp = np.asarray(hypotheses_rad_s, dtype=float)
-        if hyp.ndim != 2 or hyp.shape[1] != 2 or hyp.shape[0] < 1 or window < 1:
-            raise ValueError('RateBank: hypotheses of shape (H, 2), H >= 1, and window >= 1 '
-                             f'expected, got {hyp.shape} and {window!r}')
+        if (hyp.ndim != 2 or hyp.shape[1] != 2 or hyp.shape[0] < 1 or window < 1
+                or not temperature > 0):
+            raise ValueError('RateBank: hypotheses of shape (H, 2), H >= 1, window >= 1 and '
+                             f'temperature > 0 expected, got {hyp.shape}, {window!r} and '
+                             f'{temperature!r}')
+        self.temperature = float(temperature)
+        self.score_gate_nis = float(config.gate_nis if score_gate_nis is None
+                                    else score_gate_nis)
         self.config = config
         self.hypotheses = hyp
         self.window = int(window)
@@ -119,7 +132,7 @@ class RateBank:
         """Add (B1)'s term of the last update (0 where the sample was not used)."""
         s = self.ekf.innovation_variance
         used = np.isfinite(nis) & np.isfinite(s) & (s > 0)
-        term = np.where(used, np.minimum(np.where(used, nis, 0.0), self.config.gate_nis)
+        term = np.where(used, np.minimum(np.where(used, nis, 0.0), self.score_gate_nis)
                         + np.log(np.where(used, s, 1.0)), 0.0).reshape(self.runs, -1)
         term[self.frozen] = 0.0
         self._sample += term
@@ -159,7 +172,7 @@ class RateBank:
 
     def rate(self) -> np.ndarray:
         """w_hat of (B2), shape (R, 2) (rad/s)."""
-        return select_rate(self.scores(), self.hypotheses)[0]
+        return select_rate(self.scores(), self.hypotheses, self.temperature)[0]
 
 
 class BankedEkf(ScanningEkf):
