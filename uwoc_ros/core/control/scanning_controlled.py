@@ -116,24 +116,33 @@ GATE_NIS = 100.0
 OTHER_ANGLE_PROCESS_STD_RAD = math.radians(0.25)
 #: The rate bank's hypotheses (deg/s, [pan, tilt] of the centre frame; ``estimation/rate_bank``):
 #: until the fit (C2) has a full window, w_hat is the bank's likelihood-weighted hypothesis
-#: (B2). Empty: no bank (w_hat 0 until the fit has a window, as before).
+#: (B2). Empty: no bank (w_hat 0 until the fit has a window, as before). Measured (LQR,
+#: field.yaml 5 m, 5 deg/s pan, fading off, 10 deg starts, 20 runs, 600 samples; runs held
+#: of 20, 80-sample window): this grid 16; -8..8 by 4 15; -6..6 by 2 15; -9..9 by 3 14;
+#: -6..6 by 1.5 12; the cross grid (5 pan + 4 tilt) 8 of 10; the 5 x 5 product 5 of 10.
 RATE_HYPOTHESES_DEG_S = tuple((w, 0.0) for w in (-6.0, -3.0, 0.0, 3.0, 6.0))
-#: Samples of the bank's score (B1).
+#: Samples of the bank's score (B1). Measured as above: 20: 10 held; 40: 15; 80: 16; 200 and
+#: 600 the same as 80 (the lost runs are decided in the first 2-4 s).
 RATE_BANK_WINDOW = 80
-#: tau of (B2): the weights exp(-J_h / (2 tau)).
+#: tau of (B2): the weights exp(-J_h / (2 tau)). 10: 14 held, 50: 15 (1: 16).
 RATE_BANK_TEMPERATURE = 1.0
-#: The gate of (B1): a sample's NIS counts at most this much.
+#: The gate of (B1): a sample's NIS counts at most this much. 4: 9 held, 9: 13, 25: 15
+#: (100: 16).
 RATE_BANK_GATE_NIS = GATE_NIS
 #: The bank scores only samples taken while the agent's filter has an angle std under this
-#: (rad) and does not search: before, the acquisition's transient scores as a rate.
+#: (rad) and does not search (a search always freezes the score). Scoring only under 1.5 deg
+#: (window 20): 2 of 10 held against 4; under 2.2 / 3 deg (window 80): 11 / 14 of 20 against
+#: 16: the acquisition's own samples are where the rate is needed.
 RATE_BANK_STD_RAD = math.inf
 #: Where the agent holds its centre outside a search (angle std over its gate, link-down
 #: blocks), the centre still turns at w_hat (step T w_hat, rate w_hat): held relative to the
-#: LOS the filter is told about (C3), not to the body.
+#: LOS the filter is told about (C3), not to the body. Off: 11 of 20 held (window 80), 2 of
+#: 10 (window 20) against 6.
 HOLD_AT_LOS_RATE = True
-#: While the agent searches, the spiral's origin turns at the bank's rate (the rate found
-#: before the search: the bank does not score samples taken while searching).
-SEARCH_AT_LOS_RATE = True
+#: While the agent searches, turn the spiral's origin at the bank's rate (the rate found before
+#: the search). Off: measured on as 21.6 deg mean error at 5 deg/s against 17.9 deg off, the
+#: same 16 of 20 held (no search found the LOS either way).
+SEARCH_AT_LOS_RATE = False
 
 
 class ControlledScanningAgent(ScanningAgent):
