@@ -23,6 +23,10 @@ the same freedom for f, the LOS in the other robot's frame, which turns with the
   :data:`RATE_LOCK_STD_RAD` (the fit starts again where it is not) and the slope is
   significant (:data:`RATE_SIGNIFICANCE`); with the exact LOS rate as w_hat the loop holds
   2 deg/s at 0.41 deg mean error, so what limits it is this estimate;
+  until the fit has a full window, w_hat is the rate bootstrapped by a bank of copies of the
+  filter, one per fixed LOS-rate hypothesis (:data:`RATE_HYPOTHESES_DEG_S`), weighted by
+  their innovation likelihoods (``estimation/rate_bank``, B1-B2); where the centre is held
+  outside a search it turns at w_hat (:data:`HOLD_AT_LOS_RATE`);
 * the filter and the message are told the step relative to that LOS motion, u_k - T w_hat
   (C3): the filter's own model has no LOS rate, and the other robot's models f (the LOS in
   this robot's centre frame) as moved by this robot's steps only;
