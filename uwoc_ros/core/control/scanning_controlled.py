@@ -138,10 +138,10 @@ RATE_BANK_GATE_NIS = GATE_NIS
 #: (window 20): 2 of 10 held against 4; under 2.2 / 3 deg (window 80): 11 / 14 of 20 against
 #: 16: the acquisition's own samples are where the rate is needed.
 RATE_BANK_STD_RAD = math.inf
-#: Where the agent holds its centre outside a search (angle std over its gate, link-down
-#: blocks), the centre still turns at w_hat (step T w_hat, rate w_hat): held relative to the
-#: LOS the filter is told about (C3), not to the body. Off: 11 of 20 held (window 80), 2 of
-#: 10 (window 20) against 6.
+#: Where the agent holds its centre outside a search (angle std over its gate, 20 deg on
+#: field.yaml; link-down blocks), the centre still turns at w_hat (step T w_hat, rate
+#: w_hat): held relative to the LOS the filter is told about (C3), not to the body. Off: 11
+#: of 20 held (window 80), 2 of 10 (window 20) against 6.
 HOLD_AT_LOS_RATE = True
 #: While the agent searches, turn the spiral's origin at the bank's rate (the rate found before
 #: the search). Off: measured on as 21.6 deg mean error at 5 deg/s against 17.9 deg off, the
