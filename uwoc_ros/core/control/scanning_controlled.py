@@ -23,6 +23,10 @@ the same freedom for f, the LOS in the other robot's frame, which turns with the
   :data:`RATE_LOCK_STD_RAD` (the fit starts again where it is not) and the slope is
   significant (:data:`RATE_SIGNIFICANCE`); with the exact LOS rate as w_hat the loop holds
   2 deg/s at 0.41 deg mean error, so what limits it is this estimate;
+  until the fit has a full window, w_hat is the rate bootstrapped by a bank of copies of the
+  filter, one per fixed LOS-rate hypothesis (:data:`RATE_HYPOTHESES_DEG_S`), weighted by
+  their innovation likelihoods (``estimation/rate_bank``, B1-B2); where the centre is held
+  outside a search it turns at w_hat (:data:`HOLD_AT_LOS_RATE`);
 * the filter and the message are told the step relative to that LOS motion, u_k - T w_hat
   (C3): the filter's own model has no LOS rate, and the other robot's models f (the LOS in
   this robot's centre frame) as moved by this robot's steps only;
@@ -54,6 +58,7 @@ from uwoc_ros.core.control.field_controllers import (
     make_field_controller,
 )
 from uwoc_ros.core.control.field_model import field_control_settings
+from uwoc_ros.core.control.gimbal_frames import rotate_centre
 from uwoc_ros.core.control.scanning_agent import (
     SEARCHING,
     ScanningAgent,
@@ -61,6 +66,7 @@ from uwoc_ros.core.control.scanning_agent import (
 )
 from uwoc_ros.core.estimation.field_ekf import ANGLES, OTHER, THETA
 from uwoc_ros.core.estimation.los_rate import LosRateEstimator
+from uwoc_ros.core.estimation.rate_bank import BankedEkf, RateBank
 from uwoc_ros.core.world.robot_io import RobotAction, RobotObservation
 
 #: The field controllers that close our estimator (``field_controllers`` registry names).
@@ -112,6 +118,35 @@ GATE_NIS = 100.0
 #: 2.83 / 0.998 at 2 deg/s. 5 deg/s is lost with every value (the acquisition does not
 #: follow the LOS before the fit has a rate).
 OTHER_ANGLE_PROCESS_STD_RAD = math.radians(0.25)
+#: The rate bank's hypotheses (deg/s, [pan, tilt] of the centre frame; ``estimation/rate_bank``):
+#: until the fit (C2) has a full window, w_hat is the bank's likelihood-weighted hypothesis
+#: (B2). Empty: no bank (w_hat 0 until the fit has a window, as before). Measured (LQR,
+#: field.yaml 5 m, 5 deg/s pan, fading off, 10 deg starts, 20 runs, 600 samples; runs held
+#: of 20, 80-sample window): this grid 16; -8..8 by 4 15; -6..6 by 2 15; -9..9 by 3 14;
+#: -6..6 by 1.5 12; the cross grid (5 pan + 4 tilt) 8 of 10; the 5 x 5 product 5 of 10.
+RATE_HYPOTHESES_DEG_S = tuple((w, 0.0) for w in (-6.0, -3.0, 0.0, 3.0, 6.0))
+#: Samples of the bank's score (B1). Measured as above: 20: 10 held; 40: 15; 80: 16; 200 and
+#: 600 the same as 80 (the lost runs are decided in the first 2-4 s).
+RATE_BANK_WINDOW = 80
+#: tau of (B2): the weights exp(-J_h / (2 tau)). 10: 14 held, 50: 15 (1: 16).
+RATE_BANK_TEMPERATURE = 1.0
+#: The gate of (B1): a sample's NIS counts at most this much. 4: 9 held, 9: 13, 25: 15
+#: (100: 16).
+RATE_BANK_GATE_NIS = GATE_NIS
+#: The bank scores only samples taken while the agent's filter has an angle std under this
+#: (rad) and does not search (a search always freezes the score). Scoring only under 1.5 deg
+#: (window 20): 2 of 10 held against 4; under 2.2 / 3 deg (window 80): 11 / 14 of 20 against
+#: 16: the acquisition's own samples are where the rate is needed.
+RATE_BANK_STD_RAD = math.inf
+#: Where the agent holds its centre outside a search (angle std over its gate, 20 deg on
+#: field.yaml; link-down blocks), the centre still turns at w_hat (step T w_hat, rate
+#: w_hat): held relative to the LOS the filter is told about (C3), not to the body. Off: 11
+#: of 20 held (window 80), 2 of 10 (window 20) against 6.
+HOLD_AT_LOS_RATE = True
+#: While the agent searches, turn the spiral's origin at the bank's rate (the rate found before
+#: the search). Off: measured on as 21.6 deg mean error at 5 deg/s against 17.9 deg off, the
+#: same 16 of 20 held (no search found the LOS either way).
+SEARCH_AT_LOS_RATE = False
 
 
 class ControlledScanningAgent(ScanningAgent):
@@ -150,6 +185,11 @@ class ControlledScanningAgent(ScanningAgent):
             other_angle_process_std_rad=max(config.ekf.other_angle_process_std_rad,
                                             OTHER_ANGLE_PROCESS_STD_RAD)))
         super().__init__(config, message_slots)
+        self.bank = (RateBank(self.config.ekf, np.radians(RATE_HYPOTHESES_DEG_S),
+                              RATE_BANK_WINDOW, RATE_BANK_TEMPERATURE, RATE_BANK_GATE_NIS)
+                     if RATE_HYPOTHESES_DEG_S else None)
+        if self.bank is not None:
+            self.ekf = BankedEkf(self.config.ekf, self.bank)
         self.controller_name = controller
         self.name = f'scanning_{controller}'
         values = {'sample_period_s': config.ekf.sample_period_s,
@@ -170,6 +210,8 @@ class ControlledScanningAgent(ScanningAgent):
         self._rate_error = np.zeros((runs, 2))
         self._expected = None
         self._acquired = np.zeros(runs, dtype=bool)
+        if self.bank is not None:
+            self.ekf.told_rate_rad_s = self.los_rate_rad_s
         self.rate_fit = (LosRateEstimator(runs, RATE_WINDOW, self.settings.sample_period_s,
                                           RATE_SIGNIFICANCE)
                          if RATE_WINDOW else None)
@@ -194,13 +236,23 @@ class ControlledScanningAgent(ScanningAgent):
         if self.rate_fit is not None:                                    # (C2)
             fit = self.rate_fit
             fit.restart(~locked | (self.mode == SEARCHING))
-            los_rate[:] = fit.update(self.centre_rad, estimate, self.ekf.angle_std_rad())
+            fitted = fit.update(self.centre_rad, estimate, self.ekf.angle_std_rad())
+            if self.bank is None:
+                los_rate[:] = fitted
+            else:                          # the bank until the fit has its window (B2)
+                los_rate[:] = np.where((fit.count >= fit.window)[:, None], fitted,
+                                       self.bank.rate())
         elif self._expected is not None:
             los_rate += np.where(locked[:, None], (RATE_GAIN / T)
                                  * (estimate - self._expected), 0.0)
         limit = self.settings.rate_limit
         np.clip(los_rate, -limit, limit, out=los_rate)
-        los_rate[self.mode == SEARCHING] = 0.0
+        searching = self.mode == SEARCHING
+        los_rate[searching] = 0.0
+        if SEARCH_AT_LOS_RATE and self.bank is not None and searching.any():
+            # the spiral's origin turns at the bank's rate, with the LOS it searches for
+            self.search_origin_rad[searching] = rotate_centre(
+                self.search_origin_rad[searching], T * self.bank.rate()[searching])
         omega = self.centre_rate_rad_s
         np.subtract(omega, los_rate, out=self._rate_error)
         self.controller.skip_unused(hold)              # held runs: no solve (field_mpc)
@@ -210,6 +262,10 @@ class ControlledScanningAgent(ScanningAgent):
         omega = omega + T * accel
         step[hold] = 0.0
         omega[hold] = 0.0
+        if HOLD_AT_LOS_RATE:
+            held = hold & (self.mode != SEARCHING)
+            step[held] = T * los_rate[held]
+            omega[held] = los_rate[held]
         self.centre_rate_rad_s = omega
         return step
 
@@ -221,6 +277,9 @@ class ControlledScanningAgent(ScanningAgent):
         """The scanning agent's step with (C1); the filter is then told the step relative to
         the estimated LOS motion, u_k - T w_hat (C3), and the e it should predict is kept for
         (C2)."""
+        if self.bank is not None and self.iteration > 0:
+            self.bank.frozen = ((self.mode == SEARCHING)     # this sample's mode and std
+                                | (self.ekf.angle_std_rad() > RATE_BANK_STD_RAD))
         action = super().step(observation)
         self.step_rad = self._sent_step()
         self._expected = self.ekf.x[:, ANGLES] - self.step_rad
