@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from turning_helpers import turning_run
 
 from uwoc_ros.core.control import scanning_controlled
 from uwoc_ros.core.control.agent_pairs import get_agent_pair, make_agent_pair
@@ -72,14 +73,7 @@ def _turning_run(monkeypatch, rate_deg_s, window):
     """LQR on field.yaml, robot B circling robot A at ``rate_deg_s`` (no fading), 3 deg
     starts, 200 samples, 6 runs, with the LOS-rate fit of ``window`` samples (0: none)."""
     monkeypatch.setattr(scanning_controlled, 'RATE_WINDOW', window)
-    config = field_config(**{'field.robot_b.motion.kind': 'los_turn',
-                             'field.robot_b.motion.rate_rad_per_s': math.radians(rate_deg_s),
-                             'field.fading.enabled': False,
-                             'field.gimbal.initial_error_rad': math.radians(3.0)})
-    steps = 200
-    agents = make_agent_pair('scanning_lqr', config)
-    record = run_field(config, agents, range(6), steps=steps)
-    final = int(round((1 - config.scoring.final_fraction) * steps))
+    _, agents, record, final = turning_run(rate_deg_s, 6, 200)
     return (record.delivered[final:].all(axis=1).mean(),
             record.pointing_error_rad[final:, 0].mean(), agents)
 
@@ -110,14 +104,7 @@ def test_a_two_degree_per_second_turn_keeps_the_link_and_the_error_small():
     Before the other robot's LOS angle f was given process noise (its LOS turns with the same
     rate in its own frame, unmodelled until the rate is found) the link was lost at 2 deg/s
     (11.4 deg mean error, 21 % both ways on the 20-run sweep)."""
-    config = field_config(**{'field.robot_b.motion.kind': 'los_turn',
-                             'field.robot_b.motion.rate_rad_per_s': math.radians(2.0),
-                             'field.fading.enabled': False,
-                             'field.gimbal.initial_error_rad': math.radians(3.0)})
-    steps = 200
-    agents = make_agent_pair('scanning_lqr', config)
-    record = run_field(config, agents, range(6), steps=steps)
-    final = int(round((1 - config.scoring.final_fraction) * steps))
+    _, agents, record, final = turning_run(2.0, 6, 200)
     both = record.delivered[final:].all(axis=1).mean()
     error = record.pointing_error_rad[final:, 0].mean()
     assert both > 0.9, both

@@ -20,11 +20,26 @@ FIELD = str(config_dir() / 'field.yaml')
 PERIOD_S = 0.5
 
 
+
+def _spin_to_the_end(context, nodes):
+    """Spin ``nodes`` until the world has run its last sample, then for three diagnostics
+    periods more (the updates after the last sample)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=context)
+    for node in nodes.values():
+        executor.add_node(node)
+    deadline = time.monotonic() + 300.0
+    while not nodes['world'].finished and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    after = time.monotonic() + 3 * PERIOD_S
+    while time.monotonic() < after:
+        executor.spin_once(timeout_sec=0.05)
+
 def _run_and_listen(ros_domain_id, steps: int, mode: str):
     """Run the graph (no recorder) with a /diagnostics listener; (nodes' stats, statuses by
     name: [(level, message, hardware_id, values)], arrays per node)."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
     from uwoc_ros.contract.messages import message_class
@@ -53,15 +68,7 @@ def _run_and_listen(ros_domain_id, steps: int, mode: str):
                      Parameter('diagnostics_period_s', Parameter.Type.DOUBLE, PERIOD_S)]
         nodes = build_nodes(context, overrides, None)
         nodes['listener'] = listener
-        executor = SingleThreadedExecutor(context=context)
-        for node in nodes.values():
-            executor.add_node(node)
-        deadline = time.monotonic() + 300.0
-        while not nodes['world'].finished and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        after = time.monotonic() + 3 * PERIOD_S          # the updates after the last sample
-        while time.monotonic() < after:
-            executor.spin_once(timeout_sec=0.05)
+        _spin_to_the_end(context, nodes)
         stats = {label: node.stats() for label, node in nodes.items() if label != 'listener'}
         return stats, statuses, arrays
     finally:
@@ -110,7 +117,6 @@ def test_the_field_recorder_records_the_graphs_diagnostics(tmp_path, ros_domain_
     another robot: the bag holds the first without the second, the recorder counts each one
     left out, and nothing of another robot is written."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
     from uwoc_ros.bag.reader import read_bag
@@ -134,15 +140,7 @@ def test_the_field_recorder_records_the_graphs_diagnostics(tmp_path, ros_domain_
                      Parameter('diagnostics_period_s', Parameter.Type.DOUBLE, PERIOD_S)]
         nodes = build_nodes(context, overrides, bag)
         nodes['probe'] = probe
-        executor = SingleThreadedExecutor(context=context)
-        for node in nodes.values():
-            executor.add_node(node)
-        deadline = time.monotonic() + 300.0
-        while not nodes['world'].finished and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        after = time.monotonic() + 3 * PERIOD_S          # the updates after the last sample
-        while time.monotonic() < after:
-            executor.spin_once(timeout_sec=0.05)
+        _spin_to_the_end(context, nodes)
         stats = nodes['recorder'].stats()
         assert nodes['world'].stats()['done']
     finally:

@@ -6,14 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from turning_helpers import turning_run
 
 from uwoc_ros.core.control import scanning_controlled
-from uwoc_ros.core.control.agent_pairs import make_agent_pair
 from uwoc_ros.core.estimation.field_ekf import ScanningEkfConfig
 from uwoc_ros.core.estimation.rate_bank import RateBank, select_rate
-from uwoc_ros.core.field_loop import run_field
-from uwoc_ros.core.world.field_schema import field_config_from_params
-from uwoc_ros.params import load_params
 
 ROOT = Path(__file__).resolve().parents[1]
 FIELD = ROOT / 'config' / 'field.yaml'
@@ -50,25 +47,13 @@ def test_the_bank_refuses_a_bad_grid_in_one_line():
         RateBank(ScanningEkfConfig(), GRID, 20, 0.0)
 
 
-def _turn(rate_deg_s, runs, steps):
-    config = field_config_from_params(load_params([FIELD], {
-        'field.robot_b.motion.kind': 'los_turn',
-        'field.robot_b.motion.rate_rad_per_s': math.radians(rate_deg_s),
-        'field.fading.enabled': False,
-        'field.gimbal.initial_error_rad': math.radians(3.0)}), str(FIELD))
-    agents = make_agent_pair('scanning_lqr', config)
-    record = run_field(config, agents, range(runs), steps=steps)
-    final = int(round((1 - config.scoring.final_fraction) * steps))
-    return config, agents, record, final
-
-
 def test_a_five_degree_per_second_turn_is_held_with_the_rate_bank():
     """Issue 16's motion case: LOS turning at 5 deg/s in pan (fading off), LQR on our
     estimator, 3 deg starts, 200 samples, 4 runs: both ways deliver in > 90 % of the final 20 %
     and robot A's mean pointing error there (scan included) is under the issue's 0.5 deg, with
     the rate the bank bootstraps. Without the bank (w_hat 0 until the fit has a window, which a
     5 deg/s turn never lets it have) the link is lost: ~100 deg mean error (docs/field.md)."""
-    config, agents, record, final = _turn(5.0, 4, 200)
+    config, agents, record, final = turning_run(5.0, 4, 200)
     both = record.delivered[final:].all(axis=1).mean()
     error = record.pointing_error_rad[final:, 0].mean()
     assert both > 0.9, both
