@@ -276,7 +276,8 @@ def test_estimator_restart_with_defaults_keeps_the_receiver(tmp_path):
     from its default checkpoint (ROS_HOME) and the alignment holds. Killed again with that
     checkpoint removed, it starts from the prior with x̂3 = 0 (P0 = 1000 I otherwise): the
     controller's covariance gate does not act on those first estimates (safe commands), the
-    true bearing does not run away and is re-acquired. Today: the restart with the defaults
+    receiver is never turned by a whole turn (the bearing is taken on the set-point's
+    branch) and is re-acquired. Before: the restart with the defaults
     starts from the Table I prior and sends x2 to hundreds of radians."""
     import rclpy
 
@@ -317,16 +318,20 @@ def test_estimator_restart_with_defaults_keeps_the_receiver(tmp_path):
     assert between < 0.2, (between, kills)          # restarted from the default checkpoint
     assert existed == [True, True]
     assert 'restarted from the checkpoint' in (logs / 'estimator.second.log').read_text()
+    # Without a checkpoint the filter finds the bearing modulo 2π only (Vd is periodic in
+    # x2), on a branch set by the scan phase at the restart; the controller takes it on the
+    # set-point's branch, so the receiver, aligned when the estimator died, is never turned
+    # by a whole turn (in process over 336 restart steps, gaps and seeds: at most 1.32 rad;
+    # acting on x̂2 as it is: up to 4 whole turns, 13.46 rad for the graph's seed and kills
+    # at 599/604, which the CI run of 84ab53c met)
     after = max(e for k, e in error.items() if k >= kills[1])
-    assert after < 4 * math.pi, (after, kills)      # no run-away (today: thousands of rad)
-    # re-acquired: without a checkpoint the bearing is known modulo 2π only (Vd is periodic
-    # in x2), so the receiver may settle a whole turn away, which is aligned all the same
-    end = max(abs(math.remainder(float(x2[k]) - setpoint[k - 1], 2 * math.pi))
-              for k in range(steps - 100, steps + 1))
+    assert after < math.pi, (after, kills)
+    end = max(abs(float(x2[k]) - setpoint[k - 1]) for k in range(steps - 100, steps + 1))
     assert end < 0.1, end
     assert 'no usable checkpoint' in graph.log('estimator')
     controller = result.stats['controller']
     assert controller['gated_estimates'] > 0, controller
+    assert controller['bearing_on_setpoint_branch'] is True, controller
     assert 'not trusted' in graph.log('controller')
     score = score_bag(bag)
     print(f'\nkilled at {kills}; |x2 − r| max {between:.3f} rad after the first restart '

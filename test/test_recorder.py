@@ -123,6 +123,11 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
     try:
         assert spin_until(executor, lambda: matched(wanted), 60.0), \
             {name: g.log('recorder')[-1500:] for name, g in graphs.items()}
+        # both sides matched: the recorders know the publisher too (see the second batch)
+        assert spin_until(executor, lambda: all(
+            f'{t}: matched 1 publisher' in graphs['nest' if t.startswith(nest) else 'root']
+            .log('recorder') for t in wanted), 60.0), \
+            {name: g.log('recorder')[-1500:] for name, g in graphs.items()}
         spin_until(executor, lambda: False, 20 * DISCOVERY_PERIOD_S)   # time to take more
         assert not any(publishers[t].get_subscription_count() for t in unwanted), \
             {t: publishers[t].get_subscription_count() for t in unwanted}
@@ -151,9 +156,21 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
 
         assert spin_until(executor, restarted_matched, 60.0), \
             (total_matches, restarted.log('recorder'))
-        spin_until(executor, lambda: False, 0.5)
+        # ... and the restarted recorder has matched the publisher: the publication-matched
+        # event says the writer knows the new reader, not that the reader knows the writer,
+        # and a volatile reader takes only what is sent after it does (under load a
+        # fresh-clone run of 84ab53c lost all 20 of this batch, a later run 1)
+        assert spin_until(executor, lambda: all(f'{t}: matched 1 publisher' in
+                                                restarted.log('recorder') for t in nest_wanted),
+                          60.0), restarted.log('recorder')
         publish_batch(20)
-        spin_until(executor, lambda: False, 1.0)
+        # the publisher stays until both recorders have the batch on disk
+        second = {bags['nest']: [f'{nest}/estimate', f'{nest}/controller/step'],
+                  bags['root']: ['/estimate', '/controller/step']}
+        assert spin_until(executor, lambda: all(_on_disk(bag, t) >= 40 for bag, names in
+                                                second.items() for t in names),
+                          60.0, period_s=0.2), \
+            {t: _on_disk(bag, t) for bag, names in second.items() for t in names}
     finally:
         node.destroy_node()
         import rclpy
@@ -326,3 +343,70 @@ def test_transmitter_restart_motion_gap_is_scored(tmp_path, ros_domain_id):
     assert gaps['first_step'] == 0 and gaps['last_step'] == steps, gaps
     note = next(n for n in score.notes if 'without a motion report' in n)
     print(note)
+
+
+@pytest.mark.graph
+def test_lagging_transmitter_reports_the_motion_of_every_step_before_it_stops(tmp_path,
+                                                                             ros_domain_id):
+    """The transmitter's motion reports follow the channel's clock outside the lockstep loop,
+    so on a busy machine it lags the clock; the graph stops it as soon as the channel is done.
+    Made to lag (each tick 15 ms, against the channel's lockstep ≈ 100 steps/s) it first
+    reports every tick still queued at the stop: the bag holds the motion of steps 0..N
+    without a gap (before: the tail of the run was lost whenever the transmitter lagged)."""
+    from uwoc_ros.analysis.score.bag_score import score_bag
+
+    env = dict(os.environ, UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4',
+               PYTHONUNBUFFERED='1', UWOC_TEST_CLOCK_DELAY_S='0.015')
+    # 300 ticks at 15 ms: the lag at the stop is < 4.5 s, inside take_queued's 5 s
+    ns, steps = f'/txlag{SUFFIX}', 300
+    bag, logs = tmp_path / 'bag', tmp_path / 'logs'
+    graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
+                  controller='lqr', extra=['-p', f'steps:={steps}'])
+    try:
+        result = graph.run_to_completion(240.0)
+    finally:
+        graph.stop()
+    assert result.stats['channel']['done'], graph.log('channel')[-2000:]
+    transmitter = result.stats['transmitter']
+    assert transmitter['received']['clock'] == steps + 1, transmitter
+    assert transmitter['published']['motion'] == steps + 1, transmitter
+    gaps = score_bag(bag).topic_gaps[f'{ns}/transmitter/motion']
+    assert gaps['gaps'] == 0 and gaps['missing'] == 0, gaps
+    assert gaps['first_step'] == 0 and gaps['last_step'] == steps, gaps
+    assert _on_disk(bag, f'{ns}/transmitter/motion') == steps + 1
+    print('\n' + next((line for line in graph.log('transmitter').splitlines()
+                       if 'queued clock tick' in line), 'the transmitter did not lag'))
+
+
+@pytest.mark.graph
+def test_lagging_recorder_takes_every_queued_message_before_it_closes(tmp_path, ros_domain_id):
+    """A recorder behind the run (each message 5 ms: ≈ 18 s for the 300 steps' ≈ 3600
+    messages, against the lockstep channel's few seconds) is stopped after the other nodes;
+    it takes every message still queued in its readers (the history holds
+    topics.STREAM_DEPTH samples per topic) before it closes the bag, so the bag holds every
+    step of every loop topic (before: it stopped taking them after 5 s and the run's tail was
+    lost: a CI-like load did it with no delay at all)."""
+    from uwoc_ros.analysis.score.bag_score import score_bag
+
+    env = dict(os.environ, UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4',
+               PYTHONUNBUFFERED='1', UWOC_TEST_WRITE_DELAY_S='0.005')
+    ns, steps = f'/reclag{SUFFIX}', 300
+    bag, logs = tmp_path / 'bag', tmp_path / 'logs'
+    graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
+                  controller='lqr', extra=['-p', f'steps:={steps}'])
+    try:
+        result = graph.run_to_completion(240.0)
+    finally:
+        graph.stop()
+    assert result.stats['channel']['done'], graph.log('channel')[-2000:]
+    assert result.stats['recorder']['closed'], graph.log('recorder')[-2000:]
+    gaps = score_bag(bag).topic_gaps
+    for name in ('truth', 'photodiode', 'estimate', 'command', 'transmitter/motion'):
+        topic = gaps[f'{ns}/{name}']
+        assert topic['gaps'] == 0 and topic['first_step'] == 0, (name, topic)
+        assert topic['last_step'] >= steps - 1, (name, topic)
+    for name in ('clock', 'truth', 'photodiode', 'estimate', 'estimator/step',
+                 'controller/step'):
+        assert _on_disk(bag, f'{ns}/{name}') == steps + 1, name
+    print('\n' + next((line for line in graph.log('recorder').splitlines()
+                       if 'queued' in line), 'the recorder did not lag'))

@@ -14,6 +14,7 @@ from uwoc_ros.core.safety import (
     FaultPlan,
     SampleLimits,
     ScanPhase,
+    bearing_on_setpoint_branch,
     blind_restart_prior,
     check_command,
     check_sample,
@@ -234,6 +235,23 @@ def test_covariance_gate_and_restart_priors():
     assert np.allclose(P, J @ cov @ J)
     same = positive_branch([4.0, 2.5, 0.1], cov)
     assert not same[2] and np.array_equal(same[1], cov)
+
+
+def test_bearing_on_setpoint_branch_keeps_the_direction_within_half_a_turn():
+    """x̂2 moved by whole turns onto the set-point's branch: the same Vd for every ψ, within π
+    of r; a bearing already within π of r is unchanged; non-finite passes through."""
+    for bearing, setpoint in ((4 * math.pi + 0.3, 0.0), (-13.0, 0.5), (2.0, 1.0),
+                              (7.0, -20.0), (math.pi - 1e-9, 0.0)):
+        wrapped = bearing_on_setpoint_branch(bearing, setpoint)
+        assert abs(wrapped - setpoint) <= math.pi + 1e-12, (bearing, setpoint, wrapped)
+        turns = (bearing - wrapped) / (2 * math.pi)
+        assert turns == pytest.approx(round(turns), abs=1e-9)
+        for psi in (0.0, 0.7, -2.0):
+            assert math.cos(wrapped + psi) == pytest.approx(math.cos(bearing + psi))
+    assert bearing_on_setpoint_branch(2.0, 1.0) == 2.0
+    assert bearing_on_setpoint_branch(4 * math.pi + 0.3, 0.0) == pytest.approx(0.3)
+    assert math.isnan(bearing_on_setpoint_branch(math.nan, 0.0))
+    assert bearing_on_setpoint_branch(3.0, math.inf) == 3.0
 
 
 def test_check_command_rejects_nonfinite_and_beyond_the_hard_limit():

@@ -76,6 +76,11 @@ class Qos:
 #: step and topic leaves a lagging recorder this many steps (≥ 2 s of lockstep, 100 s at
 #: Δ = 0.1 s) before it would lose any. The loop topics have one sample in flight (lockstep).
 STREAM_DEPTH = 1000
+#: How long a recorder told to stop goes on taking what is still queued in its readers (it
+#: stops earlier once nothing arrives for 0.5 s): a recorder ``STREAM_DEPTH`` steps behind
+#: holds ≈ 10 topics × 1000 samples, which it takes in ≈ 10 s on a busy 2-core machine. The
+#: graph runner waits this long plus its stop timeout before it kills the recorder.
+RECORDER_DRAIN_S = 30.0
 #: Every stream of the graph.
 STREAM = Qos('reliable', 'volatile', 'keep_last', STREAM_DEPTH)
 #: Set-point schedule and link parameters: latched, a late joiner gets the whole history.

@@ -390,6 +390,21 @@ def positive_branch(estimate: Sequence[float], covariance) -> tuple[np.ndarray, 
     return x, P, True
 
 
+def bearing_on_setpoint_branch(bearing_rad: float, setpoint_rad: float) -> float:
+    """The estimated bearing on the whole-turn branch of the set-point: r + rem(x̂2 − r, 2π).
+
+    Vd = x1 cos(x2 + ψ) is 2π-periodic in x2 (eq. 19), so an estimator restarted without a
+    checkpoint learns the bearing modulo 2π only: it settles on x̂2 = x2 + 2πn for an n set by
+    the scan phase at the restart (measured in process: up to 4 whole turns). Acting on x̂2
+    as it is would turn the receiver n whole turns to reach a direction it already points in;
+    on the branch of r, the controller turns it by at most π. Returns a value within π of r
+    (the bearing as it is when either is not finite).
+    """
+    if not (math.isfinite(bearing_rad) and math.isfinite(setpoint_rad)):
+        return bearing_rad
+    return setpoint_rad + math.remainder(bearing_rad - setpoint_rad, 2.0 * math.pi)
+
+
 @dataclass(frozen=True)
 class FaultPlan:
     """Faults the channel injects into Vd (fault injection for the reliability tests).

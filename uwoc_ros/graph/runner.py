@@ -34,7 +34,7 @@ import sys
 import time
 from typing import Any
 
-from uwoc_ros.contract.topics import STATS_PREFIX
+from uwoc_ros.contract.topics import RECORDER_DRAIN_S, STATS_PREFIX
 from uwoc_ros.core.schema import CONTROLLER_NAMES
 from uwoc_ros.graph.args import (
     START_ORDER,
@@ -295,7 +295,8 @@ class Graph:
         """Stop every node in :data:`STOP_ORDER` (recorder last); SIGKILL what hangs.
 
         SIGTERM by default: a node stops cleanly on it from its first moment
-        (:mod:`uwoc_ros.nodes.entry`), and dies silently before that."""
+        (:mod:`uwoc_ros.nodes.entry`), and dies silently before that. The recorder is given
+        :data:`RECORDER_DRAIN_S` more to take what is still queued for it."""
         self.stopping = True
         killed = []
         order = [n for n in STOP_ORDER if n in self.processes]
@@ -304,7 +305,8 @@ class Graph:
             for node in group:
                 self.send(node, signum)
             for node in group:
-                if self.wait_for(node, timeout) is None:
+                limit = timeout + (RECORDER_DRAIN_S if node == 'recorder' else 0.0)
+                if self.wait_for(node, limit) is None:
                     self.processes[node].kill()
                     self.processes[node].wait()
                     killed.append(node)

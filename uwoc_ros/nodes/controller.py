@@ -44,7 +44,11 @@ estimator restarted from the prior P0 = 1000 I says it knows nothing) is not act
 command for it is the safe command on the last trusted estimate propagated with the safe
 commands sent since (its ``controller/step`` status ``untrusted_estimate``; the ``control``
 health status WARN, counting them as ``gated_estimates`` in its values and in the stats),
-until an estimate passes again. The gate reads P in per-step units (``unpack_covariance``).
+until an estimate passes again. From then on the estimate's bearing is taken on the
+set-point's whole-turn branch (:func:`uwoc_ros.core.safety.bearing_on_setpoint_branch`; Vd is
+2π-periodic in x2, so a filter that lost its bearing finds it again modulo 2π only, and the
+receiver would otherwise be turned whole turns; ``bearing_on_setpoint_branch`` in the
+values). The gate reads P in per-step units (``unpack_covariance``).
 The paper's cold start from P0 at step 0 is not gated (no estimate was trusted yet), so it
 stays exactly as it is; a controller restarted mid-run in lockstep (first estimate after step
 0) gates from its first estimate on.
@@ -63,7 +67,12 @@ from rcl_interfaces.msg import SetParametersResult
 from uwoc_ros.contract import messages as msgs
 from uwoc_ros.contract import topics
 from uwoc_ros.core.control.controllers import make_controller
-from uwoc_ros.core.safety import safe_command, stale_command_stamp, untrusted_estimate
+from uwoc_ros.core.safety import (
+    bearing_on_setpoint_branch,
+    safe_command,
+    stale_command_stamp,
+    untrusted_estimate,
+)
 from uwoc_ros.core.schema import scenario_from_params
 from uwoc_ros.nodes.base import UwocNode, run
 from uwoc_ros.nodes.newest import past_deadline, take_newest
@@ -119,6 +128,7 @@ class ControllerNode(UwocNode):
         self.gated_estimate = None        # last trusted estimate, propagated while gated
         self.trusted_estimate = None
         self.gated_estimates = 0
+        self.bearing_on_branch = False    # trusted again after the gate: x̂2 modulo 2π only
         # real time: estimates skipped (nodes/newest.py), the DDS subscription they come from
         self.skipped_superseded, self.skipped_late, self.estimate_queue = 0, 0, None
         self.t0_ns = topics.period_ns(self.get_parameter('start_time_s').value)
@@ -277,6 +287,8 @@ class ControllerNode(UwocNode):
             return     # (the buffer keeps the last trusted estimate for the stale watchdog)
         estimate = self.estimate_buffer
         estimate[0, 0], estimate[0, 1], estimate[0, 2] = x_hat
+        if self.bearing_on_branch:
+            estimate[0, 1] = bearing_on_setpoint_branch(estimate[0, 1], float(setpoint[0, 0]))
         started = time.perf_counter()
         if self.test_delay_s:
             time.sleep(self.test_delay_s)
@@ -308,8 +320,11 @@ class ControllerNode(UwocNode):
         reason = untrusted_estimate(x_hat, covariance, self.max_rate_var, self.max_bearing_var)
         if reason is None:
             if self.gated_estimate is not None:
+                self.bearing_on_branch = True
                 self.get_logger().info(f'estimate trusted again at stamp {stamp} '
-                                       f'({self.gated_estimates} gated so far)')
+                                       f'({self.gated_estimates} gated so far); its bearing '
+                                       "is taken on the set-point's whole-turn branch from "
+                                       'now on')
             self.gate_armed, self.gated_estimate = True, None
             self.trusted_estimate = np.array(x_hat, dtype=float)
             return False
@@ -408,6 +423,7 @@ class ControllerNode(UwocNode):
                   'fallbacks': self.fallbacks, 'violations': self.violations,
                   'safe_commands': self.safe_commands, 'stale_events': self.stale_events,
                   'gated_estimates': self.gated_estimates,
+                  'bearing_on_setpoint_branch': self.bearing_on_branch,
                   'skipped_superseded': self.skipped_superseded,
                   'skipped_late': self.skipped_late,
                   'switches': self.switches, 'switches_since_last_update': len(notes),
@@ -517,6 +533,7 @@ class ControllerNode(UwocNode):
                       'safe_commands': self.safe_commands, 'stale_events': self.stale_events,
                       'started_from': self.restored,
                       'gated_estimates': self.gated_estimates,
+                      'bearing_on_setpoint_branch': self.bearing_on_branch,
                       'skipped_superseded': self.skipped_superseded,
                       'skipped_late': self.skipped_late})
         return stats

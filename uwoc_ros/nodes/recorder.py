@@ -8,8 +8,11 @@ publisher is added to the bag with the publishers' offered QoS
 (``get_publishers_info_by_topic``) and subscribed raw (``raw=True``: the CDR bytes are stored
 as sent) with reliable, KEEP_ALL QoS, transient-local
 when every publisher is (latched topics). Log time is the wall-clock receive time, publish
-time the publisher's source timestamp. The channel waits for this node's subscriptions before
-step 0, so nothing of the run is missed.
+time the publisher's source timestamp. Each change in the publishers a subscription has
+matched is logged (``<topic>: matched N publisher(s)``) and given as ``matched.<topic>`` in
+the ``bag`` status: on a volatile topic a sample is recorded only once this side has matched
+its publisher (the publisher matching the recorder first is not enough). The channel waits
+for this node's subscriptions before step 0, so nothing of the run is missed.
 
 A topic is of namespace N when it is N/<name> or N/<node>/<name> for a node of the pair
 (:data:`uwoc_ros.contract.topics.NODES`: ``controller/step``, ``transmitter/link``): matched
@@ -31,12 +34,14 @@ import os
 from pathlib import Path, PurePosixPath
 import time
 
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from uwoc_ros.bag.writer import BagWriter
 from uwoc_ros.contract import messages as msgs
 from uwoc_ros.contract import topics
 from uwoc_ros.nodes.base import UwocNode, run
+from uwoc_ros.nodes.stopping import take_queued
 
 
 def default_bag_dir(namespace: str) -> Path:
@@ -101,6 +106,9 @@ class Recorder(UwocNode):
             raise ValueError(f'bag_dir {self.bag_dir}: cannot write the bag there '
                              f'({error.strerror or error})') from None
         self.subscriptions_by_topic: dict[str, object] = {}
+        self.matched: dict[str, int] = {}    # publishers matched per topic, by this recorder
+        # tests only: a slow recorder (each message takes this long), to make it lag the run
+        self.test_delay_s = float(os.environ.get('UWOC_TEST_WRITE_DELAY_S') or 0.0)
         ns = self.get_namespace()
         robots = self.get_parameter('robots').value
         self.robots = {r.strip() for r in robots.split(',') if r.strip()} if robots else {
@@ -143,14 +151,26 @@ class Recorder(UwocNode):
                 self.subscriptions_by_topic[topic] = None
                 continue
             self.subscriptions_by_topic[topic] = self.create_subscription(
-                msg_type, topic, self._writer_callback(topic), qos, raw=True)
+                msg_type, topic, self._writer_callback(topic), qos, raw=True,
+                event_callbacks=SubscriptionEventCallbacks(
+                    matched=self._matched_callback(topic)))
             self.received[topic] = 0
+            self.matched.setdefault(topic, 0)
             self.get_logger().info(f'recording {topic} [{type_name}]'
                                    f'{" (latched)" if latched else ""}')
+
+    def _matched_callback(self, topic: str):
+        def matched(info) -> None:
+            self.matched[topic] = info.current_count
+            self.get_logger().info(f'{topic}: matched {info.current_count} publisher(s) '
+                                   f'({info.total_count} so far)')
+        return matched
 
     def _writer_callback(self, topic: str):
         def write(data: bytes, info: dict) -> None:
             self.received[topic] += 1
+            if self.test_delay_s:
+                time.sleep(self.test_delay_s)
             self.write_rate.tick()
             self.writer.write(topic, data, time.time_ns(), info.get('source_timestamp'))
         return write
@@ -196,6 +216,7 @@ class Recorder(UwocNode):
         """``<node>: bag``: messages written so far, per topic (OK while the bag is open)."""
         counts = self.writer.topic_counts()
         values = {f'written.{topic}': count for topic, count in counts.items()}
+        values.update({f'matched.{topic}': count for topic, count in self.matched.items()})
         values['bag_dir'] = str(self.bag_dir)
         values['foreign_statuses_skipped'] = self.foreign_statuses
         values['published.diagnostics'] = self.published['diagnostics'] + 1
@@ -205,21 +226,20 @@ class Recorder(UwocNode):
                             f'{len(counts)} topics in {self.bag_dir}', values)]
 
     def drain(self, timeout_s: float | None = None) -> None:
-        """Take every message still queued (quiet for 0.2 s, at most 5 s), then close."""
+        """Take every message still queued (until none arrives for 0.5 s, at most
+        :data:`topics.RECORDER_DRAIN_S`), then close; logs how many it took."""
         self.heartbeat_timer.cancel()
         self.diagnostics_timer.cancel()
-        executor = self.executor
-        if executor is None:
-            return
-        deadline = time.monotonic() + 5.0
-        last_count, quiet_since = -1, time.monotonic()
-        while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-            count = sum(self.received.values())
-            if count != last_count:
-                last_count, quiet_since = count, time.monotonic()
-            elif time.monotonic() - quiet_since > 0.2:
-                break
+        started = time.monotonic()
+        taken = take_queued(self.executor, lambda: sum(self.received.values()), quiet_s=0.5,
+                            max_s=topics.RECORDER_DRAIN_S)
+        elapsed = time.monotonic() - started
+        if elapsed >= topics.RECORDER_DRAIN_S:
+            self.get_logger().warning(f'stopping: still receiving after {elapsed:.1f} s '
+                                      f'({taken} queued message(s) taken); closing the bag')
+        elif taken:
+            self.get_logger().info(f'stopping: {taken} queued message(s) taken in '
+                                   f'{elapsed:.1f} s')
 
     def close(self) -> None:
         """Close the bag (footer, summary, metadata.yaml)."""

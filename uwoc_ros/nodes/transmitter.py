@@ -9,7 +9,11 @@ Publishes (relative names, see :mod:`uwoc_ros.contract.topics`):
   controller know when it holds the complete schedule, so r_k is known for estimate k without a
   race. A run-time change of ``setpoint.*`` publishes a new revision;
 * ``transmitter/motion``: the bearing b_k at every step (lockstep: on every /clock tick,
-  step = round((t − t_0) / Δ); real time: on a Δ wall-clock timer).
+  step = round((t − t_0) / Δ); real time: on a Δ wall-clock timer). The motion reports are
+  not part of the lockstep loop, so a transmitter on a busy machine may lag the channel's clock
+  by hundreds of ticks (the /clock history holds topics.STREAM_DEPTH); at a stop it first
+  takes the ticks still queued (:func:`uwoc_ros.nodes.stopping.take_queued`, logged), so the
+  bag has the motion of every step the channel ran.
 
 In real time the schedule is published once the channel's first ``channel/step`` message
 gives its t_0 (stamp − k Δ; the controller holds its first estimates until then), so set-point
@@ -19,6 +23,9 @@ the schedule revision).
 
 from __future__ import annotations
 
+import os
+import time
+
 from rcl_interfaces.msg import SetParametersResult
 
 from uwoc_ros.contract import messages as msgs
@@ -27,6 +34,7 @@ from uwoc_ros.core.schema import SCHEMA_BY_NAME
 from uwoc_ros.core.world.link import attenuation_per_m, minimum_voltage_v
 from uwoc_ros.core.world.motion import MotionProfile, bearing_rad
 from uwoc_ros.nodes.base import UwocNode, run
+from uwoc_ros.nodes.stopping import take_queued
 
 RUNTIME_PREFIXES = ('setpoint.', 'link.', 'motion.')
 
@@ -45,6 +53,8 @@ class Transmitter(UwocNode):
             self.t0_ns = self.get_clock().now().nanoseconds
         self.revision = 0
         self.last_step = -1
+        # tests only: a slow transmitter (each clock tick takes this long), to make it lag
+        self.test_delay_s = float(os.environ.get('UWOC_TEST_CLOCK_DELAY_S') or 0.0)
         self.make_publisher('link', topics.TRANSMITTER_LINK)
         self.make_publisher('setpoint', topics.SETPOINT)
         self.make_publisher('motion', topics.TRANSMITTER_MOTION)
@@ -167,11 +177,22 @@ class Transmitter(UwocNode):
     def on_clock(self, msg) -> None:
         """Lockstep: one motion sample per new step of the channel's clock."""
         self.count_received('clock')
+        if self.test_delay_s:
+            time.sleep(self.test_delay_s)
         t = msgs.unpack_clock(msg)
         step = round((t - self.t0_ns) / self.dt_ns)
         if step > self.last_step:
             self.last_step = step
             self.publish_motion(step, t)
+
+    def drain(self, timeout_s: float | None = None) -> None:
+        """Lockstep: report the clock ticks still queued, then wait for the acknowledgements."""
+        if self.mode == 'lockstep':
+            taken = take_queued(self.executor, lambda: self.received.get('clock', 0))
+            if taken:
+                self.get_logger().info(f'stopping: {taken} queued clock tick(s) reported, '
+                                       f'last step {self.last_step}')
+        super().drain(timeout_s)
 
     def on_tick(self) -> None:
         """Real time: one motion sample per period of the transmitter's own clock."""
