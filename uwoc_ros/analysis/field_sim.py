@@ -115,12 +115,13 @@ def make_agents(name: str, config: FieldConfig) -> list:
 
 
 class ProgressBar:
-    """A one-line progress bar on stderr: bar, percent, rate and time left."""
+    """A one-line progress bar on stderr (the one of the moment the bar is made, not of the
+    import: a captured stderr may be closed since): bar, percent, rate and time left."""
 
-    def __init__(self, label: str, total: int, work_per_step: int, stream=sys.stderr,
+    def __init__(self, label: str, total: int, work_per_step: int, stream=None,
                  unit: str = 'steps') -> None:
         self.label, self.total, self.work, self.unit = label, total, work_per_step, unit
-        self.stream = stream
+        self.stream = sys.stderr if stream is None else stream
         self.started = time.perf_counter()
         self._last = -1.0
 
