@@ -169,3 +169,11 @@
           lost_snr: 10.0            # a sample under 10 photodiode noise stds is weak
           acquire_snr: 20.0         # back to tracking over 20 stds (assumption)
           lost_samples: 3           # 3 weak samples in a row: the link is lost (0.3 s)
+        rate_bank:                  # the scanning_* pairs' LOS-rate bootstrap (docs/field.md,
+                                    # "The multiple-model rate bootstrap")
+          enabled: true
+          pan_rates_rad_s: [-0.10471975511965978, -0.05235987755982989, 0.0,
+                            0.05235987755982989, 0.10471975511965978]   # -6, -3, 0, 3, 6 °/s
+          window_samples: 80        # 8 s of score
+          temperature: 1.0          # the likelihood weights as they are
+          gate_nis: 100.0           # the agent's own gate

@@ -11,13 +11,17 @@ import numpy as np
 import pytest
 
 from uwoc_ros.analysis import sim_cli
+from uwoc_ros.core.control.agent_pairs import make_agent_pair
 from uwoc_ros.core.control.field_agents import (
     ESTIMATOR_KEYS,
+    RATE_BANK_KEYS,
     TURN_TAKING,
     estimator_defaults,
     make_field_agents,
+    rate_bank_settings,
     scanning_agent_config,
 )
+from uwoc_ros.core.estimation.rate_bank import RateBankSettings
 from uwoc_ros.core.world.field_schema import (
     ESTIMATOR_PREFIX,
     ESTIMATOR_SCHEMA_BY_NAME,
@@ -40,10 +44,11 @@ def field_config(path=FIELD, drop_estimator=False, **overrides):
 def test_every_key_is_declared_mapped_and_has_a_unit_and_default():
     defaults = estimator_defaults()
     assert set(ESTIMATOR_SCHEMA_BY_NAME) == set(defaults) == {
-        ESTIMATOR_PREFIX + key for key in ESTIMATOR_KEYS}
+        ESTIMATOR_PREFIX + key for key in (*ESTIMATOR_KEYS, *RATE_BANK_KEYS)}
     for name, spec in ESTIMATOR_SCHEMA_BY_NAME.items():
-        assert spec.unit in ('rad', 'samples', '-'), name
+        assert spec.unit in ('rad', 'rad/s', 'samples', '-'), name
         assert name.endswith('_rad') == (spec.unit == 'rad'), name
+        assert name.endswith('_rad_s') == (spec.unit == 'rad/s'), name
         spec.validate(defaults[name])
 
 
@@ -105,6 +110,14 @@ def test_everywhere_keys_apply_in_tan_and_turn_keys_do_not():
     ('link.lost_snr', 'high', 'field.estimator.link.lost_snr.*expected a number'),
     ('control.gain', 1.5, 'field.estimator.control.gain.*must be <= 1.0'),
     ('at_rest.scan.points', 2, 'field.estimator.at_rest.scan.points.*must be >= 3'),
+    ('rate_bank.window_samples', 0, 'field.estimator.rate_bank.window_samples.*must be >= 1'),
+    ('rate_bank.pan_rates_rad_s', [0.1, 'x'],
+     'field.estimator.rate_bank.pan_rates_rad_s.*expected a number'),
+    ('rate_bank.pan_rates_rad_s', [], 'field.estimator.rate_bank.pan_rates_rad_s.*empty'),
+    ('rate_bank.pan_rates_rad_s', [4.0], 'field.estimator.rate_bank.pan_rates_rad_s.*<= 3.14'),
+    ('rate_bank.temperature', 0.0, 'field.estimator.rate_bank.temperature.*> 0'),
+    ('rate_bank.gate_nis', -1.0, 'field.estimator.rate_bank.gate_nis.*> 0'),
+    ('rate_bank.enabled', 1, 'field.estimator.rate_bank.enabled.*true or false'),
 ])
 def test_bad_values_are_refused_naming_the_key_and_file(key, value, message):
     with pytest.raises(ValueError, match=message) as error:
@@ -168,3 +181,27 @@ def test_a_key_changes_the_run_and_the_file_values_do_not():
     changed = pointing(field_config(**{'field.estimator.turns.block_samples': 8,
                                        'field.estimator.turns.return_samples': 2}))
     assert not np.array_equal(base, changed)
+
+
+def test_the_rate_bank_keys_set_the_controlled_agents_bank():
+    """field.yaml's rate_bank keys are the built-in RateBankSettings; a key reaches the
+    scanning_* agents' bank (grid, window, temperature, gate), and enabled: false removes it
+    (w_hat from the fit only)."""
+    assert rate_bank_settings(field_config()) == RateBankSettings()
+    assert rate_bank_settings(field_config(drop_estimator=True)) == RateBankSettings()
+    agent = make_agent_pair('scanning_lqr', field_config())[0]
+    np.testing.assert_allclose(np.degrees(agent.bank.hypotheses),
+                               [[-6, 0], [-3, 0], [0, 0], [3, 0], [6, 0]], rtol=0, atol=1e-12)
+    assert agent.bank.window == 80 and agent.bank.score_gate_nis == 100.0
+    config = field_config(**{'field.estimator.rate_bank.pan_rates_rad_s': [-0.05, 0.0, 0.05],
+                             'field.estimator.rate_bank.window_samples': 20,
+                             'field.estimator.rate_bank.temperature': 10.0,
+                             'field.estimator.rate_bank.gate_nis': 9.0})
+    for agent in make_agent_pair('scanning_p', config):
+        np.testing.assert_array_equal(agent.bank.hypotheses, [[-0.05, 0], [0, 0], [0.05, 0]])
+        assert agent.bank.window == 20 and agent.bank.score_gate_nis == 9.0
+        assert agent.bank.temperature == 10.0
+    off = field_config(**{'field.estimator.rate_bank.enabled': False})
+    assert all(agent.bank is None for agent in make_agent_pair('scanning_mpc', off))
+    # the scanning agent (tan.yaml, the scanning pair) does not see the keys
+    assert scanning_agent_config(off, 0) == scanning_agent_config(field_config(), 0)

@@ -8,9 +8,8 @@ import numpy as np
 import pytest
 from turning_helpers import turning_run
 
-from uwoc_ros.core.control import scanning_controlled
 from uwoc_ros.core.estimation.field_ekf import ScanningEkfConfig
-from uwoc_ros.core.estimation.rate_bank import RateBank, select_rate
+from uwoc_ros.core.estimation.rate_bank import RateBank, RateBankSettings, select_rate
 
 ROOT = Path(__file__).resolve().parents[1]
 FIELD = ROOT / 'config' / 'field.yaml'
@@ -63,4 +62,4 @@ def test_a_five_degree_per_second_turn_is_held_with_the_rate_bank():
         # the bank's hypothesis nearest the truth scores best on the turning axis
         best = select_rate(agent.bank.scores(), agent.bank.hypotheses)[1]
         assert np.all(np.abs(np.degrees(agent.bank.hypotheses[best, 0]) - 5.0) <= 1.5 + 1e-9)
-    assert scanning_controlled.RATE_HYPOTHESES_DEG_S
+    assert RateBankSettings().enabled

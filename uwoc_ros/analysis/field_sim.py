@@ -397,8 +397,13 @@ def parameter_table_markdown() -> str:
 
 
 def _default_text(value, unit: str) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
     if isinstance(value, tuple):
-        return '[' + ', '.join(f'{item:g}' for item in value) + ']'
+        text = '[' + ', '.join(f'{item:g}' for item in value) + ']'
+        if unit == 'rad/s':
+            text += ' (' + ', '.join(f'{math.degrees(item):.3g}' for item in value) + ' °/s)'
+        return text
     return f'{value:.6g}' + (f' ({math.degrees(value):.3g}°)' if unit == 'rad' else '')
 
 

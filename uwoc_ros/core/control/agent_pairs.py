@@ -42,7 +42,11 @@ from uwoc_ros.core.control.extremum_seeking import (
     ExtremumSeekingAgent,
     ExtremumSeekingConfig,
 )
-from uwoc_ros.core.control.field_agents import make_field_agents, scanning_agent_config
+from uwoc_ros.core.control.field_agents import (
+    make_field_agents,
+    rate_bank_settings,
+    scanning_agent_config,
+)
 from uwoc_ros.core.control.iteration_hold import IterationHoldAgent, iteration_ratio
 from uwoc_ros.core.control.scanning_agent import MESSAGE_WIDTH as SCANNING_MESSAGE_WIDTH
 from uwoc_ros.core.control.scanning_controlled import (
@@ -178,7 +182,8 @@ def _controlled(controller: str) -> Callable[[FieldConfig], tuple]:
         return tuple(ControlledScanningAgent(
             controller, scanning_agent_config(config, i),
             robot.gimbal.rate_limit_rad_per_s, robot.gimbal.accel_limit_rad_per_s2,
-            config.message_slots) for i, robot in enumerate(config.robots))
+            config.message_slots, rate_bank=rate_bank_settings(config))
+            for i, robot in enumerate(config.robots))
     return build
 
 

@@ -36,6 +36,7 @@ How ``scanning`` reads the scenario (docs/field.md, "Our estimator and the ancho
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -48,6 +49,7 @@ from uwoc_ros.core.control.scanning_agent import (
     ScanningAgentConfig,
 )
 from uwoc_ros.core.estimation.field_ekf import ScanningEkfConfig
+from uwoc_ros.core.estimation.rate_bank import RateBankSettings
 from uwoc_ros.core.world.field_schema import ESTIMATOR_PREFIX, FieldConfig, RobotConfig
 from uwoc_ros.core.world.gimbal import BRAKING_MARGIN
 from uwoc_ros.core.world.photodiode import on_current_for_ber, vd_noise_std_v
@@ -143,12 +145,30 @@ ESTIMATOR_KEYS = {
 }
 
 
+#: The ``field.estimator.rate_bank.*`` keys and the ``RateBankSettings`` field each sets (the
+#: controlled agents' rate bank, ``scanning_*`` pairs only).
+RATE_BANK_KEYS = {'rate_bank.' + name: name for name in (
+    'enabled', 'pan_rates_rad_s', 'window_samples', 'temperature', 'gate_nis')}
+
+
 def estimator_defaults() -> dict[str, object]:
     """Each ``field.estimator.*`` key's built-in value (the value of an absent key)."""
     base = ScanningAgentConfig()
-    return {ESTIMATOR_PREFIX + key: TURN_TAKING.get(name, getattr(base, name))
-            if key.startswith('turns.') else getattr(base, name)
-            for key, name in ESTIMATOR_KEYS.items()}
+    bank = RateBankSettings()
+    return {**{ESTIMATOR_PREFIX + key: TURN_TAKING.get(name, getattr(base, name))
+               if key.startswith('turns.') else getattr(base, name)
+               for key, name in ESTIMATOR_KEYS.items()},
+            **{ESTIMATOR_PREFIX + key: getattr(bank, name)
+               for key, name in RATE_BANK_KEYS.items()}}
+
+
+def rate_bank_settings(config: FieldConfig) -> RateBankSettings:
+    """The controlled agents' rate bank from the ``field.estimator.rate_bank.*`` keys (the
+    built-in value of an absent key)."""
+    given = {RATE_BANK_KEYS[name[len(ESTIMATOR_PREFIX):]]: value
+             for name, value in config.estimator
+             if name[len(ESTIMATOR_PREFIX):] in RATE_BANK_KEYS}
+    return dataclasses.replace(RateBankSettings(), **given)
 
 
 def estimator_tuning(config: FieldConfig) -> dict[str, dict[str, object]]:
@@ -186,6 +206,8 @@ def estimator_tuning(config: FieldConfig) -> dict[str, dict[str, object]]:
     groups: dict[str, dict[str, object]] = {'turns': {}, 'at_rest': {}, 'everywhere': {}}
     for name, value in given.items():
         key = name[len(ESTIMATOR_PREFIX):]
+        if key in RATE_BANK_KEYS:                # the controlled agents' (rate_bank_settings)
+            continue
         group = key.split('.')[0] if key.split('.')[0] in groups else 'everywhere'
         groups[group][ESTIMATOR_KEYS[key]] = value
     return groups
@@ -311,5 +333,6 @@ def make_field_agents(name: str, config: FieldConfig) -> list:
 
 
 __all__ = ['DEFAULT_FIELD_AGENTS', 'ESTIMATOR_KEYS', 'FIELD_AGENT_NAMES', 'MESSAGE_WIDTH',
-           'estimator_defaults', 'estimator_tuning', 'make_field_agents',
-           'scanning_agent_config', 'servo_reach_rad', 'window_mean_relative_std']
+           'RATE_BANK_KEYS', 'estimator_defaults', 'estimator_tuning', 'make_field_agents',
+           'rate_bank_settings', 'scanning_agent_config', 'servo_reach_rad',
+           'window_mean_relative_std']

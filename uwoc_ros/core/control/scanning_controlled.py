@@ -24,7 +24,7 @@ the same freedom for f, the LOS in the other robot's frame, which turns with the
   significant (:data:`RATE_SIGNIFICANCE`); with the exact LOS rate as w_hat the loop holds
   2 deg/s at 0.41 deg mean error, so what limits it is this estimate;
   until the fit has a full window, w_hat is the rate bootstrapped by a bank of copies of the
-  filter, one per fixed LOS-rate hypothesis (:data:`RATE_HYPOTHESES_DEG_S`), weighted by
+  filter, one per fixed LOS-rate hypothesis (``field.estimator.rate_bank.*``), weighted by
   their innovation likelihoods (``estimation/rate_bank``, B1-B2); where the centre is held
   outside a search it turns at w_hat (:data:`HOLD_AT_LOS_RATE`);
 * the filter and the message are told the step relative to that LOS motion, u_k - T w_hat
@@ -66,7 +66,7 @@ from uwoc_ros.core.control.scanning_agent import (
 )
 from uwoc_ros.core.estimation.field_ekf import ANGLES, OTHER, THETA
 from uwoc_ros.core.estimation.los_rate import LosRateEstimator
-from uwoc_ros.core.estimation.rate_bank import BankedEkf, RateBank
+from uwoc_ros.core.estimation.rate_bank import BankedEkf, RateBank, RateBankSettings
 from uwoc_ros.core.world.robot_io import RobotAction, RobotObservation
 
 #: The field controllers that close our estimator (``field_controllers`` registry names).
@@ -118,21 +118,10 @@ GATE_NIS = 100.0
 #: 2.83 / 0.998 at 2 deg/s. 5 deg/s is lost with every value (the acquisition does not
 #: follow the LOS before the fit has a rate).
 OTHER_ANGLE_PROCESS_STD_RAD = math.radians(0.25)
-#: The rate bank's hypotheses (deg/s, [pan, tilt] of the centre frame; ``estimation/rate_bank``):
-#: until the fit (C2) has a full window, w_hat is the bank's likelihood-weighted hypothesis
-#: (B2). Empty: no bank (w_hat 0 until the fit has a window, as before). Measured (LQR,
-#: field.yaml 5 m, 5 deg/s pan, fading off, 10 deg starts, 20 runs, 600 samples; runs held
-#: of 20, 80-sample window): this grid 16; -8..8 by 4 15; -6..6 by 2 15; -9..9 by 3 14;
-#: -6..6 by 1.5 12; the cross grid (5 pan + 4 tilt) 8 of 10; the 5 x 5 product 5 of 10.
-RATE_HYPOTHESES_DEG_S = tuple((w, 0.0) for w in (-6.0, -3.0, 0.0, 3.0, 6.0))
-#: Samples of the bank's score (B1). Measured as above: 20: 10 held; 40: 15; 80: 16; 200 and
-#: 600 the same as 80 (the lost runs are decided in the first 2-4 s).
-RATE_BANK_WINDOW = 80
-#: tau of (B2): the weights exp(-J_h / (2 tau)). 10: 14 held, 50: 15 (1: 16).
-RATE_BANK_TEMPERATURE = 1.0
-#: The gate of (B1): a sample's NIS counts at most this much. 4: 9 held, 9: 13, 25: 15
-#: (100: 16).
-RATE_BANK_GATE_NIS = GATE_NIS
+#: The rate bank's grid, score window, temperature and gate are the
+#: ``field.estimator.rate_bank.*`` keys (``estimation/rate_bank.RateBankSettings``, docs/field.md,
+#: with what was measured): until the fit (C2) has a full window, w_hat is the bank's
+#: likelihood-weighted hypothesis (B2); off: no bank (w_hat 0 until the fit has a window).
 #: The bank scores only samples taken while the agent's filter has an angle std under this
 #: (rad) and does not search (a search always freezes the score). Scoring only under 1.5 deg
 #: (window 20): 2 of 10 held against 4; under 2.2 / 3 deg (window 80): 11 / 14 of 20 against
@@ -163,6 +152,8 @@ class ControlledScanningAgent(ScanningAgent):
     message_slots : int
     settings : mapping, optional
         Further ``field_control.*`` keys (gains, horizon).
+    rate_bank : RateBankSettings, optional
+        The rate bank (default: the built-in values of ``field.estimator.rate_bank.*``).
 
     Attributes (after :meth:`reset`)
     ----------
@@ -175,7 +166,8 @@ class ControlledScanningAgent(ScanningAgent):
 
     def __init__(self, controller: str, config: ScanningAgentConfig,
                  rate_limit_rad_per_s, accel_limit_rad_per_s2, message_slots: int,
-                 settings: dict | None = None) -> None:
+                 settings: dict | None = None,
+                 rate_bank: RateBankSettings | None = None) -> None:
         if controller not in CONTROLLED_NAMES:
             raise ValueError(f'ControlledScanningAgent: controller one of {CONTROLLED_NAMES}, '
                              f'got {controller!r}')
@@ -185,9 +177,10 @@ class ControlledScanningAgent(ScanningAgent):
             other_angle_process_std_rad=max(config.ekf.other_angle_process_std_rad,
                                             OTHER_ANGLE_PROCESS_STD_RAD)))
         super().__init__(config, message_slots)
-        self.bank = (RateBank(self.config.ekf, np.radians(RATE_HYPOTHESES_DEG_S),
-                              RATE_BANK_WINDOW, RATE_BANK_TEMPERATURE, RATE_BANK_GATE_NIS)
-                     if RATE_HYPOTHESES_DEG_S else None)
+        bank = RateBankSettings() if rate_bank is None else rate_bank
+        self.bank = (RateBank(self.config.ekf, bank.hypotheses_rad_s(), bank.window_samples,
+                              bank.temperature, bank.gate_nis)
+                     if bank.enabled else None)
         if self.bank is not None:
             self.ekf = BankedEkf(self.config.ekf, self.bank)
         self.controller_name = controller

@@ -17,12 +17,17 @@ the gate, so one outlier cannot decide), and the rate is the likelihood-weighted
 
     w_hat = sum_h p_h w_h,  p_h = exp(-J_h / 2) / sum_j exp(-J_j / 2)                 (B2)
 
-(:func:`select_rate`; with well separated scores the best hypothesis). The bank is one
+(:func:`select_rate`; with well separated scores the best hypothesis). The grid, window,
+temperature and gate are :class:`RateBankSettings` (field.yaml's
+``field.estimator.rate_bank.*``). The bank is one
 :class:`~uwoc_ros.core.estimation.field_ekf.ScanningEkf` over R x H rows (run-major), so its
 cost is H times the filter's, vectorised as the filter is.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -56,6 +61,45 @@ def select_rate(scores: np.ndarray, hypotheses_rad_s: np.ndarray, temperature: f
     weights = np.where(total > 0, weights / np.where(total > 0, total, 1.0),
                        1.0 / j.shape[1])
     return weights @ np.asarray(hypotheses_rad_s, dtype=float), np.argmin(j, axis=1)
+
+
+def _deg(*rates: float) -> tuple[float, ...]:
+    return tuple(math.radians(w) for w in rates)
+
+
+@dataclass(frozen=True)
+class RateBankSettings:
+    """The controlled agents' rate bank: the ``field.estimator.rate_bank.*`` keys, whose
+    built-in values these are. Measured (LQR, field.yaml 5 m, 5 deg/s pan, fading off, 10 deg
+    starts, 20 runs x 600 samples; runs held of 20 with these values: 16; docs/field.md).
+
+    Attributes
+    ----------
+    enabled : bool
+        Off: no bank (w_hat 0 until the fit has its window).
+    pan_rates_rad_s : tuple of float
+        The copies' LOS rates on pan (rad/s; tilt 0), the w_h of (B2). -6..6 deg/s by 3: 16
+        held; -8..8 by 4: 15; -6..6 by 2: 15; -9..9 by 3: 14; -6..6 by 1.5: 12; the cross
+        grid (these and 4 on tilt) 8 of 10 against 10; the 5 x 5 product 5 of 10.
+    window_samples : int
+        Samples of (B1). 20: 10 held; 40: 15; 80: 16; 200 and 600 as 80 (the lost runs are
+        decided in the first 2-4 s).
+    temperature : float
+        tau of (B2), the weights exp(-J_h / (2 tau)). 10: 14 held; 50: 15; 1: 16.
+    gate_nis : float
+        The gate of (B1): a sample's NIS counts at most this much (the agent's own gate).
+        4: 9 held; 9: 13; 25: 15; 100: 16.
+    """
+
+    enabled: bool = True
+    pan_rates_rad_s: tuple[float, ...] = _deg(-6, -3, 0, 3, 6)
+    window_samples: int = 80
+    temperature: float = 1.0
+    gate_nis: float = 100.0
+
+    def hypotheses_rad_s(self) -> np.ndarray:
+        """The grid of :class:`RateBank`, shape (H, 2): [w_h, 0] per pan rate (rad/s)."""
+        return np.array([(w, 0.0) for w in self.pan_rates_rad_s], dtype=float).reshape(-1, 2)
 
 
 class RateBank:
@@ -236,4 +280,4 @@ class BankedEkf(ScanningEkf):
         self._done()
 
 
-__all__ = ['BankedEkf', 'RateBank', 'select_rate']
+__all__ = ['BankedEkf', 'RateBank', 'RateBankSettings', 'select_rate']

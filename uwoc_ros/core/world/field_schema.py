@@ -166,6 +166,7 @@ FIELD_SCHEMA_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in FIELD_
 ESTIMATOR_PREFIX = PREFIX + 'estimator.'
 _TURNS = 'turn-taking only: '
 _AT_REST = 'servo at rest when Vd is read only (tan.yaml): '
+_BANK = 'scanning_* pairs (our estimator + a field controller), the rate bank: '
 
 
 def _est(name: str, description: str, unit: str = '-', low: float | None = 0.0,
@@ -241,6 +242,16 @@ ESTIMATOR_SCHEMA: tuple[ParamSpec, ...] = (
          '(>= link.lost_snr)', '-', positive=True),
     _est('link.lost_samples', 'lost link: consecutive weak samples before the search',
          'samples', 1, 100000, kind='integer'),
+    ParamSpec(ESTIMATOR_PREFIX + 'rate_bank.enabled', 'bool', _BANK + 'on (off: w_hat 0 until '
+              'the LOS-rate fit has its window)'),
+    _est('rate_bank.pan_rates_rad_s', _BANK + 'LOS-rate hypotheses on pan, tilt 0 (B2)',
+         'rad/s', -math.pi, math.pi, kind='double_array'),
+    _est('rate_bank.window_samples', _BANK + 'samples of the score (B1)', 'samples', 1, 100000,
+         kind='integer'),
+    _est('rate_bank.temperature', _BANK + 'tau of the weights exp(-J / (2 tau)) (B2)', '-',
+         positive=True),
+    _est('rate_bank.gate_nis', _BANK + "a sample's NIS counts at most this in the score (B1)",
+         '-', positive=True),
 )
 ESTIMATOR_SCHEMA_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in ESTIMATOR_SCHEMA}
 
