@@ -115,12 +115,13 @@ def make_agents(name: str, config: FieldConfig) -> list:
 
 
 class ProgressBar:
-    """A one-line progress bar on stderr: bar, percent, rate and time left."""
+    """A one-line progress bar on stderr (the one of the moment the bar is made, not of the
+    import: a captured stderr may be closed since): bar, percent, rate and time left."""
 
-    def __init__(self, label: str, total: int, work_per_step: int, stream=sys.stderr,
+    def __init__(self, label: str, total: int, work_per_step: int, stream=None,
                  unit: str = 'steps') -> None:
         self.label, self.total, self.work, self.unit = label, total, work_per_step, unit
-        self.stream = stream
+        self.stream = sys.stderr if stream is None else stream
         self.started = time.perf_counter()
         self._last = -1.0
 
@@ -396,8 +397,13 @@ def parameter_table_markdown() -> str:
 
 
 def _default_text(value, unit: str) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
     if isinstance(value, tuple):
-        return '[' + ', '.join(f'{item:g}' for item in value) + ']'
+        text = '[' + ', '.join(f'{item:g}' for item in value) + ']'
+        if unit == 'rad/s':
+            text += ' (' + ', '.join(f'{math.degrees(item):.3g}' for item in value) + ' °/s)'
+        return text
     return f'{value:.6g}' + (f' ({math.degrees(value):.3g}°)' if unit == 'rad' else '')
 
 
