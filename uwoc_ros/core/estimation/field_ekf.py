@@ -54,6 +54,8 @@ RATES = slice(W_AZ, W_EL + 1)
 OTHER = slice(F_AZ, F_EL + 1)
 #: The parameters of the static model (no rates): theta, e, f (indices into the state).
 STATIC_PARAMETERS = (THETA, E_AZ, E_EL, F_AZ, F_EL)
+#: The same for the other robot's sample (X6): theta', f, e.
+OTHER_PARAMETERS = (THETA_OTHER, F_AZ, F_EL, E_AZ, E_EL)
 #: How (X1) propagates the covariance: linearised (EKF) or by the unscented (cubature) rule.
 PREDICTIONS = ('ekf', 'unscented')
 #: The photodiode noise of the anchor's simulation (NodeEKF.m R_system), V.
@@ -228,13 +230,73 @@ def transition(x: np.ndarray, own_step_rad: np.ndarray, other_step_rad: np.ndarr
     return out
 
 
+def _log_signal(theta: np.ndarray, own_rad: np.ndarray, own_scan_rad: np.ndarray,
+                other_rad: np.ndarray, other_scan_rad: np.ndarray, receiver_width_rad: float,
+                led_width_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`log_signal_model` along the runs: angles (2, R), scans (R, 2); returns z (R,)
+    and the Jacobian (5, R)."""
+    wr2 = receiver_width_rad ** 2
+    wt2 = led_width_rad ** 2
+    s = own_scan_rad.T
+    t = other_scan_rad.T
+    h = np.empty((5, theta.shape[0]))
+    h[0] = 1.0
+    np.divide(2.0 * s, wr2, out=h[1:3])
+    np.divide(2.0 * t, wt2, out=h[3:5])
+    z = (theta + (own_rad[0] * h[1] + own_rad[1] * h[2])
+         - (s[0] * s[0] + s[1] * s[1]) / wr2
+         + (other_rad[0] * h[3] + other_rad[1] * h[4])
+         - (t[0] * t[0] + t[1] * t[1]) / wt2)
+    return z, h
+
+
+def _quadratic(g: np.ndarray, p: np.ndarray, block: slice) -> np.ndarray:
+    """g^T P_block g per run: g (2, R), ``p`` the (8, 8, R) store."""
+    i, j = block.start, block.start + 1
+    return (g[0] * (p[i, i] * g[0] + p[i, j] * g[1])
+            + g[1] * (p[j, i] * g[0] + p[j, j] * g[1]))
+
+
+def _congruence(p: np.ndarray, rows: dict, period_s: float, buffer: np.ndarray) -> None:
+    """P <- F P F^T in place on the (8, 8, R) store ``p``, F = I + G with G[E, W] = T
+    (E_AZ/W_AZ, E_EL/W_EL) and, for each ``rows[i]`` (6, R), G[i, 1:7] = rows[i].
+
+    X = F P changes rows 0, 1, 2, 7 of P (rows 0 and 7 first: they read rows 1, 2 as they
+    were); F P F^T = X F^T changes the same columns of X, computed in the changed rows only
+    and mirrored (F P F^T is symmetric; its unchanged rows are X's). ``buffer`` (8, 8, R)
+    scratch."""
+    terms = buffer[1:7]
+    for i, g in rows.items():                             # X = F P: the full rows
+        np.multiply(p[1:7], g[:, None, :], out=terms)
+        p[i] += terms.sum(axis=0)
+    for e, w in ((E_AZ, W_AZ), (E_EL, W_EL)):
+        p[e] += p[w] * period_s
+    blocks = (slice(THETA, E_EL + 1), slice(THETA_OTHER, THETA_OTHER + 1)) if rows else (
+        slice(E_AZ, E_EL + 1),)
+    for j, g in rows.items():                             # X F^T: the changed columns
+        for block in blocks:
+            n = block.stop - block.start
+            part = np.multiply(p[block, 1:7], g[None], out=buffer[1:1 + n, :6])
+            p[block, j] += part.sum(axis=1)
+    for e, w in ((E_AZ, W_AZ), (E_EL, W_EL)):
+        for block in blocks:
+            p[block, e] += p[block, w] * period_s
+    for j in ([THETA, E_AZ, E_EL, THETA_OTHER] if rows else [E_AZ, E_EL]):
+        p[:, j] = p[j]
+
+
 class ScanningEkf:
     """The EKF of (X1)-(X5) for R runs of one robot.
 
     Attributes
     ----------
-    x : ndarray, shape (R, 7)
-    P : ndarray, shape (R, 7, 7)
+    x : ndarray, shape (R, 8)
+    P : ndarray, shape (R, 8, 8)
+        Views of the mean and covariance, stored structure-of-arrays as (8, R) and
+        (8, 8, R) (``_x``, ``_p``) so that every operation runs along the runs (contiguous);
+        writes through the views land in the stores; assigning ``x`` or ``P`` copies. The
+        mean is a new array after every call (a view taken before keeps its values), the
+        covariance is updated in place.
     nis : ndarray, shape (R,)
         NIS of the last update (NaN where no update ran).
     updated : ndarray of bool, shape (R,)
@@ -257,6 +319,29 @@ class ScanningEkf:
         self._q[RATES] = c.rate_process_std_rad_s ** 2
         self._q[OTHER] = c.other_angle_process_std_rad ** 2
         self.runs = 0
+        self._p = np.zeros((STATE_SIZE, STATE_SIZE, 0))
+        self._x = np.zeros((STATE_SIZE, 0))
+        self._buffer = np.empty_like(self._p)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The mean (R, 8), a view of the (8, R) store."""
+        return self._x.T
+
+    @x.setter
+    def x(self, value: np.ndarray) -> None:
+        self._x = np.ascontiguousarray(np.transpose(value), dtype=float)
+
+    @property
+    def P(self) -> np.ndarray:  # noqa: N802 (the covariance's usual name)
+        """The covariance (R, 8, 8), a view of the (8, 8, R) store."""
+        return self._p.transpose(2, 0, 1)
+
+    @P.setter
+    def P(self, value: np.ndarray) -> None:  # noqa: N802
+        self._p = np.ascontiguousarray(np.transpose(value, (1, 2, 0)), dtype=float)
+        if self._buffer.shape != self._p.shape:
+            self._buffer = np.empty_like(self._p)
 
     def reset(self, y_v: np.ndarray) -> None:
         """Start R runs from the first sample: theta = ln y, e = w = f = 0, P = prior."""
@@ -264,12 +349,14 @@ class ScanningEkf:
         y = np.asarray(y_v, dtype=float)
         runs = y.shape[0]
         self.runs = runs
-        self.x = np.zeros((runs, STATE_SIZE))
+        self._x = np.zeros((STATE_SIZE, runs))
         floor = c.min_signal_snr * c.noise_std_v
-        self.x[:, THETA] = np.log(np.where(np.isfinite(y), np.maximum(y, floor), floor))
-        self.x[:, THETA_OTHER] = self.x[:, THETA]        # a symmetric link, until it reports
-        self.P = np.zeros((runs, STATE_SIZE, STATE_SIZE))
-        self.P[:] = np.diag(self.prior_variances())
+        self._x[THETA] = np.log(np.where(np.isfinite(y), np.maximum(y, floor), floor))
+        self._x[THETA_OTHER] = self._x[THETA]            # a symmetric link, until it reports
+        self._p = np.zeros((STATE_SIZE, STATE_SIZE, runs))
+        for i, value in enumerate(self.prior_variances()):
+            self._p[i, i] = value
+        self._buffer = np.empty_like(self._p)
         self.nis = np.full(runs, np.nan)
         self.updated = np.zeros(runs, dtype=bool)
         self.nis_other = np.full(runs, np.nan)
@@ -316,10 +403,11 @@ class ScanningEkf:
             extra = np.zeros((self.runs, 2))
         else:
             extra = self._predict_linearised(own_step_rad, other_step_rad)
-        idx = np.arange(STATE_SIZE)
-        self.P[:, idx, idx] += self._q
-        self.P[:, THETA, THETA] += extra[:, 0]
-        self.P[:, THETA_OTHER, THETA_OTHER] += extra[:, 1]
+        p = self._p
+        for i, q in enumerate(self._q):
+            p[i, i] += q
+        p[THETA, THETA] += extra[:, 0]
+        p[THETA_OTHER, THETA_OTHER] += extra[:, 1]
         lost = ~np.asarray(other_known, dtype=bool)
         if lost.any():
             extra = c.other_angle_lost_std_rad ** 2 - c.other_angle_process_std_rad ** 2
@@ -339,39 +427,51 @@ class ScanningEkf:
 
     def _predict_linearised(self, own_step_rad: np.ndarray, other_step_rad: np.ndarray
                             ) -> np.ndarray:
-        """(X1) by linearisation (EKF); returns the extra variance of theta (decoupled)."""
+        """(X1) by linearisation (EKF); returns the extra variance of theta (decoupled).
+
+        P <- F P F^T with F = I + G, G nonzero in rows THETA, E_AZ, E_EL, THETA_OTHER only
+        (rows THETA and THETA_OTHER only when coupled): rows and columns of those four
+        indices change, the rest of P is kept; written as operations along the runs on the
+        (8, 8, R) store (equal to the batched matmul to rounding: ``test_field_ekf_fast``).
+        """
         c = self.config
-        x = self.x
+        x = self._x
         T = c.sample_period_s
         wr2 = c.receiver_width_rad ** 2
         wt2 = c.led_width_rad ** 2
-        e = x[:, ANGLES].copy()
-        d = T * x[:, RATES] - own_step_rad
-        F = np.broadcast_to(self.F, self.P.shape).copy()
+        e = x[ANGLES]
+        d = T * x[RATES] - own_step_rad.T                  # (2, R)
+        other = np.ascontiguousarray(other_step_rad.T)
         g_e = -2.0 * d / wr2
         g_w = -2.0 * T * (e + d) / wr2
-        g_f = 2.0 * other_step_rad / wt2
+        g_f = 2.0 * other / wt2
         extra = np.zeros((self.runs, 2))
-        p_old = self.P
-        # theta sees e through w_rx and f through w_tx; the other's theta the other way round
+        p = self._p
+        rows = {}                              # row -> its G coefficients (6, R), columns 1-6
         for col, (w_e2, w_f2) in enumerate(((wr2, wt2), (wt2, wr2))):
             row = (THETA, THETA_OTHER)[col]
             ge, gw, gf = g_e * wr2 / w_e2, g_w * wr2 / w_e2, g_f * wt2 / w_f2
             if c.couple_gain_to_angles:
-                F[:, row, ANGLES] = ge
-                F[:, row, RATES] = gw
-                F[:, row, OTHER] = gf
+                rows[row] = np.concatenate((ge, gw, gf))
             else:                   # the change of theta as noise, without its correlations
-                extra[:, col] = (np.einsum('ri,rij,rj->r', ge, p_old[:, ANGLES, ANGLES], ge)
-                                 + np.einsum('ri,rij,rj->r', gw, p_old[:, RATES, RATES], gw)
-                                 + np.einsum('ri,rij,rj->r', gf, p_old[:, OTHER, OTHER], gf))
-        # second-order term of the mean: E[2 e.d + |d|^2] adds 2 T tr P_ew + T^2 tr P_ww
-        p_ew = self.P[:, E_AZ, W_AZ] + self.P[:, E_EL, W_EL]
-        p_ww = self.P[:, W_AZ, W_AZ] + self.P[:, W_EL, W_EL]
-        self.x = transition(x, own_step_rad, other_step_rad, T, wr2, wt2)
-        self.x[:, THETA] -= (2.0 * T * p_ew + T * T * p_ww) / wr2
-        self.x[:, THETA_OTHER] -= (2.0 * T * p_ew + T * T * p_ww) / wt2
-        self.P = F @ self.P @ np.swapaxes(F, 1, 2)
+                extra[:, col] = (_quadratic(ge, p, ANGLES) + _quadratic(gw, p, RATES)
+                                 + _quadratic(gf, p, OTHER))
+        # (X1)'s mean, then its second-order term: E[2 e.d + |d|^2] adds 2 T tr P_ew
+        # + T^2 tr P_ww
+        ed = 2.0 * (e[0] * d[0] + e[1] * d[1]) + (d[0] * d[0] + d[1] * d[1])
+        fu = (2.0 * (x[F_AZ] * other[0] + x[F_EL] * other[1])
+              - (other[0] * other[0] + other[1] * other[1]))
+        second = 2.0 * T * (p[E_AZ, W_AZ] + p[E_EL, W_EL]) + T * T * (p[W_AZ, W_AZ]
+                                                                     + p[W_EL, W_EL])
+        moved = x.copy()
+        moved[THETA] += -ed / wr2 + fu / wt2
+        moved[THETA_OTHER] += fu / wr2 - ed / wt2
+        moved[ANGLES] = e + d
+        moved[OTHER] = x[OTHER] - other
+        moved[THETA] -= second / wr2
+        moved[THETA_OTHER] -= second / wt2
+        self._x = moved
+        _congruence(p, rows, T, self._buffer)
         return extra
 
     def _predict_unscented(self, own_step_rad: np.ndarray, other_step_rad: np.ndarray) -> None:
@@ -404,15 +504,13 @@ class ScanningEkf:
         the sample was not used: the caller stacks them for the observability figure.
         """
         c = self.config
-        x = self.x
-        z_hat, jac5 = log_signal_model(x[:, THETA], x[:, ANGLES], own_scan_rad, x[:, OTHER],
-                                       other_scan_rad, c.receiver_width_rad, c.led_width_rad)
-        H = np.zeros((self.runs, STATE_SIZE))
-        H[:, STATIC_PARAMETERS] = jac5
-        usable, y_safe, nis = self._scalar_update(y_v, z_hat, H)
+        x = self._x
+        z_hat, h = _log_signal(x[THETA], x[ANGLES], own_scan_rad, x[OTHER], other_scan_rad,
+                               c.receiver_width_rad, c.led_width_rad)
+        usable, y_safe, nis = self._scalar_update(y_v, z_hat, h, STATIC_PARAMETERS)
         self.nis = nis
         self.updated = usable
-        return np.where(usable[:, None], jac5 * (y_safe / c.noise_std_v)[:, None], 0.0)
+        return np.where(usable, h * (y_safe / c.noise_std_v), 0.0).T
 
     def update_other(self, y_other_v: np.ndarray, other_scan_rad: np.ndarray,
                      own_scan_rad: np.ndarray) -> None:
@@ -420,19 +518,19 @@ class ScanningEkf:
         link, applied before the next prediction): z' = theta' + (2 f.s' - |s'|^2) / w_rx^2
         + (2 e.s - |s|^2) / w_tx^2, its receiver error f, its LED's view of e."""
         c = self.config
-        x = self.x
-        z_hat, jac5 = log_signal_model(x[:, THETA_OTHER], x[:, OTHER], other_scan_rad,
-                                       x[:, ANGLES], own_scan_rad, c.receiver_width_rad,
-                                       c.led_width_rad)
-        H = np.zeros((self.runs, STATE_SIZE))
-        H[:, (THETA_OTHER, F_AZ, F_EL, E_AZ, E_EL)] = jac5
-        usable, _, nis = self._scalar_update(y_other_v, z_hat, H)
+        x = self._x
+        z_hat, h = _log_signal(x[THETA_OTHER], x[OTHER], other_scan_rad, x[ANGLES],
+                               own_scan_rad, c.receiver_width_rad, c.led_width_rad)
+        usable, _, nis = self._scalar_update(y_other_v, z_hat, h, OTHER_PARAMETERS)
         self.nis_other = nis
         self.updated_other = usable
 
-    def _scalar_update(self, y_v: np.ndarray, z_hat: np.ndarray, H: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Gated Kalman update with z = ln y (X2, X4); returns (usable, y, raw NIS or NaN)."""
+    def _scalar_update(self, y_v: np.ndarray, z_hat: np.ndarray, h: np.ndarray,
+                       columns: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gated Kalman update with z = ln y (X2, X4); returns (usable, y, raw NIS or NaN).
+
+        H is ``h`` (5, R) in the state's ``columns`` (0 elsewhere; its first row is 1).
+        """
         c = self.config
         y = np.asarray(y_v, dtype=float)
         usable = np.isfinite(y) & (y > c.min_signal_snr * c.noise_std_v)
@@ -440,19 +538,24 @@ class ScanningEkf:
         y_safe = np.where(usable, y, 1.0)
         r = (c.noise_std_v / y_safe) ** 2 + math.log1p(c.relative_noise_std ** 2)   # (X2)
         innovation = np.log(y_safe) - z_hat
-        PH = np.einsum('rij,rj->ri', self.P, H)
-        s = np.einsum('ri,ri->r', H, PH) + r
+        p = self._p
+        ph = p[:, columns[0]].copy()                       # P H^T, (8, R): H's first entry 1
+        for m in range(1, len(columns)):
+            ph += p[:, columns[m]] * h[m]
+        s = ph[columns[0]] + r
+        for m in range(1, len(columns)):
+            s += h[m] * ph[columns[m]]
         nis = innovation ** 2 / s
         self.innovation_variance = np.where(usable, s, np.nan)   # of the last update
         gate = usable & (nis > c.gate_nis)                                     # (X4)
         self.gated += gate
         s_eff = np.where(gate, innovation ** 2 / c.gate_nis, s)
-        gain = np.where(usable[:, None], PH / s_eff[:, None], 0.0)
-        self.x = self.x + gain * innovation[:, None]
-        updated = gain[:, :, None] * PH[:, None, :]     # two (R, n, n) buffers, not four
-        np.subtract(self.P, updated, out=updated)
-        self.P = np.add(updated, np.swapaxes(updated, 1, 2))
-        self.P *= 0.5
+        gain = np.where(usable, ph / s_eff, 0.0)                  # (8, R)
+        self._x = self._x + gain * innovation
+        # P - K S K^T = P - v v^T with v = P H^T / sqrt(S): exactly symmetric (a product
+        # commutes), equal to the old (A + A^T) / 2 of A = P - gain ph^T to rounding
+        v = np.where(usable, ph / np.sqrt(np.where(usable, s_eff, 1.0)), 0.0)
+        np.subtract(p, np.multiply(v[:, None, :], v[None, :, :], out=self._buffer), out=p)
         return usable, y_safe, np.where(usable, nis, np.nan)                   # (X5)
 
     def angle_std_rad(self) -> np.ndarray:
