@@ -83,6 +83,8 @@ def _drive(config, seed):
         e = e - u + rng.normal(0.0, 1e-4, (RUNS, 2))
         f = f - u_other
         yield fast, ref
+        if k == 10:                # runs whose P lost positive definiteness: S < 0
+            fast.P[:5, THETA, THETA] = -1.0
         if k % 50 == 25:
             mask = rng.random(RUNS) < 0.1
             _copy_state(fast, ref)
@@ -93,7 +95,7 @@ def _drive(config, seed):
 
 
 def _copy_state(fast, ref):
-    ref.variance_before = np.einsum('rii->ri', fast.P).copy()
+    ref.variance_before = np.abs(np.einsum('rii->ri', fast.P))
     ref.x = fast.x.copy()
     ref.P = fast.P.copy()
     for name in ('gated', 'skipped'):
@@ -128,12 +130,14 @@ def _assert_close(fast, ref):
 ])
 def test_fast_filter_equals_the_matmul_filter_step_by_step(changes):
     config = dataclasses.replace(ScanningEkfConfig(initial_rate_std_rad_s=1e-4), **changes)
-    calls = 0
+    calls, negative_s = 0, False
     for fast, ref in _drive(config, seed=17 + len(changes)):
         _assert_close(fast, ref)
+        negative_s |= bool(np.any(getattr(ref, 'innovation_variance', 0.0) < 0.0))
         calls += 1
     assert calls >= 3 * (STEPS - 1)
     assert ref.gated.sum() > 0 and ref.skipped.sum() > 0      # the inputs exercised both
+    assert negative_s
 
 
 def test_covariance_view_writes_through_and_assigns():

@@ -552,10 +552,13 @@ class ScanningEkf:
         s_eff = np.where(gate, innovation ** 2 / c.gate_nis, s)
         gain = np.where(usable, ph / s_eff, 0.0)                  # (8, R)
         self._x = self._x + gain * innovation
-        # P - K S K^T = P - v v^T with v = P H^T / sqrt(S): exactly symmetric (a product
-        # commutes), equal to the old (A + A^T) / 2 of A = P - gain ph^T to rounding
-        v = np.where(usable, ph / np.sqrt(np.where(usable, s_eff, 1.0)), 0.0)
-        np.subtract(p, np.multiply(v[:, None, :], v[None, :, :], out=self._buffer), out=p)
+        # (A + A^T) / 2 of A = P - gain ph^T, as the old code (elementwise: the same values
+        # for the same gain and ph; P - v v^T with v = ph / sqrt S, exactly symmetric in two
+        # passes, was measured to move closed-loop field.yaml runs much further from it)
+        updated = np.multiply(gain[:, None, :], ph[None, :, :], out=self._buffer)
+        np.subtract(p, updated, out=updated)
+        np.add(updated, updated.transpose(1, 0, 2), out=p)
+        p *= 0.5
         return usable, y_safe, np.where(usable, nis, np.nan)                   # (X5)
 
     def angle_std_rad(self) -> np.ndarray:
