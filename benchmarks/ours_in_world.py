@@ -53,35 +53,39 @@ TAN_AGENTS = ('anchor', 'scanning')
 ACQ_AGENTS = ('scanning', 'oracle')
 
 
-def tan_point(scale: float, runs: int):
-    """tan.yaml at one distance of their sweep: (config, start gimbal angles (2, R, 2), d)."""
+def _tan_start(scale: float, runs: int):
+    """Their start draws at one distance: (positions (2, R, 3), start gimbal angles (2, R, 2),
+    d)."""
     theta = np.random.default_rng(DRAW_SEED).uniform(0.0, 360.0, size=(2, runs))
     positions, angles = initial_pointing(np.full(runs, scale), theta, OFFSET_AMPLITUDE_DEG,
                                          'published')
+    return positions, angles, float(np.linalg.norm(positions[1, 0] - positions[0, 0]))
+
+
+def tan_point(scale: float, runs: int):
+    """tan.yaml at one distance of their sweep: (config, start gimbal angles (2, R, 2), d)."""
+    positions, angles, distance = _tan_start(scale, runs)
     params = load_params([TAN], {
         'field.robot_a.motion.position_m': positions[0, 0].tolist(),
         'field.robot_b.motion.position_m': positions[1, 0].tolist(),
         'field.robot_a.motion.attitude_rpy_rad': [0.0, 0.0, 0.0],
         'field.robot_b.motion.attitude_rpy_rad': [0.0, 0.0, 0.0]})
     config = field_config_from_params(params, str(TAN))
-    return config, angles, float(np.linalg.norm(positions[1, 0] - positions[0, 0]))
+    return config, angles, distance
 
 
 def tan_batch(runs: int, scales=SCALES):
     """Every distance of their sweep as runs of one batch: (config, run indices, start gimbal
     angles (2, P R, 2), start positions (2, P R, 3), distances (P,)); distance j is runs
     j R ... (j + 1) R - 1, whose run indices are 0 ... R - 1 again (the same draws and noise
-    at every distance, as a sweep of separate worlds: test_batch_throughput)."""
-    points = [tan_point(scale, runs) for scale in scales]
-    theta = np.random.default_rng(DRAW_SEED).uniform(0.0, 360.0, size=(2, runs))
-    starts = []
-    for scale in scales:
-        positions, _ = initial_pointing(np.full(runs, scale), theta, OFFSET_AMPLITUDE_DEG,
-                                        'published')
-        starts.append(positions)
-    return (points[0][0], np.tile(np.arange(runs), len(scales)),
-            np.concatenate([p[1] for p in points], axis=1), np.concatenate(starts, axis=1),
-            [p[2] for p in points])
+    at every distance, as a sweep of separate worlds: test_batch_throughput). The config is
+    the first distance's (the params are read once: the others differ in the start
+    positions only, given per run)."""
+    config = tan_point(scales[0], runs)[0]
+    starts = [_tan_start(scale, runs) for scale in scales]
+    return (config, np.tile(np.arange(runs), len(scales)),
+            np.concatenate([s[1] for s in starts], axis=1),
+            np.concatenate([s[0] for s in starts], axis=1), [s[2] for s in starts])
 
 
 def run_tan_batch(name: str, runs: int, progress: bool = False, steps: int | None = None,

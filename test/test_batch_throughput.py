@@ -338,3 +338,27 @@ def test_gimbal_buffers_and_limits_equal_the_reference(mode, latency_s):
         for a, b in zip(got, expected):
             np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(fast.rate, slow.rate)
+
+
+def test_tan_batch_reads_the_params_once_with_the_per_distance_inputs():
+    """The benchmark's batch (``benchmarks/ours_in_world.tan_batch``) reads tan.yaml once:
+    its config is the first distance's, its start angles, positions and distances those of
+    every distance's own :func:`tan_point` and draws (as when each distance read its own)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        'ours_in_world', ROOT / 'benchmarks' / 'ours_in_world.py')
+    ours = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ours)
+    runs = 5
+    config, indices, angles, starts, distances = ours.tan_batch(runs)
+    points = [ours.tan_point(scale, runs) for scale in ours.SCALES]
+    assert config == points[0][0] and config != points[1][0]
+    assert np.array_equal(angles, np.concatenate([p[1] for p in points], axis=1))
+    assert distances == [p[2] for p in points]
+    theta = np.random.default_rng(ours.DRAW_SEED).uniform(0.0, 360.0, size=(2, runs))
+    for j, scale in enumerate(ours.SCALES):
+        positions, _ = ours.initial_pointing(np.full(runs, scale), theta,
+                                             ours.OFFSET_AMPLITUDE_DEG, 'published')
+        assert np.array_equal(starts[:, j * runs:(j + 1) * runs], positions)
+    assert np.array_equal(indices, np.tile(np.arange(runs), len(ours.SCALES)))
