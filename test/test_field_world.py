@@ -196,6 +196,23 @@ def test_streams_follow_the_spawn_tree():
                                   expected)
 
 
+@pytest.mark.parametrize('seed, key', [(0, (0, 1)), (2021, (2, 3)), (12345678, ()),
+                                       (7, (1, 4, 9)), (2 ** 32 - 1, (2, 4)),
+                                       (2 ** 40 + 3, (1, 2)), (5, (2 ** 33, 1))])
+def test_run_generators_at_once_equal_one_by_one(seed, key):
+    """The seed words of many runs at once (numpy's SeedSequence mixing on arrays): every
+    generator's state and draws are numpy's (values over 32 bits: numpy's own path)."""
+    runs = [*range(0, 3000, 7), 2 ** 32 - 1, 3, 3]
+    generators = streams.run_generators(seed, runs, key)
+    assert len(generators) == len(runs)
+    for run, generator in zip(runs, generators):
+        reference = streams.run_generator(seed, run, key)
+        assert generator.bit_generator.state == reference.bit_generator.state, run
+        np.testing.assert_array_equal(generator.standard_normal(3),
+                                      reference.standard_normal(3))
+    assert streams.run_generators(seed, [], key) == []
+
+
 def test_agents_share_the_draws():
     """The draws do not depend on what the agents do: two worlds driven by different commands
     give the same gyro readings and encoder noise (common random numbers between agents)."""

@@ -314,7 +314,7 @@ class FieldWorld:
             [(1, streams.BUBBLES), (0, streams.BUBBLES)]
         for direction, key in enumerate(keys):
             self._bubbles[direction] = BubbleEvents(
-                [streams.run_generator(cfg.seed, run, key) for run in self.run_indices],
+                streams.run_generators(cfg.seed, self.run_indices, key),
                 cfg.bubbles.rate_per_s, cfg.bubbles.duration_s,
                 self.block_steps * cfg.sample_period_s)
         if cfg.bubbles.shared:
