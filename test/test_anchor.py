@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from uwoc_ros.core.control import gimbal_frames
 from uwoc_ros.core.control.anchor import (
     AnchorAgent,
     AnchorConfig,
@@ -378,3 +379,49 @@ def test_non_finite_samples_are_counted_and_only_predict():
     assert es.rejected_samples.tolist() == [0, 1]
     np.testing.assert_allclose(es.centre_rad[1], centre[1], atol=1e-15)
     assert not np.allclose(es.centre_rad[0], centre[0])
+
+
+def test_centre_trig_memo_returns_what_computing_again_would():
+    """The centres' cos/sin kept by bits (gimbal_frames.centre_trig): every call of
+    offset_direction and centre_frame_angles equals the formulas without the memo, bit for
+    bit, through hits, misses, more centres than it keeps, in-place changes, -0.0 and NaN."""
+    rng = np.random.default_rng(8)
+
+    def plain_direction(centre, offset):
+        cp, sp = np.cos(centre[:, 0]), np.sin(centre[:, 0])
+        ct, st = np.cos(centre[:, 1]), np.sin(centre[:, 1])
+        ce = np.cos(offset[:, 1])
+        forward, left = ce * np.cos(offset[:, 0]), ce * np.sin(offset[:, 0])
+        up = np.sin(offset[:, 1])
+        along = forward * ct - up * st
+        return np.stack((along * cp - left * sp, along * sp + left * cp, forward * st + up * ct),
+                        axis=-1)
+
+    centres = [rng.uniform(-3.0, 3.0, (50, 2)) for _ in range(6)]
+    centres[0][:3] = [[0.0, -0.0], [-0.0, 0.0], [np.nan, 1.0]]
+    offset = rng.uniform(-0.1, 0.1, (50, 2))
+    direction = rng.normal(size=(50, 3))
+    for k in range(40):
+        centre = centres[k % len(centres) if k < 20 else k % 3]
+        if k % 7 == 3:
+            centre[k % 50, 1] += 1e-3                    # the same array, changed in place
+        assert np.array_equal(gimbal_frames.offset_direction(centre, offset),
+                              plain_direction(centre, offset), equal_nan=True)
+        expected = centre_frame_angles_plain(centre, direction)
+        assert np.array_equal(gimbal_frames.centre_frame_angles(centre, direction), expected,
+                              equal_nan=True)
+    trig = gimbal_frames.centre_trig(centres[1])
+    assert all(not t.flags.writeable for t in trig)
+    single = centres[1].astype(np.float32)              # other dtypes: as they come
+    assert gimbal_frames.centre_trig(single)[0].dtype == np.float32
+
+
+def centre_frame_angles_plain(centre, direction):
+    cp, sp = np.cos(centre[:, 0]), np.sin(centre[:, 0])
+    ct, st = np.cos(centre[:, 1]), np.sin(centre[:, 1])
+    x, y, z = direction[:, 0], direction[:, 1], direction[:, 2]
+    forward = ct * (cp * x + sp * y) + st * z
+    left = -sp * x + cp * y
+    up = -st * (cp * x + sp * y) + ct * z
+    return np.stack((np.arctan2(left, forward), np.arctan2(up, np.hypot(forward, left))),
+                    axis=-1)

@@ -28,6 +28,39 @@ from uwoc_ros.core.world.geometry import azimuth_elevation as gimbal_angles  # n
 from uwoc_ros.core.world.geometry import boresight_body as boresight  # noqa: F401
 
 
+class _TrigMemo:
+    """cos and sin of the last few centres, keyed by their bits (an agent's centre is offset at
+    the end of one step, then inverted and rotated in the next: the same cosines three times).
+    The same bits give the same values (the functions are deterministic), so a hit returns
+    exactly what computing them again would; the arrays are read-only."""
+
+    size = 4
+
+    def __init__(self) -> None:
+        self._entries: list[tuple[np.ndarray, tuple[np.ndarray, ...]]] = []
+
+    def __call__(self, centre_rad: np.ndarray) -> tuple[np.ndarray, ...]:
+        centre = np.asarray(centre_rad)
+        if centre.dtype != np.float64:                   # not kept: computed as it comes
+            return (np.cos(centre[:, 0]), np.sin(centre[:, 0]), np.cos(centre[:, 1]),
+                    np.sin(centre[:, 1]))
+        bits = np.ascontiguousarray(centre).view(np.int64)
+        for key, trig in self._entries:
+            if key.shape == bits.shape and np.array_equal(key, bits):
+                return trig
+        trig = (np.cos(centre[:, 0]), np.sin(centre[:, 0]), np.cos(centre[:, 1]),
+                np.sin(centre[:, 1]))
+        for array in trig:
+            array.flags.writeable = False
+        self._entries.insert(0, (bits.copy(), trig))
+        del self._entries[self.size:]
+        return trig
+
+
+#: ``centre_trig(centre_rad)``: (cos pan, sin pan, cos tilt, sin tilt) of (R, 2) centres.
+centre_trig = _TrigMemo()
+
+
 def offset_direction(centre_rad: np.ndarray, offset_rad: np.ndarray) -> np.ndarray:
     """Direction F(c) b(a, e) of an offset (a, e) applied in the centre frame F(c) (F2).
 
@@ -43,10 +76,7 @@ def offset_direction(centre_rad: np.ndarray, offset_rad: np.ndarray) -> np.ndarr
     ndarray, shape (R, 3)
         Unit vectors in the body frame.
     """
-    cp = np.cos(centre_rad[:, 0])
-    sp = np.sin(centre_rad[:, 0])
-    ct = np.cos(centre_rad[:, 1])
-    st = np.sin(centre_rad[:, 1])
+    cp, sp, ct, st = centre_trig(centre_rad)
     ce = np.cos(offset_rad[:, 1])
     forward = ce * np.cos(offset_rad[:, 0])
     left = ce * np.sin(offset_rad[:, 0])
@@ -132,10 +162,7 @@ def centre_frame_angles(centre_rad: np.ndarray, direction: np.ndarray) -> np.nda
     ndarray, shape (R, 2)
         (a, e) with F(c) b(a, e) parallel to ``direction`` (rad).
     """
-    cp = np.cos(centre_rad[:, 0])
-    sp = np.sin(centre_rad[:, 0])
-    ct = np.cos(centre_rad[:, 1])
-    st = np.sin(centre_rad[:, 1])
+    cp, sp, ct, st = centre_trig(centre_rad)
     x = direction[:, 0]
     y = direction[:, 1]
     z = direction[:, 2]
