@@ -31,6 +31,7 @@ from uwoc_ros.core.control.gimbal_frames import (
     offset_direction,
 )
 from uwoc_ros.core.estimation.anchor_ekf import AnchorEkf, AnchorEkfConfig, anchor_measurement
+from uwoc_ros.core.world.geometry import boresight_body
 from uwoc_ros.core.world.robot_io import RobotObservation
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -381,10 +382,11 @@ def test_non_finite_samples_are_counted_and_only_predict():
     assert not np.allclose(es.centre_rad[0], centre[0])
 
 
-def test_centre_trig_memo_returns_what_computing_again_would():
-    """The centres' cos/sin kept by bits (gimbal_frames.centre_trig): every call of
-    offset_direction and centre_frame_angles equals the formulas without the memo, bit for
-    bit, through hits, misses, more centres than it keeps, in-place changes, -0.0 and NaN."""
+def test_angle_trig_memo_returns_what_computing_again_would():
+    """The angles' cos/sin kept by bits (gimbal_frames.angle_trig): every call of
+    offset_direction, centre_frame_angles and boresight equals the formulas without the memo
+    (boresight: the world's boresight_body), bit for bit, through hits, misses, more arrays
+    than it keeps, in-place changes, -0.0 and NaN."""
     rng = np.random.default_rng(8)
 
     def plain_direction(centre, offset):
@@ -410,10 +412,15 @@ def test_centre_trig_memo_returns_what_computing_again_would():
         expected = centre_frame_angles_plain(centre, direction)
         assert np.array_equal(gimbal_frames.centre_frame_angles(centre, direction), expected,
                               equal_nan=True)
-    trig = gimbal_frames.centre_trig(centres[1])
+        for angles in (centre, offset):
+            assert np.array_equal(gimbal_frames.boresight(angles), boresight_body(angles),
+                                  equal_nan=True)
+        if k % 5 == 0:
+            offset = rng.uniform(-0.1, 0.1, (50, 2))
+    trig = gimbal_frames.angle_trig(centres[1])
     assert all(not t.flags.writeable for t in trig)
     single = centres[1].astype(np.float32)              # other dtypes: as they come
-    assert gimbal_frames.centre_trig(single)[0].dtype == np.float32
+    assert gimbal_frames.angle_trig(single)[0].dtype == np.float32
 
 
 def centre_frame_angles_plain(centre, direction):

@@ -23,24 +23,24 @@ from __future__ import annotations
 import numpy as np
 
 # One definition of the gimbal geometry: the world's (same conventions, F1).
-from uwoc_ros.core.world.geometry import angle_between, cross_norm  # noqa: F401
+from uwoc_ros.core.world.geometry import angle_between, boresight_body, cross_norm  # noqa: F401
 from uwoc_ros.core.world.geometry import azimuth_elevation as gimbal_angles  # noqa: F401
-from uwoc_ros.core.world.geometry import boresight_body as boresight  # noqa: F401
 
 
 class _TrigMemo:
-    """cos and sin of the last few centres, keyed by their bits (an agent's centre is offset at
-    the end of one step, then inverted and rotated in the next: the same cosines three times).
-    The same bits give the same values (the functions are deterministic), so a hit returns
-    exactly what computing them again would; the arrays are read-only."""
+    """cos and sin of the last few (R, 2) angle arrays, keyed by their bits: an agent's centre
+    is offset at the end of one step, then inverted and rotated in the next, and its scan
+    offset is commanded at the end of one step and measured at in the next (the same cosines
+    two or three times). The same bits give the same values (the functions are deterministic),
+    so a hit returns exactly what computing them again would; the arrays are read-only."""
 
-    size = 4
+    size = 8
 
     def __init__(self) -> None:
         self._entries: list[tuple[np.ndarray, tuple[np.ndarray, ...]]] = []
 
-    def __call__(self, centre_rad: np.ndarray) -> tuple[np.ndarray, ...]:
-        centre = np.asarray(centre_rad)
+    def __call__(self, angles_rad: np.ndarray) -> tuple[np.ndarray, ...]:
+        centre = np.asarray(angles_rad)
         if centre.dtype != np.float64:                   # not kept: computed as it comes
             return (np.cos(centre[:, 0]), np.sin(centre[:, 0]), np.cos(centre[:, 1]),
                     np.sin(centre[:, 1]))
@@ -57,8 +57,18 @@ class _TrigMemo:
         return trig
 
 
-#: ``centre_trig(centre_rad)``: (cos pan, sin pan, cos tilt, sin tilt) of (R, 2) centres.
-centre_trig = _TrigMemo()
+#: ``angle_trig(angles_rad)``: (cos, sin of column 0, cos, sin of column 1) of (R, 2) angles.
+angle_trig = _TrigMemo()
+
+
+def boresight(pan_tilt_rad) -> np.ndarray:
+    """:func:`~uwoc_ros.core.world.geometry.boresight_body` (F1), its cosines from
+    :data:`angle_trig` for (R, 2) float arrays (the same operations: the same numbers)."""
+    angles = np.asarray(pan_tilt_rad)
+    if angles.ndim != 2 or angles.shape[1] != 2 or angles.dtype != np.float64:
+        return boresight_body(pan_tilt_rad)
+    cos_pan, sin_pan, cos_tilt, sin_tilt = angle_trig(angles)
+    return np.stack((cos_tilt * cos_pan, cos_tilt * sin_pan, sin_tilt), axis=-1)
 
 
 def offset_direction(centre_rad: np.ndarray, offset_rad: np.ndarray) -> np.ndarray:
@@ -76,11 +86,10 @@ def offset_direction(centre_rad: np.ndarray, offset_rad: np.ndarray) -> np.ndarr
     ndarray, shape (R, 3)
         Unit vectors in the body frame.
     """
-    cp, sp, ct, st = centre_trig(centre_rad)
-    ce = np.cos(offset_rad[:, 1])
-    forward = ce * np.cos(offset_rad[:, 0])
-    left = ce * np.sin(offset_rad[:, 0])
-    up = np.sin(offset_rad[:, 1])
+    cp, sp, ct, st = angle_trig(centre_rad)
+    cos_az, sin_az, ce, up = angle_trig(offset_rad)
+    forward = ce * cos_az
+    left = ce * sin_az
     along = forward * ct - up * st          # component in the plane of pan, before panning
     return np.stack((along * cp - left * sp, along * sp + left * cp, forward * st + up * ct),
                     axis=-1)
@@ -162,7 +171,7 @@ def centre_frame_angles(centre_rad: np.ndarray, direction: np.ndarray) -> np.nda
     ndarray, shape (R, 2)
         (a, e) with F(c) b(a, e) parallel to ``direction`` (rad).
     """
-    cp, sp, ct, st = centre_trig(centre_rad)
+    cp, sp, ct, st = angle_trig(centre_rad)
     x = direction[:, 0]
     y = direction[:, 1]
     z = direction[:, 2]
