@@ -193,6 +193,31 @@ def test_node_reuse_is_bit_identical_to_every_node(monkeypatch, path, overrides,
     _assert_identical(reused, every)
 
 
+@pytest.mark.parametrize('path, overrides, name', [
+    (TAN, TAN_PROTOCOL, 'anchor'), (FIELD, {}, 'oracle')])
+def test_los_azimuth_elevation_kept_by_bits_equals_computing_it(monkeypatch, path, overrides,
+                                                                name):
+    """The LOS's azimuth/elevation kept with its bits (static robots: the same LOS at every
+    sample) equals computing it at every sample, bit for bit; the moving field.yaml pair
+    recomputes it."""
+    kept = field.FieldWorld._los_azimuth_elevation
+    hits = []
+
+    def check(world, robot, los):
+        memo = world._azel_memo[robot]
+        hits.append(memo is not None and np.array_equal(memo[0], los.view(np.int64)
+                                                        if los.flags.c_contiguous else
+                                                        np.ascontiguousarray(los).view(
+                                                            np.int64)))
+        value = kept(world, robot, los)
+        assert np.array_equal(value, field.azimuth_elevation(los), equal_nan=True)
+        return value
+
+    monkeypatch.setattr(field.FieldWorld, '_los_azimuth_elevation', check)
+    _run(_config(path, overrides), name)
+    assert sum(hits) > 0 if path == TAN else sum(hits) == 0, sum(hits)
+
+
 def test_forward_fill_equals_a_loop():
     rng = np.random.default_rng(5)
     for runs, nodes in ((1, 1), (3, 10), (50, 7)):

@@ -259,6 +259,7 @@ class FieldWorld:
         gains = self._gains(psi, self._distance)
         self._last_gains = gains
         self._last_azel = [azimuth_elevation(los_body[i]) for i in (0, 1)]
+        self._azel_memo: list[tuple[np.ndarray, np.ndarray] | None] = [None, None]
         nodes = [np.repeat(g[:, None], q_nodes + 1, axis=1) for g in gains]
         self.gimbal_samples = [GimbalSample(np.zeros((runs, 2)), np.zeros(runs))
                                for _ in (0, 1)]
@@ -446,7 +447,7 @@ class FieldWorld:
         nodes = [np.concatenate((self._last_gains[d][:, None], gains[d]), axis=1)
                  for d in (0, 1)]
         self._last_gains = [g[:, -1] for g in gains]
-        azel_end = [azimuth_elevation(los_body[i][:, -1]) for i in (0, 1)]
+        azel_end = [self._los_azimuth_elevation(i, los_body[i][:, -1]) for i in (0, 1)]
         # the same LOS at the last two nodes (a broadcast view): the same azimuth/elevation
         azel_before = [self._last_azel[i] if q_nodes == 1 else azel_end[i]
                        if shared_along_nodes(los_body[i]) else
@@ -456,6 +457,18 @@ class FieldWorld:
         self.step_index += 1
         return self._finish(nodes, psi_end, [lb[:, -1] for lb in los_body], azel_before,
                             body_rate, window_start, azel_end)
+
+    def _los_azimuth_elevation(self, robot: int, los: np.ndarray) -> np.ndarray:
+        """``azimuth_elevation(los)`` (R, 2) of robot ``robot``'s LOS at the end of the sample,
+        kept with the LOS's bits: a static pair's LOS is the same, bit for bit, at every
+        sample, and the same bits give the same angles (a copy is returned)."""
+        bits = np.ascontiguousarray(los).view(np.int64)
+        memo = self._azel_memo[robot]
+        if memo is not None and memo[0].shape == bits.shape and np.array_equal(memo[0], bits):
+            return memo[1].copy()
+        azel = azimuth_elevation(los)
+        self._azel_memo[robot] = (bits.copy(), azel.copy())
+        return azel
 
     def _channel(self, direction: int, nodes: np.ndarray, window_start: int):
         """Per-sub-step on-level power of one direction through fading and bubbles."""
