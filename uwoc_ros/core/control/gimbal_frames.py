@@ -37,7 +37,7 @@ class _TrigMemo:
     size = 8
 
     def __init__(self) -> None:
-        self._entries: list[tuple[np.ndarray, tuple[np.ndarray, ...]]] = []
+        self._entries: list[tuple[np.ndarray, tuple | None, tuple[np.ndarray, ...]]] = []
 
     def __call__(self, angles_rad: np.ndarray) -> tuple[np.ndarray, ...]:
         centre = np.asarray(angles_rad)
@@ -45,14 +45,15 @@ class _TrigMemo:
             return (np.cos(centre[:, 0]), np.sin(centre[:, 0]), np.cos(centre[:, 1]),
                     np.sin(centre[:, 1]))
         bits = np.ascontiguousarray(centre).view(np.int64)
-        for key, trig in self._entries:
-            if key.shape == bits.shape and np.array_equal(key, bits):
+        ends = (bits.shape, int(bits.flat[0]), int(bits.flat[-1])) if bits.size else None
+        for key, key_ends, trig in self._entries:     # the ends first: a cheap filter
+            if key_ends == ends and np.array_equal(key, bits):
                 return trig
         trig = (np.cos(centre[:, 0]), np.sin(centre[:, 0]), np.cos(centre[:, 1]),
                 np.sin(centre[:, 1]))
         for array in trig:
             array.flags.writeable = False
-        self._entries.insert(0, (bits.copy(), trig))
+        self._entries.insert(0, (bits.copy(), ends, trig))
         del self._entries[self.size:]
         return trig
 
