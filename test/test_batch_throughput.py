@@ -193,6 +193,31 @@ def test_node_reuse_is_bit_identical_to_every_node(monkeypatch, path, overrides,
     _assert_identical(reused, every)
 
 
+@pytest.mark.parametrize('path, overrides, name', [
+    (TAN, TAN_PROTOCOL, 'anchor'), (FIELD, {}, 'oracle')])
+def test_los_azimuth_elevation_kept_by_bits_equals_computing_it(monkeypatch, path, overrides,
+                                                                name):
+    """The LOS's azimuth/elevation kept with its bits (static robots: the same LOS at every
+    sample) equals computing it at every sample, bit for bit; the moving field.yaml pair
+    recomputes it."""
+    kept = field.FieldWorld._los_azimuth_elevation
+    hits = []
+
+    def check(world, robot, los):
+        memo = world._azel_memo[robot]
+        hits.append(memo is not None and np.array_equal(memo[0], los.view(np.int64)
+                                                        if los.flags.c_contiguous else
+                                                        np.ascontiguousarray(los).view(
+                                                            np.int64)))
+        value = kept(world, robot, los)
+        assert np.array_equal(value, field.azimuth_elevation(los), equal_nan=True)
+        return value
+
+    monkeypatch.setattr(field.FieldWorld, '_los_azimuth_elevation', check)
+    _run(_config(path, overrides), name)
+    assert sum(hits) > 0 if path == TAN else sum(hits) == 0, sum(hits)
+
+
 def test_forward_fill_equals_a_loop():
     rng = np.random.default_rng(5)
     for runs, nodes in ((1, 1), (3, 10), (50, 7)):
@@ -338,3 +363,27 @@ def test_gimbal_buffers_and_limits_equal_the_reference(mode, latency_s):
         for a, b in zip(got, expected):
             np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(fast.rate, slow.rate)
+
+
+def test_tan_batch_reads_the_params_once_with_the_per_distance_inputs():
+    """The benchmark's batch (``benchmarks/ours_in_world.tan_batch``) reads tan.yaml once:
+    its config is the first distance's, its start angles, positions and distances those of
+    every distance's own :func:`tan_point` and draws (as when each distance read its own)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        'ours_in_world', ROOT / 'benchmarks' / 'ours_in_world.py')
+    ours = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ours)
+    runs = 5
+    config, indices, angles, starts, distances = ours.tan_batch(runs)
+    points = [ours.tan_point(scale, runs) for scale in ours.SCALES]
+    assert config == points[0][0] and config != points[1][0]
+    assert np.array_equal(angles, np.concatenate([p[1] for p in points], axis=1))
+    assert distances == [p[2] for p in points]
+    theta = np.random.default_rng(ours.DRAW_SEED).uniform(0.0, 360.0, size=(2, runs))
+    for j, scale in enumerate(ours.SCALES):
+        positions, _ = ours.initial_pointing(np.full(runs, scale), theta,
+                                             ours.OFFSET_AMPLITUDE_DEG, 'published')
+        assert np.array_equal(starts[:, j * runs:(j + 1) * runs], positions)
+    assert np.array_equal(indices, np.tile(np.arange(runs), len(ours.SCALES)))

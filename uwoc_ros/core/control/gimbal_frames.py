@@ -23,9 +23,53 @@ from __future__ import annotations
 import numpy as np
 
 # One definition of the gimbal geometry: the world's (same conventions, F1).
-from uwoc_ros.core.world.geometry import angle_between, cross_norm  # noqa: F401
+from uwoc_ros.core.world.geometry import angle_between, boresight_body, cross_norm  # noqa: F401
 from uwoc_ros.core.world.geometry import azimuth_elevation as gimbal_angles  # noqa: F401
-from uwoc_ros.core.world.geometry import boresight_body as boresight  # noqa: F401
+
+
+class _TrigMemo:
+    """cos and sin of the last few (R, 2) angle arrays, keyed by their bits: an agent's centre
+    is offset at the end of one step, then inverted and rotated in the next, and its scan
+    offset is commanded at the end of one step and measured at in the next (the same cosines
+    two or three times). The same bits give the same values (the functions are deterministic),
+    so a hit returns exactly what computing them again would; the arrays are read-only."""
+
+    size = 8
+
+    def __init__(self) -> None:
+        self._entries: list[tuple[np.ndarray, tuple | None, tuple[np.ndarray, ...]]] = []
+
+    def __call__(self, angles_rad: np.ndarray) -> tuple[np.ndarray, ...]:
+        centre = np.asarray(angles_rad)
+        if centre.dtype != np.float64:                   # not kept: computed as it comes
+            return (np.cos(centre[:, 0]), np.sin(centre[:, 0]), np.cos(centre[:, 1]),
+                    np.sin(centre[:, 1]))
+        bits = np.ascontiguousarray(centre).view(np.int64)
+        ends = (bits.shape, int(bits.flat[0]), int(bits.flat[-1])) if bits.size else None
+        for key, key_ends, trig in self._entries:     # the ends first: a cheap filter
+            if key_ends == ends and np.array_equal(key, bits):
+                return trig
+        trig = (np.cos(centre[:, 0]), np.sin(centre[:, 0]), np.cos(centre[:, 1]),
+                np.sin(centre[:, 1]))
+        for array in trig:
+            array.flags.writeable = False
+        self._entries.insert(0, (bits.copy(), ends, trig))
+        del self._entries[self.size:]
+        return trig
+
+
+#: ``angle_trig(angles_rad)``: (cos, sin of column 0, cos, sin of column 1) of (R, 2) angles.
+angle_trig = _TrigMemo()
+
+
+def boresight(pan_tilt_rad) -> np.ndarray:
+    """:func:`~uwoc_ros.core.world.geometry.boresight_body` (F1), its cosines from
+    :data:`angle_trig` for (R, 2) float arrays (the same operations: the same numbers)."""
+    angles = np.asarray(pan_tilt_rad)
+    if angles.ndim != 2 or angles.shape[1] != 2 or angles.dtype != np.float64:
+        return boresight_body(pan_tilt_rad)
+    cos_pan, sin_pan, cos_tilt, sin_tilt = angle_trig(angles)
+    return np.stack((cos_tilt * cos_pan, cos_tilt * sin_pan, sin_tilt), axis=-1)
 
 
 def offset_direction(centre_rad: np.ndarray, offset_rad: np.ndarray) -> np.ndarray:
@@ -43,14 +87,10 @@ def offset_direction(centre_rad: np.ndarray, offset_rad: np.ndarray) -> np.ndarr
     ndarray, shape (R, 3)
         Unit vectors in the body frame.
     """
-    cp = np.cos(centre_rad[:, 0])
-    sp = np.sin(centre_rad[:, 0])
-    ct = np.cos(centre_rad[:, 1])
-    st = np.sin(centre_rad[:, 1])
-    ce = np.cos(offset_rad[:, 1])
-    forward = ce * np.cos(offset_rad[:, 0])
-    left = ce * np.sin(offset_rad[:, 0])
-    up = np.sin(offset_rad[:, 1])
+    cp, sp, ct, st = angle_trig(centre_rad)
+    cos_az, sin_az, ce, up = angle_trig(offset_rad)
+    forward = ce * cos_az
+    left = ce * sin_az
     along = forward * ct - up * st          # component in the plane of pan, before panning
     return np.stack((along * cp - left * sp, along * sp + left * cp, forward * st + up * ct),
                     axis=-1)
@@ -132,10 +172,7 @@ def centre_frame_angles(centre_rad: np.ndarray, direction: np.ndarray) -> np.nda
     ndarray, shape (R, 2)
         (a, e) with F(c) b(a, e) parallel to ``direction`` (rad).
     """
-    cp = np.cos(centre_rad[:, 0])
-    sp = np.sin(centre_rad[:, 0])
-    ct = np.cos(centre_rad[:, 1])
-    st = np.sin(centre_rad[:, 1])
+    cp, sp, ct, st = angle_trig(centre_rad)
     x = direction[:, 0]
     y = direction[:, 1]
     z = direction[:, 2]
