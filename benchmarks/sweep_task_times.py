@@ -5,10 +5,12 @@ by default) is run in this process at ``--runs`` runs (``field``: the 5 m, 2 deg
 other protocols their first point), and its time is multiplied by the number of tasks of its
 class. Printed: each class's time and count, the sum over the grid (one process), that sum
 over ``--jobs`` processes, the sum per pair and per protocol, and the load average before and
-after (docs/field.md, "Timing the 709-task grid").
+after (docs/field.md, "Timing the 709-task grid"). A task that another task of the grid
+duplicates (:func:`uwoc_ros.analysis.sweep.task_key`: the sweep runs it once) is not counted.
+``--agent`` (repeatable) times those pairs' classes only.
 
 Usage: ``python benchmarks/sweep_task_times.py [--runs 100] [--jobs 2] [--grid FILE]
-[--json OUT]``
+[--agent NAME] [--json OUT]``
 """
 
 from __future__ import annotations
@@ -30,7 +32,11 @@ def _representatives(plan: sweep.SweepPlan) -> tuple[dict, dict]:
     """Task count per class, and one task per class."""
     counts: dict[tuple, int] = defaultdict(int)
     chosen: dict[tuple, sweep.SweepTask] = {}
+    seen = set()
     for task in plan.tasks:
+        if sweep.task_key(task) in seen:
+            continue
+        seen.add(sweep.task_key(task))
         point = task.point
         key = (point.protocol, 'off' if point.fading is None else 'on', task.agent)
         counts[key] += 1
@@ -47,8 +53,9 @@ def main() -> None:
     parser.add_argument('--jobs', type=int, default=2)
     parser.add_argument('--grid', default=str(ROOT / 'config' / 'sweep.yaml'))
     parser.add_argument('--json', default=None)
+    parser.add_argument('--agent', action='append', default=None)
     args = parser.parse_args()
-    plan = sweep.plan_sweep(load_grid(args.grid), None, args.runs, None, {})
+    plan = sweep.plan_sweep(load_grid(args.grid), args.agent, args.runs, None, {})
     counts, chosen = _representatives(plan)
     load_before = os.getloadavg()
     times = {}
@@ -64,7 +71,9 @@ def main() -> None:
         by_protocol[key[0]] += count * times.get(key, 0.0)
     total = sum(by_agent.values())
     load_after = os.getloadavg()
-    print(f'\n{len(plan.tasks)} tasks x {args.runs} runs: {total:.0f} s of one process, '
+    distinct = sum(counts.values())
+    print(f'\n{len(plan.tasks)} tasks ({distinct} distinct) x {args.runs} runs: '
+          f'{total:.0f} s of one process, '
           f'{total / args.jobs:.0f} s on {args.jobs} processes; load average (1 min) '
           f'{load_before[0]:.1f} before, {load_after[0]:.1f} after')
     print('by pair: ' + ', '.join(f'{k} {v:.0f} s' for k, v in by_agent.items()))

@@ -102,7 +102,9 @@ def test_mpc_never_exceeds_the_gimbal_limits():
     assert mpc.fallback_count.sum() == flagged == unreachable + other
     assert other <= samples // 200
     assert mpc.saturation_count.sum() == 0          # met by the QP, not by clipping
-    assert mpc.solve_count.sum() >= 200             # constraints were active on many steps
+    # constraints were active on many steps (solved exactly by the batched active-set path,
+    # OSQP for the rest)
+    assert mpc.solve_count.sum() + mpc.active_set_count.sum() >= 200
 
 
 def test_shortcut_equals_no_shortcut():
@@ -122,7 +124,7 @@ def test_shortcut_equals_no_shortcut():
         u_slow = slow.compute(*inputs).command
         worst = max(worst, float(np.max(np.abs(u_fast - u_slow))))
     assert fast.shortcut_count.sum() >= 300
-    assert fast.solve_count.sum() >= 100
+    assert fast.solve_count.sum() + fast.active_set_count.sum() >= 100   # constrained steps
     assert slow.shortcut_count.sum() == 0
     assert worst <= 1e-9
 
@@ -233,11 +235,14 @@ def test_pid_state_restores():
 
 def test_active_set_step_equals_osqp():
     """Closed loops with transients (re-acquisition jumps): steps solved on the previous active
-    set (verified KKT point) give OSQP's u0 (active set off, same inputs) to 1e-8."""
+    set (verified KKT point) give OSQP's u0 (active set off, same inputs, run to 1e-10: at
+    its default 1e-3 polished OSQP is itself only within 3e-7 here) to 1e-8."""
     rng = np.random.default_rng(9)
     runs, steps = 4, 60
     fast = make_field_controller('mpc', SETTINGS, runs)
-    slow = make_field_controller('mpc', field_control_settings({'mpc_active_set': False}), runs)
+    slow = make_field_controller('mpc', field_control_settings({
+        'mpc_active_set': False, 'mpc_eps_abs': 1e-10, 'mpc_eps_rel': 1e-10,
+        'mpc_refine_eps': 1e-10, 'mpc_max_iter': 200000}), runs)
     theta = rng.normal(0.0, 0.15, (runs, 2))
     omega = np.zeros((runs, 2))
     los_rate = np.full((runs, 2), math.radians(5.0))

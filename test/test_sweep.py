@@ -253,6 +253,27 @@ def test_serial_processes_and_dask_give_identical_results(tmp_path):
     assert [s[2]['runs'] for s in serial] == [2] * len(tasks)
 
 
+def test_a_point_two_protocols_share_runs_once_with_the_same_figures(tmp_path, monkeypatch):
+    """``field_margin``'s +0 dB point is the ``field`` point 5 m, 5 °/s, σ_I² 0.1: the sweep
+    runs it once and gives both rows the figures of the task run on its own; every task's
+    row keeps its own grid point, in task order."""
+    grid = write_grid(tmp_path, 'protocols: {a: {params: CONFIG/field.yaml, distance_m: [5], '
+                      'los_rate_deg_s: [5], fading: [0.1]}, b: {params: CONFIG/field.yaml, '
+                      'distance_m: [5], los_rate_deg_s: [5], fading: [0.1], '
+                      'led_margin_db: [0, 1]}}')
+    plan = sweep.plan_sweep(load_grid(grid), ['oracle', 'frozen'], 2, STEPS, {})
+    assert len(plan.tasks) == 6
+    calls = []
+    run_task = sweep.run_task
+    monkeypatch.setattr(sweep, 'run_task', lambda task: calls.append(task) or run_task(task))
+    results = sweep.execute(plan.tasks, jobs=1)
+    assert len(calls) == 4                       # b's +0 dB point is a's point
+    assert [(r.point, r.agent) for r in results] == [(t.point, t.agent) for t in plan.tasks]
+    alone = _scores([run_task(t) for t in plan.tasks])
+    assert _scores(results) == alone
+    assert sweep.cost_hint(plan.tasks[0]) > 0
+
+
 def test_progress_bar_reports_every_task():
     stream = io.StringIO()
     bar = sweep.SweepProgress(3, stream=stream)

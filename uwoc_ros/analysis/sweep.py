@@ -216,24 +216,66 @@ def _dask(tasks: Sequence[SweepTask], scheduler: Any) -> Iterable[tuple[int, Tas
             client.close()
 
 
+def task_key(task: SweepTask) -> tuple:
+    """What a task's figures depend on: two tasks with the same key (e.g. the ``field``
+    point 5 m, 5 °/s, σ_I² 0.1 and ``field_margin``'s +0 dB point) give the same figures."""
+    point = task.point
+    return (task.params_path, repr(sorted(task.scenario_overrides.items())), point.distance_m,
+            point.los_rate_deg_s, point.speed_m_per_s, point.motion, point.water, point.fading,
+            point.led_margin_db, task.agent, task.runs, task.steps, task.pan_range_exceeded)
+
+
+def cost_hint(task: SweepTask) -> float:
+    """A rough relative cost, to start the longest tasks first (fewer idle workers at the
+    end): steps × runs, × 3 for our estimator's pairs, × 2 with fading."""
+    steps = task.steps or 600
+    weight = 3.0 if task.agent.startswith('scanning_') else 1.0
+    return steps * task.runs * weight * (2.0 if task.point.fading is not None else 1.0)
+
+
 def execute(tasks: Sequence[SweepTask], jobs: int = 1, scheduler: Any = None,
             progress: Callable[[int, TaskResult | None], None] | None = None
             ) -> list[TaskResult]:
     """Run the tasks (serially, in ``jobs`` processes or on a Dask scheduler: an address or a
-    ``dask.distributed.Client``); the results in task order, whatever order they finish in."""
+    ``dask.distributed.Client``); the results in task order, whatever order they finish in.
+
+    A task whose :func:`task_key` an earlier task has is not run again: it gets that task's
+    figures under its own grid point. The distinct tasks are started longest first
+    (:func:`cost_hint`); a task's figures depend on nothing but its inputs, so neither
+    changes a figure."""
+    first: dict[tuple, int] = {}
+    unique: list[int] = []
+    copy_of = []
+    for index, task in enumerate(tasks):
+        key = task_key(task)
+        if key not in first:
+            first[key] = index
+            unique.append(index)
+        copy_of.append(first[key])
+    order = sorted(unique, key=lambda i: -cost_hint(tasks[i]))      # stable: ties in order
+    distinct = [tasks[i] for i in order]
     if scheduler is not None:
-        stream = _dask(tasks, scheduler)
-    elif jobs > 1 and len(tasks) > 1:
-        stream = _processes(tasks, min(jobs, len(tasks)))
+        stream = _dask(distinct, scheduler)
+    elif jobs > 1 and len(distinct) > 1:
+        stream = _processes(distinct, min(jobs, len(distinct)))
     else:
-        stream = _serial(tasks)
+        stream = _serial(distinct)
     results: list[TaskResult | None] = [None] * len(tasks)
     if progress is not None:
         progress(0, None)
-    for done, (index, result) in enumerate(stream, start=1):
-        results[index] = result
-        if progress is not None:
-            progress(done, result)
+    copies: dict[int, list[int]] = {}
+    for index, source in enumerate(copy_of):
+        if source != index:
+            copies.setdefault(source, []).append(index)
+    done = 0
+    for position, result in stream:
+        index = order[position]
+        for target in [index, *copies.get(index, [])]:
+            results[target] = result if target == index else TaskResult(
+                tasks[target].point, result.agent, dict(result.scores), 0.0)
+            done += 1
+            if progress is not None:
+                progress(done, results[target])
     return results  # type: ignore[return-value]
 
 

@@ -30,8 +30,12 @@ decides whether the plan meets every row (slacks zero). When it does, it is the 
 (KKT with zero multipliers on every inequality row and c1 on s ≥ 0) and OSQP is not called.
 Runs that the caller declared unused for the step (:meth:`FieldController.skip_unused`: our
 agent holds its centre there, its estimate not trusted) get the plan's command and no solve
-(``skipped_count``); their warm starts are cleared, as they would be stale. Otherwise OSQP,
-set up once per run, only l and u updated, warm-started from the run's last
+(``skipped_count``); their warm starts are cleared, as they would be stale. The other runs
+are solved together, exactly, by the dual active-set method of :mod:`.active_set_batch` (from
+each run's last active set; ``active_set_count``): a verified KKT point, OSQP's polished
+optimum to round-off (``batched = False``: the per-run path, guessed active sets then OSQP,
+kept as the reference). A run it gives up on goes to OSQP, set up at the run's first such
+call, only l and u updated, warm-started from the run's last
 solution (else the plan), polished; a solve that does not end ``solved`` with a finite u(0)
 is replaced by the saturated LQR command and counted (``fallback_count``, status
 ``'fallback:<reason>'``).
@@ -48,6 +52,7 @@ from scipy.linalg import solve_discrete_are
 import scipy.sparse as sp
 
 from uwoc_ros.core.control.active_set import CondensedQp
+from uwoc_ros.core.control.active_set_batch import BatchedActiveSet, rows_sum
 from uwoc_ros.core.control.field_controllers import (
     FieldController,
     register_field_controller,
@@ -60,6 +65,7 @@ FEASIBILITY_TOLERANCE = 1e-9    # scaled units (mrad, mrad/sample): round-off of
 N_STATE = 4                     # [e_pan, ė_pan, e_tilt, ė_tilt]
 ACTIVE_DUAL_TOLERANCE = 1e-7   # |y| above this: the row is in the active set
 N_PARAM = 9                     # p = [x̂ (4, scaled), a (2), λ̇₀ (2), e_max], SI for the last 5
+BATCH_MAX_STEPS = 200           # batched dual active set: steps before a run goes to OSQP
 
 
 class _Rows:
@@ -258,6 +264,7 @@ class FieldMpcController(FieldController):
     """
 
     solve_unused = False
+    batched = True
 
     name = 'mpc'
 
@@ -275,11 +282,7 @@ class FieldMpcController(FieldController):
             'adaptive_rho_interval': 25, 'check_termination': 5, 'warm_starting': True,
             'polish_refine_iter': 5,
         }
-        self.solvers = []
-        for _ in range(runs):
-            solver = osqp.OSQP()
-            solver.setup(qp.P, qp.q, qp.A, qp.l_const, qp.u_const, **self._osqp_settings)
-            self.solvers.append(solver)
+        self.solvers: list[osqp.OSQP | None] = [None] * runs     # set up at a run's first call
         self.shortcut_count = np.zeros(runs, dtype=int)
         self.solve_count = np.zeros(runs, dtype=int)
         self.fallback_count = np.zeros(runs, dtype=int)
@@ -290,9 +293,14 @@ class FieldMpcController(FieldController):
         self.active_set_count = np.zeros(runs, dtype=int)
         self.skipped_count = np.zeros(runs, dtype=int)
         self._unused: np.ndarray | None = None
-        self._rho0 = float(self.solvers[0].settings.rho)
+        self._rho0: float | None = None
         self._rho_moved = np.zeros(runs, dtype=bool)
         self.condensed = CondensedQp(qp, settings.mpc_cone_facets)
+        self.batch = BatchedActiveSet(self.condensed)
+        ineq = qp.rows_ineq
+        self._l_map_t = np.ascontiguousarray(qp.l_map[ineq].T)
+        self._u_map_t = np.ascontiguousarray(qp.u_map[ineq].T)
+        self._l_ineq, self._u_ineq = qp.l_const[ineq], qp.u_const[ineq]
         self._slack_rows = np.arange(qp.row_slack, qp.A.shape[0]) - qp.n_eq
         self._rate_reachable = settings.rate_limit + T * settings.accel_limit + 1e-12
         self._zero_x = np.zeros(qp.n)
@@ -334,9 +342,22 @@ class FieldMpcController(FieldController):
         self.solve_time_s[run] = perf_counter() - started
         return np.clip(lqr, lo, hi)
 
+    def _solver(self, run: int) -> osqp.OSQP:
+        """The run's OSQP problem, set up at its first use (a set-up is ~10 ms and most runs
+        of a sweep never need one; a solver untouched since its set-up is the same whenever
+        it was set up)."""
+        solver = self.solvers[run]
+        if solver is None:
+            qp = self.qp
+            solver = osqp.OSQP()
+            solver.setup(qp.P, qp.q, qp.A, qp.l_const, qp.u_const, **self._osqp_settings)
+            self.solvers[run] = solver
+            self._rho0 = float(solver.settings.rho)
+        return solver
+
     def _set(self, run: int, **values) -> None:
         """Change OSQP settings of one run's solver (vectors only: no refactorisation)."""
-        solver = self.solvers[run]
+        solver = self._solver(run)
         for key, value in values.items():
             setattr(solver.settings, key, value)
         solver._solver.update_settings(solver.settings)
@@ -408,8 +429,13 @@ class FieldMpcController(FieldController):
             return
         solve = ~feasible if skip is None or self.solve_unused else ~feasible & ~skip
         plan = raw.copy() if skip is not None and self.solve_unused else None
-        for run in np.flatnonzero(solve):
-            raw[run] = self._solve(run, p[run], lo[run], hi[run])
+        todo = np.flatnonzero(solve)
+        tried = (self.batched and self.settings.mpc_active_set and todo.size
+                 and not self.forced_failures)     # an injected failure: the per-run path
+        if tried:
+            todo = self._batched_solve(todo, p, raw)
+        for run in todo:
+            raw[run] = self._solve(run, p[run], lo[run], hi[run], not tried)
         if plan is not None:                 # the reference: the same commands as the skip
             raw[skip] = plan[skip]
         for run in np.flatnonzero(feasible):
@@ -422,8 +448,10 @@ class FieldMpcController(FieldController):
             # an unused command is not clipped (nor counted as clipped): inside its interval
             raw[skip] = np.minimum(np.maximum(raw[skip], lo[skip]), hi[skip])
 
-    def _solve(self, run: int, p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """u(0) (2,) of one run from OSQP; the saturated LQR command when it fails."""
+    def _solve(self, run: int, p: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+               active_set: bool = True) -> np.ndarray:
+        """u(0) (2,) of one run: on a guessed active set (``active_set``), else OSQP; the
+        saturated LQR command when it fails."""
         started = perf_counter()
         qp = self.qp
         if np.any(np.abs(self._rate[run]) > self._rate_reachable):
@@ -432,7 +460,7 @@ class FieldMpcController(FieldController):
             return self._fallback(run, p, lo, hi, 'rate_unreachable', started)
         l_vec = qp.l_const + qp.l_map @ p
         u_vec = qp.u_const + qp.u_map @ p
-        if self.settings.mpc_active_set:
+        if active_set and self.settings.mpc_active_set:
             solved = self._active_set_solve(run, p[:N_STATE], l_vec, u_vec)
             if solved is not None:
                 z, y = solved
@@ -443,7 +471,7 @@ class FieldMpcController(FieldController):
                 return z[qp.n_x:qp.n_x + 2] * self._to_si + p[4:6]
         self.solve_count[run] += 1
         self._rho_moved[run] = True
-        engine = self.solvers[run]._solver
+        engine = self._solver(run)._solver
         engine.update_data_vec(q=None, l=l_vec, u=u_vec)
         forced = self.forced_failures > 0
         last = self.last_solution[run]
@@ -484,6 +512,56 @@ class FieldMpcController(FieldController):
         self.last_active[run] = (np.flatnonzero(ineq > ACTIVE_DUAL_TOLERANCE),
                                  np.flatnonzero(ineq < -ACTIVE_DUAL_TOLERANCE))
         return v0
+
+    def _batched_solve(self, runs: np.ndarray, p: np.ndarray, raw: np.ndarray) -> np.ndarray:
+        """The exact optimum for ``runs`` at once by the dual active-set method of
+        :mod:`.active_set_batch`, started from each run's last active set (none: the slacks
+        at zero); ``raw`` set for the runs solved, the others returned (for OSQP).
+
+        A run whose rate no command reaches is left to :meth:`_solve` (its fallback)."""
+        started = perf_counter()
+        reachable = ~np.any(np.abs(self._rate[runs]) > self._rate_reachable, axis=1)
+        left, runs = runs[~reachable], runs[reachable]
+        n, n_rows = runs.size, self.batch.n_rows
+        if n == 0:
+            return left
+        pr = p[runs]
+        x0 = pr[:, :N_STATE]
+        lo = rows_sum(pr, self._l_map_t) + self._l_ineq      # each run's own sums (no BLAS)
+        hi = rows_sum(pr, self._u_map_t) + self._u_ineq
+        upper = np.zeros((n, n_rows), dtype=bool)
+        lower = np.zeros((n, n_rows), dtype=bool)
+        for k, run in enumerate(runs):
+            key = self.last_active[run]
+            if key is None:
+                lower[k, self._slack_rows] = True
+            else:
+                upper[k, key[0]] = lower[k, key[1]] = True
+        solved, w, lam, upper, lower = self.batch.solve(x0, lo, hi, upper, lower,
+                                                        BATCH_MAX_STEPS)
+        retry = np.flatnonzero(~solved)          # e.g. a singular last set: the slacks' set
+        if retry.size:
+            guess = np.zeros((retry.size, n_rows), dtype=bool)
+            guess[:, self._slack_rows] = True
+            ok, w_r, lam_r, up_r, low_r = self.batch.solve(
+                x0[retry], lo[retry], hi[retry], np.zeros_like(guess), guess, BATCH_MAX_STEPS)
+            done = retry[ok]
+            solved[done], w[done], lam[done] = True, w_r[ok], lam_r[ok]
+            upper[done], lower[done] = up_r[ok], low_r[ok]
+        elapsed = (perf_counter() - started) / n
+        n_eq = self.qp.n_eq
+        for k in np.flatnonzero(solved):
+            run = runs[k]
+            z = self.condensed.primal(x0[k], w[k])
+            y = np.zeros(self.qp.A.shape[0])
+            y[n_eq:] = lam[k]
+            self.last_solution[run] = (z, y)
+            self.last_active[run] = (np.flatnonzero(upper[k]), np.flatnonzero(lower[k]))
+            self.active_set_count[run] += 1
+            self.iterations[run] = 0
+            self.solve_time_s[run] = elapsed
+            raw[run] = z[self.qp.n_x:self.qp.n_x + 2] * self._to_si + pr[k, 4:6]
+        return np.sort(np.concatenate((left, runs[~solved])))
 
     def _active_set_solve(self, run: int, x0: np.ndarray, l_vec: np.ndarray,
                           u_vec: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
