@@ -7,6 +7,7 @@ import math
 import numpy as np
 from test_field_control import SETTINGS, random_inputs
 
+from uwoc_ros.core.control.active_set_batch import padded_width
 from uwoc_ros.core.control.field_controllers import make_field_controller
 from uwoc_ros.core.control.field_model import field_control_settings
 
@@ -106,3 +107,56 @@ def test_a_runs_batched_command_does_not_depend_on_the_other_runs():
         alone = make_field_controller('mpc', SETTINGS, 1)
         one = tuple(None if x is None else x[run:run + 1] for x in inputs)
         assert np.array_equal(alone.compute(*one).command[0], u_many[run])
+
+
+def _kkt_residuals(controller, run: int) -> tuple[float, float, float]:
+    """Of the full QP (F1)-(F5) in OSQP's form (P, q, A, l ≤ Az ≤ u, not the condensed one):
+    the worst bound violation, the stationarity residual P z + q + Aᵀ y (equality rows'
+    multipliers by least squares) and the worst multiplier of a row off its bound or of the
+    wrong sign, at the run's last solution."""
+    qp = controller.qp
+    z, y = controller.last_solution[run]
+    p = controller._params[run]
+    lower = qp.l_const + qp.l_map @ p
+    upper = qp.u_const + qp.u_map @ p
+    values = qp.A @ z
+    violation = float(max(np.max(values - upper), np.max(lower - values), 0.0))
+    n_eq = qp.n_eq
+    a_eq = qp.A[:n_eq].toarray()
+    partial = qp.P @ z + qp.q + qp.A[n_eq:].T @ y[n_eq:]
+    y_eq = np.linalg.lstsq(a_eq.T, -partial, rcond=None)[0]
+    stationarity = float(np.max(np.abs(partial + a_eq.T @ y_eq)))
+    ineq = y[n_eq:]
+    at_upper = np.abs(values[n_eq:] - upper[n_eq:]) <= 1e-9
+    at_lower = np.abs(values[n_eq:] - lower[n_eq:]) <= 1e-9
+    wrong = np.where(ineq > 0, ineq * ~at_upper, -ineq * ~at_lower)
+    return violation, stationarity, float(np.max(wrong))
+
+
+def test_batched_points_are_kkt_points_of_the_full_qp():
+    """An independent certificate of exactness: every step the batched path solves, from
+    random states cold and warm, is a KKT point of the uncondensed QP (its bounds met, the
+    stationarity residual and the multipliers off their bounds or of the wrong sign zero),
+    to 1e-9 in QP units."""
+    rng = np.random.default_rng(3)
+    runs = 300
+    controller = make_field_controller('mpc', SETTINGS, runs)
+    checked = 0
+    for step in range(8):
+        before = controller.active_set_count.copy()
+        if step % 2 == 0:
+            controller.reset()
+        controller.compute(*random_inputs(rng, runs, scale=0.05 + 0.1 * step))
+        for run in np.flatnonzero(controller.active_set_count > before):
+            violation, stationarity, wrong = _kkt_residuals(controller, run)
+            assert violation <= 1e-9 and stationarity <= 1e-9 and wrong <= 1e-9, (
+                step, run, violation, stationarity, wrong)
+            checked += 1
+    assert checked >= 1000
+
+
+def test_padded_width_is_a_power_of_two_from_four():
+    """The stack width a working set is padded to depends on its own size only."""
+    counts = [0, 1, 4, 5, 8, 9, 16, 17, 33, 60, 64, 65]
+    assert padded_width(np.array(counts)).tolist() == [4, 4, 4, 8, 8, 16, 16, 32, 64, 64, 64,
+                                                        128]

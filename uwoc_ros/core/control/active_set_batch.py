@@ -3,8 +3,9 @@
 :meth:`~uwoc_ros.core.control.active_set.CondensedQp.solve_on` solves (K2) of
 :mod:`~uwoc_ros.core.control.active_set` for one run and verifies the KKT conditions. Here the
 same primal-dual active-set iteration runs for every run of a step together: each run's
-working set W_r is a row mask, the rows are gathered into a padded stack (R, K) with
-K = max_r |W_r| (padded rows: identity in S, zero residual, so their multiplier is zero), and
+working set W_r is a row mask, the rows are gathered into a padded stack (R, K) with K the
+next power of two ≥ max(|W_r|, 4) (:func:`padded_width`: padded rows are identity in S with
+zero residual, so their multiplier is zero; runs of one K share a stack), and
 
     S_r λ_r = v_u,r[W_r] − b_r[W_r],   v_r = v_u,r − S_full[:, W_r] λ_r                 (B1)
 
@@ -59,9 +60,11 @@ class BatchedActiveSet:
         state is recomputed from (B1) (not updated), and the end point is a verified KKT point.
 
         Every run's figures depend on its own inputs only (not on which other runs share the
-        call): the runs are grouped by |W|, each group's (B1) solved as a stack of
-        |W|-square systems (one LAPACK call per run, the same for any group), and every sum
-        over rows is taken in row order.
+        call): the runs are grouped by their padded width K (:func:`padded_width` of their
+        own |W|), each group's (B1) solved as a stack of K-square systems (one LAPACK call
+        per run, the same for any group), and every sum over rows is taken in row order (a
+        padded row's terms are exact zeros). Grouping by K, not |W|, makes a step a few
+        vectorised calls instead of one per distinct |W|.
 
         Parameters
         ----------
@@ -91,10 +94,11 @@ class BatchedActiveSet:
         live = np.arange(runs)
         for _ in range(max_steps):
             count = (state.upper[live] | state.lower[live]).sum(axis=1)
+            bucket = np.minimum(padded_width(count), self.n_rows)
             still = []
-            for width in np.unique(count):
-                group = live[count == width]
-                still.append(self._step(state, group, int(width)))
+            for width in np.unique(bucket):
+                group = live[bucket == width]
+                still.append(self._step(state, group, int(width), count[bucket == width]))
             live = np.sort(np.concatenate(still)) if still else live[:0]
             if live.size == 0:
                 break
@@ -104,23 +108,30 @@ class BatchedActiveSet:
             state.w[idx] += rows_sum(x0[idx], self.condensed.w_map.T) + self.condensed.w_const
         return solved, state.w, state.lam, state.upper, state.lower
 
-    def _step(self, st: _DualState, group: np.ndarray, width: int) -> np.ndarray:
-        """One step of the runs ``group`` (|W| = ``width``); the runs still going."""
+    def _step(self, st: _DualState, group: np.ndarray, width: int,
+              count: np.ndarray) -> np.ndarray:
+        """One step of the runs ``group`` (|W| = ``count``, padded to ``width``); the runs
+        still going."""
         n = group.size
         take = np.arange(n)[:, None]
         active = st.upper[group] | st.lower[group]
         rows = np.argsort(~active, axis=1, kind='stable')[:, :width]        # in row order
-        up_w = st.upper[group][take, rows]
+        real = np.arange(width)[None, :] < count[:, None]                   # else padding
+        up_w = st.upper[group][take, rows] & real
         side_w = np.where(up_w, 1.0, -1.0)                                   # σ of W's rows
         p, t = st.p[group], st.t[group]
         has_p = p >= 0
         p_col = np.where(has_p, p, 0)
-        s_wp = self.s_full[rows, p_col[:, None]]                             # (n, K)
-        inv, ok = _inverse(self.s_full[rows[:, :, None], rows[:, None, :]])
+        s_wp = np.where(real, self.s_full[rows, p_col[:, None]], 0.0)       # (n, K)
+        S = self.s_full[rows[:, :, None], rows[:, None, :]]
+        S[~(real[:, :, None] & real[:, None, :])] = 0.0
+        S[:, np.arange(width), np.arange(width)] += ~real                   # padding: I
+        inv, ok = _inverse(S)
         bound = np.where(up_w, st.hi[group][take, rows], st.lo[group][take, rows])
-        rhs = st.values_u[group][take, rows] - bound - s_wp * t[:, None]
-        lam_w = (inv * rhs[:, None, :]).sum(axis=2)
-        values = (st.values_u[group] - rows_sum3(lam_w, self.s_full[rows])
+        rhs = np.where(real, st.values_u[group][take, rows] - bound - s_wp * t[:, None], 0.0)
+        lam_w = np.where(real, (inv * rhs[:, None, :]).sum(axis=2), 0.0)
+        used = int(count.max()) if n else 0          # the padding's terms are exact zeros
+        values = (st.values_u[group] - rows_sum3(lam_w[:, :used], self.s_full[rows[:, :used]])
                   - self.s_full[p_col] * t[:, None])
         ok &= np.isfinite(lam_w).all(axis=1) & np.isfinite(values).all(axis=1)
         going = np.zeros(n, dtype=bool)
@@ -149,17 +160,18 @@ class BatchedActiveSet:
         t = np.where(new_p, 0.0, t)
         moving = ok & (has_p | new_p)
         if moving.any():
-            self._move(st, group, rows, side_w, inv, lam_w, values, p, t, moving)
+            self._move(st, group, rows, real, side_w, inv, lam_w, values, p, t, moving)
         going |= moving & ~st.failed[group]
         st.failed[group[~ok]] = True
         return group[going]
 
-    def _move(self, st, group, rows, side_w, inv, lam_w, values, p, t, moving) -> None:
+    def _move(self, st, group, rows, real, side_w, inv, lam_w, values, p, t,
+              moving) -> None:
         """The dual step of the runs with a row p being added: to p's bound (p joins W) or
         to the first row of W whose multiplier reaches zero (it leaves W)."""
         take = np.arange(group.size)
-        s_wp = self.s_full[rows, p[:, None]]
-        u = (inv * s_wp[:, None, :]).sum(axis=2)                              # S_W⁻¹ S_Wp
+        s_wp = np.where(real, self.s_full[rows, p[:, None]], 0.0)
+        u = np.where(real, (inv * s_wp[:, None, :]).sum(axis=2), 0.0)       # S_W⁻¹ S_Wp
         gain = self.s_full[p, p] - (s_wp * u).sum(axis=1)        # > 0 unless p ∈ span W
         sigma = st.side[group]
         bound_p = np.where(sigma > 0, st.hi[group][take, p], st.lo[group][take, p])
@@ -211,6 +223,13 @@ def _inverse(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             except np.linalg.LinAlgError:
                 ok[k] = False
         return out, ok
+
+
+def padded_width(count: np.ndarray) -> np.ndarray:
+    """The width a working set of ``count`` rows is padded to: the next power of two, at
+    least 4 (a run's own count decides it, so its figures do not depend on the others')."""
+    count = np.asarray(count)
+    return np.where(count <= 4, 4, 2 ** np.ceil(np.log2(np.maximum(count, 1))).astype(int))
 
 
 def rows_sum(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -32,11 +32,11 @@ Runs that the caller declared unused for the step (:meth:`FieldController.skip_u
 agent holds its centre there, its estimate not trusted) get the plan's command and no solve
 (``skipped_count``); their warm starts are cleared, as they would be stale. The other runs
 are solved together, exactly, by the dual active-set method of :mod:`.active_set_batch` (from
-each run's last active set; ``active_set_count``): a verified KKT point, OSQP's polished
-optimum to round-off (``batched = False``: the per-run path, guessed active sets then OSQP,
-kept as the reference). A run it gives up on goes to OSQP, set up at the run's first such
-call, only l and u updated, warm-started from the run's last
-solution (else the plan), polished; a solve that does not end ``solved`` with a finite u(0)
+each run's last active set shifted one step along the horizon; ``active_set_count``): a
+verified KKT point, OSQP's polished optimum to round-off (``batched = False``: the per-run
+path, guessed active sets then OSQP, kept as the reference). A run it gives up on goes to
+OSQP, set up at the run's first such call, only l and u updated, warm-started from the run's
+last solution (else the plan), polished; a solve that does not end ``solved`` with a finite u(0)
 is replaced by the saturated LQR command and counted (``fallback_count``, status
 ``'fallback:<reason>'``).
 """
@@ -515,8 +515,10 @@ class FieldMpcController(FieldController):
 
     def _batched_solve(self, runs: np.ndarray, p: np.ndarray, raw: np.ndarray) -> np.ndarray:
         """The exact optimum for ``runs`` at once by the dual active-set method of
-        :mod:`.active_set_batch`, started from each run's last active set (none: the slacks
-        at zero); ``raw`` set for the runs solved, the others returned (for OSQP).
+        :mod:`.active_set_batch`, started from each run's last active set shifted one step
+        along the horizon (:meth:`~.active_set.CondensedQp.shifted`: 18 % fewer dual steps
+        than unshifted on ``field`` 5 m, 2 °/s; none: the slacks at zero); ``raw`` set for
+        the runs solved, the others returned (for OSQP).
 
         A run whose rate no command reaches is left to :meth:`_solve` (its fallback)."""
         started = perf_counter()
@@ -536,7 +538,8 @@ class FieldMpcController(FieldController):
             if key is None:
                 lower[k, self._slack_rows] = True
             else:
-                upper[k, key[0]] = lower[k, key[1]] = True
+                upper[k, self.condensed.shifted(key[0])] = True
+                lower[k, self.condensed.shifted(key[1])] = True
         solved, w, lam, upper, lower = self.batch.solve(x0, lo, hi, upper, lower,
                                                         BATCH_MAX_STEPS)
         retry = np.flatnonzero(~solved)          # e.g. a singular last set: the slacks' set
