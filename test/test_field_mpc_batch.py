@@ -7,7 +7,7 @@ import math
 import numpy as np
 from test_field_control import SETTINGS, random_inputs
 
-from uwoc_ros.core.control.active_set_batch import padded_width
+from uwoc_ros.core.control.active_set_batch import padded_width, rows_sum3
 from uwoc_ros.core.control.field_controllers import make_field_controller
 from uwoc_ros.core.control.field_model import field_control_settings
 
@@ -160,3 +160,17 @@ def test_padded_width_is_a_power_of_two_from_four():
     counts = [0, 1, 4, 5, 8, 9, 16, 17, 33, 60, 64, 65]
     assert padded_width(np.array(counts)).tolist() == [4, 4, 4, 8, 8, 16, 16, 32, 64, 64, 64,
                                                         128]
+
+
+def test_rows_sum3_is_the_sequential_sum_bit_for_bit():
+    """rows_sum3 adds in order of k, for any number of rows: a run's sums are the same alone."""
+    rng = np.random.default_rng(2)
+    for n in (1, 3, 50):
+        for k in (0, 1, 4, 17, 64):
+            a = rng.normal(size=(n, k)) * 10.0 ** rng.uniform(-5, 5, (n, k))
+            b = rng.normal(size=(n, k, 261))
+            loop = np.zeros((n, 261))
+            for i in range(k):
+                loop += a[:, i, None] * b[:, i, :]
+            assert np.array_equal(rows_sum3(a, b), loop)
+            assert np.array_equal(rows_sum3(a[:1], b[:1])[0], loop[0])

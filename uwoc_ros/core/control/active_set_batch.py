@@ -239,8 +239,8 @@ def rows_sum(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def rows_sum3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Σ_k a[r, k] b[r, k, :] in order of k, (n, m)."""
-    out = np.zeros((a.shape[0], b.shape[2]))
-    for k in range(a.shape[1]):
-        out += a[:, k, None] * b[:, k, :]
-    return out
+    """Σ_k a[r, k] b[r, k, :] in order of k, (n, m): one reduction over the middle axis, which
+    numpy adds slice by slice in order of k (not pairwise: the axis is not the inner one), the
+    same bits as the loop ``out += a[:, k, None] * b[:, k, :]`` from zero and for any n
+    (test_rows_sum3_is_the_sequential_sum_bit_for_bit)."""
+    return np.add.reduce(a[:, :, None] * b, axis=1)
