@@ -345,6 +345,22 @@ def test_transmitter_restart_motion_gap_is_scored(tmp_path, ros_domain_id):
     print(note)
 
 
+def _lagging_lockstep_run(tmp_path, ns: str, steps: int, **delay_env: str):
+    """A lockstep lqr graph of ``steps`` run to completion with a node made slow by the test
+    hook in ``delay_env``; (graph, result, bag directory), the channel's completion asserted."""
+    env = dict(os.environ, UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4',
+               PYTHONUNBUFFERED='1', **delay_env)
+    bag = tmp_path / 'bag'
+    graph = Graph(namespace=ns, log_dir=tmp_path / 'logs', bag_dir=bag, env=env,
+                  mode='lockstep', controller='lqr', extra=['-p', f'steps:={steps}'])
+    try:
+        result = graph.run_to_completion(240.0)
+    finally:
+        graph.stop()
+    assert result.stats['channel']['done'], graph.log('channel')[-2000:]
+    return graph, result, bag
+
+
 @pytest.mark.graph
 def test_lagging_transmitter_reports_the_motion_of_every_step_before_it_stops(tmp_path,
                                                                              ros_domain_id):
@@ -355,18 +371,10 @@ def test_lagging_transmitter_reports_the_motion_of_every_step_before_it_stops(tm
     without a gap (before: the tail of the run was lost whenever the transmitter lagged)."""
     from uwoc_ros.analysis.score.bag_score import score_bag
 
-    env = dict(os.environ, UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4',
-               PYTHONUNBUFFERED='1', UWOC_TEST_CLOCK_DELAY_S='0.015')
-    # 300 ticks at 15 ms: the lag at the stop is < 4.5 s, inside take_queued's 5 s
+    # 300 ticks at 15 ms: the lag at the stop is < 4.5 s, inside topics.TRANSMITTER_DRAIN_S
     ns, steps = f'/txlag{SUFFIX}', 300
-    bag, logs = tmp_path / 'bag', tmp_path / 'logs'
-    graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
-                  controller='lqr', extra=['-p', f'steps:={steps}'])
-    try:
-        result = graph.run_to_completion(240.0)
-    finally:
-        graph.stop()
-    assert result.stats['channel']['done'], graph.log('channel')[-2000:]
+    graph, result, bag = _lagging_lockstep_run(tmp_path, ns, steps,
+                                               UWOC_TEST_CLOCK_DELAY_S='0.015')
     transmitter = result.stats['transmitter']
     assert transmitter['received']['clock'] == steps + 1, transmitter
     assert transmitter['published']['motion'] == steps + 1, transmitter
@@ -388,17 +396,9 @@ def test_lagging_recorder_takes_every_queued_message_before_it_closes(tmp_path, 
     lost: a CI-like load did it with no delay at all)."""
     from uwoc_ros.analysis.score.bag_score import score_bag
 
-    env = dict(os.environ, UWOC_SKIP_SETUP='1', FASTDDS_BUILTIN_TRANSPORTS='UDPv4',
-               PYTHONUNBUFFERED='1', UWOC_TEST_WRITE_DELAY_S='0.005')
     ns, steps = f'/reclag{SUFFIX}', 300
-    bag, logs = tmp_path / 'bag', tmp_path / 'logs'
-    graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
-                  controller='lqr', extra=['-p', f'steps:={steps}'])
-    try:
-        result = graph.run_to_completion(240.0)
-    finally:
-        graph.stop()
-    assert result.stats['channel']['done'], graph.log('channel')[-2000:]
+    graph, result, bag = _lagging_lockstep_run(tmp_path, ns, steps,
+                                               UWOC_TEST_WRITE_DELAY_S='0.005')
     assert result.stats['recorder']['closed'], graph.log('recorder')[-2000:]
     gaps = score_bag(bag).topic_gaps
     for name in ('truth', 'photodiode', 'estimate', 'command', 'transmitter/motion'):

@@ -81,6 +81,12 @@ STREAM_DEPTH = 1000
 #: holds ≈ 10 topics × 1000 samples, which it takes in ≈ 10 s on a busy 2-core machine. The
 #: graph runner waits this long plus its stop timeout before it kills the recorder.
 RECORDER_DRAIN_S = 30.0
+#: How long a lockstep transmitter told to stop goes on reporting the clock ticks still
+#: queued (it stops earlier once none arrives for 0.2 s): inside the graph's stop timeout.
+TRANSMITTER_DRAIN_S = 5.0
+#: Each node's drain bound at a stop (the nodes not listed take nothing more): the graph
+#: runner waits this long beyond its stop timeout before it kills the node.
+DRAIN_S = {'recorder': RECORDER_DRAIN_S, 'transmitter': TRANSMITTER_DRAIN_S}
 #: Every stream of the graph.
 STREAM = Qos('reliable', 'volatile', 'keep_last', STREAM_DEPTH)
 #: Set-point schedule and link parameters: latched, a late joiner gets the whole history.

@@ -34,7 +34,7 @@ import sys
 import time
 from typing import Any
 
-from uwoc_ros.contract.topics import RECORDER_DRAIN_S, STATS_PREFIX
+from uwoc_ros.contract.topics import DRAIN_S, STATS_PREFIX
 from uwoc_ros.core.schema import CONTROLLER_NAMES
 from uwoc_ros.graph.args import (
     START_ORDER,
@@ -295,8 +295,8 @@ class Graph:
         """Stop every node in :data:`STOP_ORDER` (recorder last); SIGKILL what hangs.
 
         SIGTERM by default: a node stops cleanly on it from its first moment
-        (:mod:`uwoc_ros.nodes.entry`), and dies silently before that. The recorder is given
-        :data:`RECORDER_DRAIN_S` more to take what is still queued for it."""
+        (:mod:`uwoc_ros.nodes.entry`), and dies silently before that. A node that takes what is
+        still queued for it at a stop is given its :data:`DRAIN_S` more."""
         self.stopping = True
         killed = []
         order = [n for n in STOP_ORDER if n in self.processes]
@@ -305,8 +305,7 @@ class Graph:
             for node in group:
                 self.send(node, signum)
             for node in group:
-                limit = timeout + (RECORDER_DRAIN_S if node == 'recorder' else 0.0)
-                if self.wait_for(node, limit) is None:
+                if self.wait_for(node, timeout + DRAIN_S.get(node, 0.0)) is None:
                     self.processes[node].kill()
                     self.processes[node].wait()
                     killed.append(node)

@@ -12,8 +12,7 @@ from collections.abc import Callable
 import time
 
 
-def take_queued(executor, count: Callable[[], int], quiet_s: float = 0.2,
-                max_s: float = 5.0) -> int:
+def take_queued(executor, count: Callable[[], int], *, quiet_s: float, max_s: float) -> int:
     """Spin ``executor`` until ``count()`` (the messages taken so far) has not changed for
     ``quiet_s`` seconds, at most ``max_s`` seconds.
 
@@ -24,7 +23,8 @@ def take_queued(executor, count: Callable[[], int], quiet_s: float = 0.2,
     count : callable
         Messages taken so far (the node's received counters).
     quiet_s, max_s : float
-        Seconds without a new message that end it, and its bound.
+        Seconds without a new message that end it, and its bound (the node's
+        ``topics.DRAIN_S``, which the graph runner allows for).
 
     Returns
     -------

@@ -188,7 +188,8 @@ class Transmitter(UwocNode):
     def drain(self, timeout_s: float | None = None) -> None:
         """Lockstep: report the clock ticks still queued, then wait for the acknowledgements."""
         if self.mode == 'lockstep':
-            taken = take_queued(self.executor, lambda: self.received.get('clock', 0))
+            taken = take_queued(self.executor, lambda: self.received.get('clock', 0),
+                                quiet_s=0.2, max_s=topics.TRANSMITTER_DRAIN_S)
             if taken:
                 self.get_logger().info(f'stopping: {taken} queued clock tick(s) reported, '
                                        f'last step {self.last_step}')
