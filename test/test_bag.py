@@ -368,6 +368,32 @@ def test_errors(tmp_path: Path) -> None:
         BagReader(tmp_path / 'empty_dir')
 
 
+def test_housekeep_applies_the_intervals_early(tmp_path: Path) -> None:
+    """``housekeep(early_s)`` flushes and rewrites metadata.yaml when they fall due within
+    ``early_s``, not before; bad values and a closed bag are one-line errors."""
+    bag_dir = tmp_path / 'kept'
+    writer = BagWriter(bag_dir, flush_interval_s=10.0, metadata_interval_s=20.0,
+                       background_flush=False)
+    writer.add_topic('/a', 'std_msgs/msg/Float64')
+    writer.write('/a', serialize_message(Float64(data=1.0)), 5)
+    size = writer.path.stat().st_size
+    assert writer.housekeep() == (False, False)
+    assert writer.housekeep(early_s=5.0) == (False, False)
+    assert writer.path.stat().st_size == size                  # the chunk is still open
+    assert writer.housekeep(early_s=10.5) == (True, False)
+    assert writer.path.stat().st_size > size                   # the chunk is on disk
+    assert writer.housekeep(early_s=10.5) == (False, False)    # nothing new to flush
+    assert writer.housekeep(early_s=20.5) == (True, True)
+    info = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())
+    assert info['rosbag2_bagfile_information']['message_count'] == 1
+    for bad in (-0.1, math.nan, math.inf):
+        with pytest.raises(ValueError, match=f'{bag_dir}.*early_s'):
+            writer.housekeep(early_s=bad)
+    writer.close()
+    with pytest.raises(ValueError, match='closed'):
+        writer.housekeep()
+
+
 def test_truncated_copies(written_bag: tuple[Path, list[tuple]], tmp_path: Path) -> None:
     """Every prefix of a bag file reads as a prefix of its messages, flagged truncated."""
     bag_dir, expected = written_bag

@@ -147,6 +147,9 @@ def test_bag_holds_every_message(lockstep_run):
     }
     assert counts == expected
     assert expected['truth'] == 301 and expected['command'] == 301
+    # lockstep has no quiet moment: the recorder's timers do its periodic work
+    assert stats['recorder']['step_ends'] == 0
+    assert not any(stats['recorder']['after_step'].values())
 
 
 def test_per_step_figures_are_typed(lockstep_run):
@@ -381,8 +384,18 @@ def test_realtime_run(tmp_path, graph_env):
     assert channel['steps'] == 40 and channel['done']
     assert channel['run_wall_s'] >= 3.9
     assert channel['deadline_misses'] <= 3
+    # the recorder took the loop topics and did its periodic work when each step's truth came
+    # (half a period after the sample: nodes/quiet.py), and lost none of them
+    recorder = result.stats['recorder']
+    assert recorder['step_ends'] == recorder['received'][f'{RT}/truth'] == 41
+    assert all(recorder['after_step'][work] >= 1 for work in ('flush', 'discovery',
+                                                              'diagnostics'))
     info = bag_info(bag)
     assert info.topics[f'{RT}/truth'].message_count == 41
+    for node, topic in (('channel', 'photodiode'), ('estimator', 'estimate'),
+                        ('controller', 'command')):
+        assert info.topics[f'{RT}/{topic}'].message_count == \
+            result.stats[node]['published'][topic] >= 41, topic
     assert f'{RT}/clock' not in info.topics
     stamps, answers = [], []
     for topic, _, _, msg in read_bag(bag, topics=[f'{RT}/truth', f'{RT}/controller/step']):

@@ -19,11 +19,29 @@ from uwoc_ros.bag.reader import BagReader
 from uwoc_ros.contract import messages as msgs
 from uwoc_ros.contract.topics import ESTIMATE
 from uwoc_ros.graph.runner import Graph
+from uwoc_ros.nodes.quiet import StepEnds
 from uwoc_ros.nodes.recorder import in_namespaces, resolve_namespaces
 
 SUFFIX = f'_{os.getpid()}'
 DISCOVERY_PERIOD_S = 0.1           # config/graph.yaml discovery_period_s
 SAMPLE_PERIOD_S = 0.1              # Δ of the paper scenario (the stamps step by 0.1 s)
+
+
+def test_step_ends_tell_when_the_loop_is_quiet():
+    """The first step end (and the first after a pause) gives no period; then each gives the
+    last interval, and the loop counts as running until two periods have passed."""
+    ends = StepEnds(max_period_s=1.0)
+    assert not ends.running(0.0)
+    assert ends.ended(10.0) is None and not ends.running(10.05)
+    assert ends.ended(10.1) == pytest.approx(0.1)
+    assert ends.running(10.15) and ends.running(10.29) and not ends.running(10.31)
+    assert ends.ended(10.2) == pytest.approx(0.1)
+    assert ends.ended(13.0) is None and not ends.running(13.01)     # a 2.8 s pause: stopped
+    assert ends.ended(13.5) == pytest.approx(0.5) and ends.running(13.9)
+    assert ends.count == 5
+    for bad in (0.0, -1.0, float('nan'), float('inf')):
+        with pytest.raises(ValueError, match='max_period_s'):
+            StepEnds(max_period_s=bad)
 
 
 def test_namespace_matching_is_exact():

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+import math
 import os
 from pathlib import Path
 import threading
@@ -367,6 +368,28 @@ class BagWriter:
             self._check_open()
             self._flush_data()
 
+    def housekeep(self, early_s: float = 0.0) -> tuple[bool, bool]:
+        """Apply the flush and ``metadata.yaml`` intervals now, counting an interval as
+        elapsed when it elapses within ``early_s``.
+
+        An owner with quiet moments (a real-time recorder, just after a step's last message)
+        calls it there with ``early_s`` = the time to its next quiet moment: the flush and the
+        rewrite then happen at most ``early_s`` early, never later than their intervals, and
+        :meth:`write` and the background thread find nothing left to do. Returns (data
+        flushed, ``metadata.yaml`` rewritten).
+
+        Raises
+        ------
+        ValueError
+            If ``early_s`` is negative or not finite, or the bag is closed.
+        """
+        if not 0.0 <= early_s < math.inf:
+            raise ValueError(f'bag {self.bag_dir}: housekeep early_s {early_s!r} is not a '
+                             'finite number >= 0')
+        with self._lock:
+            self._check_open()
+            return self._maybe_flush(time.monotonic() + early_s)
+
     def flush_metadata(self) -> None:
         """Flush the data, then rewrite ``metadata.yaml`` for what is on disk."""
         with self._lock:
@@ -411,14 +434,18 @@ class BagWriter:
         self._writer.flush()
         self._dirty_since = None
 
-    def _maybe_flush(self, now: float) -> None:
-        """Apply the flush and metadata intervals."""
+    def _maybe_flush(self, now: float) -> tuple[bool, bool]:
+        """Apply the flush and metadata intervals: (data flushed, metadata.yaml rewritten)."""
+        flushed = rewritten = False
         if self._dirty_since is not None and now - self._dirty_since >= self._flush_interval:
             self._flush_data()
+            flushed = True
         if (now - self._last_metadata >= self._metadata_interval
                 and self._metadata_count != self._message_count):
             self._flush_data()
             self._write_metadata_yaml()
+            flushed = rewritten = True
+        return flushed, rewritten
 
     def _run_flusher(self) -> None:
         """Background loop: flush and rewrite metadata.yaml on time while the bag is open."""
