@@ -4,9 +4,9 @@ One process, one run, side by side on the same states (issue 17):
 
 * **ours**: p, pid, lqr, mpc and the mpc with ``controller.mpc.shortcut`` off, each in a
   1200-step closed loop (``simulate``, seed 0). A step is timed as the controller node runs
-  it (``uwoc_ros/nodes/controller.py``, ``process``): x̂ written into the node's preallocated
-  (1, 3) array from the message's three floats, ``Controller.compute(x̂, r)`` with the
-  schedule's own [[r2, r3]] array, the command read as a float.
+  it (``uwoc_ros/nodes/controller.py``, ``process``): ``Controller.compute_one`` on the
+  message's three floats and the schedule entry's two (kept as floats by the node), the
+  command returned as a float.
 * **the same QP in cvxpy**, the model of ``test/mpc_reference.py`` (the tests' exact
   reference, vectorised constraints, ``cp.Parameter`` for the state and the step's bounds:
   DPP, built once and re-solved), fed the MPC's own states of that run (x̂_k, r_k and its BER
@@ -61,7 +61,6 @@ class NodePath(Controller):
         self.inner = inner
         self.name = inner.name
         self.batch = inner.batch
-        self.buffer = np.zeros((1, 3))       # the node's estimate_buffer
         self.wall_s: list[float] = []
         self.cpu_s: list[float] = []
         self.commands: list[float] = []
@@ -74,16 +73,15 @@ class NodePath(Controller):
 
     def compute(self, estimate, setpoint):
         x, y, z = estimate.tolist()[0]       # the message's three floats
-        buffer = self.buffer
+        r2, r3 = setpoint.tolist()[0]        # the schedule entry's floats (held by the node)
+        inner = self.inner
         cpu_started = time.thread_time()
         started = time.perf_counter()
-        buffer[0, 0], buffer[0, 1], buffer[0, 2] = x, y, z
-        out = self.inner.compute(buffer, setpoint)
-        command = float(out.command[0])
+        command = inner.compute_one(x, y, z, r2, r3)
         self.wall_s.append(time.perf_counter() - started)
         self.cpu_s.append(time.thread_time() - cpu_started)
         self.commands.append(command)
-        return out
+        return inner.output
 
 
 def run_ours(scenario, name: str, steps: int):

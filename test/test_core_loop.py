@@ -265,9 +265,10 @@ def _loop_inputs(steps, seed):
 @pytest.mark.parametrize('clip', [False, True])
 @pytest.mark.parametrize('name', ['p', 'pid', 'lqr', 'mpc', 'mirror'])
 def test_one_row_path_equals_the_batch_path(scenario, name, clip):
-    """A controller of one row (floats, the node's path) gives what each row of a batch gives
-    (arrays): commands, flags and statuses, after a bumpless start and through non-finite
-    inputs, with and without clipping (PID anti-windup)."""
+    """A controller of one row gives what each row of a batch gives (arrays), through its
+    arrays (``compute``) and through floats (``compute_one``, the node's path): commands,
+    flags and statuses, after a bumpless start and through non-finite inputs, with and
+    without clipping (PID anti-windup)."""
     scn = scenario.with_overrides(**{'controller.clip_to_u_max': clip})
 
     def build(batch):
@@ -277,10 +278,12 @@ def test_one_row_path_equals_the_batch_path(scenario, name, clip):
     inputs = [_loop_inputs(steps, seed) for seed in range(3)]
     batch = build(3)
     singles = [build(1) for _ in inputs]
+    floats = [build(1) for _ in inputs]
     start = np.array([[5.0, 1.0, 0.5]] * 3), np.zeros((3, 2)), np.array([0.3, -0.2, 0.1])
     batch.reset(*start)
-    for row, single in enumerate(singles):
+    for row, (single, by_floats) in enumerate(zip(singles, floats)):
         single.reset(start[0][row:row + 1], start[1][row:row + 1], start[2][row:row + 1])
+        by_floats.reset(start[0][row:row + 1], start[1][row:row + 1], start[2][row:row + 1])
     worst, clipped, statuses = 0.0, 0, set()
     for k in range(steps):
         estimate = np.array([e[k] for e, _ in inputs])
@@ -292,6 +295,12 @@ def test_one_row_path_equals_the_batch_path(scenario, name, clip):
                         abs(one.raw[0] - out.raw[row]))
             assert one.status[0] == out.status[row], (k, row)
             assert one.violated[0] == out.violated[row] and one.clipped[0] == out.clipped[row]
+            command = floats[row].compute_one(*estimate[row].tolist(), *setpoint[row].tolist())
+            again = floats[row].output
+            assert type(command) is float and command == one.command[0], (k, row)
+            assert again.raw[0] == one.raw[0] and again.command[0] == command
+            assert again.status[0] == one.status[0] and again.violated[0] == one.violated[0]
+            assert again.clipped[0] == one.clipped[0]
         clipped += int(out.clipped.sum())
         statuses.update(out.status)
     assert worst <= 1e-12

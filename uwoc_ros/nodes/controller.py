@@ -101,6 +101,7 @@ class ControllerNode(UwocNode):
         self.schedule_counts: dict[int, int] = {}
         self.active: list[tuple[int, float, float]] | None = None
         self.active_setpoints: list[np.ndarray] = []     # [[r2, r3]] per active entry
+        self.active_setpoint_floats: list[tuple[float, float]] = []   # the same as floats
         self.estimate_buffer = np.zeros((1, 3))          # x̂_k, filled in place every step
         self.pending: list = []        # estimates waiting for a complete schedule
         self.last_estimate = None
@@ -222,15 +223,20 @@ class ControllerNode(UwocNode):
         """Make ``entries`` (stamp, r2, r3), sorted by stamp, the schedule in force."""
         self.active = entries
         self.active_setpoints = [np.array([[r2, r3]]) for _, r2, r3 in entries]
+        self.active_setpoint_floats = [(float(r2), float(r3)) for _, r2, r3 in entries]
 
     def setpoint_at(self, stamp: int) -> np.ndarray:
         """[[r2, r3]] of the active schedule entry with the latest stamp ≤ ``stamp`` (the
         schedule's own array: read only)."""
+        return self.active_setpoints[self.active_entry(stamp)]
+
+    def active_entry(self, stamp: int) -> int:
+        """Index of the active schedule entry with the latest stamp ≤ ``stamp`` (0 if none)."""
         chosen = 0
         for index, entry in enumerate(self.active):
             if entry[0] <= stamp:
                 chosen = index
-        return self.active_setpoints[chosen]
+        return chosen
 
     # ---- control ---------------------------------------------------------------------------
 
@@ -277,7 +283,8 @@ class ControllerNode(UwocNode):
         """One core call: ``compute(x̂_k, r_k)``; publish the command and its figures."""
         stamp, x_hat = msgs.unpack_estimate(msg, self.dt)
         self.estimate_stamps.tick(stamp, self.get_clock().now().nanoseconds)
-        setpoint = self.setpoint_at(stamp)
+        entry = self.active_entry(stamp)
+        setpoint = self.active_setpoints[entry]
         if not self.checkpoint_checked:
             self.checkpoint_checked = True
             self.restore_checkpoint(stamp)
@@ -285,21 +292,23 @@ class ControllerNode(UwocNode):
             self.gate_armed = self.mode == 'lockstep' and stamp > self.t0_ns
         if self.gate(stamp, x_hat, msgs.unpack_covariance(msg, self.dt), setpoint):
             return     # (the buffer keeps the last trusted estimate for the stale watchdog)
-        estimate = self.estimate_buffer
-        estimate[0, 0], estimate[0, 1], estimate[0, 2] = x_hat
+        x1, x2, x3 = x_hat
+        r2, r3 = self.active_setpoint_floats[entry]
         if self.bearing_on_branch:
-            estimate[0, 1] = bearing_on_setpoint_branch(estimate[0, 1], float(setpoint[0, 0]))
+            x2 = bearing_on_setpoint_branch(x2, r2)
         started = time.perf_counter()
         if self.test_delay_s:
             time.sleep(self.test_delay_s)
-        out = self.ctrl.compute(estimate, setpoint)
+        command = self.ctrl.compute_one(x1, x2, x3, r2, r3)       # the floats' path
         elapsed = time.perf_counter() - started
-        command = float(out.command[0])
-        self.last_estimate, self.last_setpoint, self.last_command = estimate, setpoint, command
-        self.last_step_stamp = stamp
         self.publish('command', msgs.pack_command(stamp, command, self.dt,
                                                   self.frame(topics.COMMAND)))
         self.command_rate.tick()
+        estimate = self.estimate_buffer     # for a controller switch (bumpless) and the watchdog
+        estimate[0, 0], estimate[0, 1], estimate[0, 2] = x1, x2, x3
+        self.last_estimate, self.last_setpoint, self.last_command = estimate, setpoint, command
+        self.last_step_stamp = stamp
+        out = self.ctrl.output
         # The command has gone. Everything the figures need is taken now: the controller's
         # buffers belong to the next step by the time they are published.
         figures = self.ctrl.diagnostics()

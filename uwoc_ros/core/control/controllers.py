@@ -9,7 +9,8 @@ command out.
 
 The step is thin (issue 17): :meth:`Controller.compute` allocates no arrays, validates only
 the shapes, and writes into the controller's preallocated :class:`ControlOutput`; with one row (a
-ROS node, a single run) the law runs on Python floats. Figures beyond the command
+ROS node, a single run) the law runs on Python floats, and :meth:`Controller.compute_one` takes
+and returns floats (the node's path: no array on the way). Figures beyond the command
 (:meth:`Controller.diagnostics`, e.g. the MPC's solve time) are assembled only when someone
 asks for them. A new controller implements :meth:`Controller.raw_command` (the batch law into
 a given array) and registers itself (:func:`register_controller`); ``raw_command_one`` (the
@@ -43,7 +44,8 @@ class ControlOutput:
 
     The arrays and the status list are allocated once, with the controller, and overwritten
     by its next ``compute``: copy what you keep (``out.command.copy()``). ``compute`` returns
-    the same object every time.
+    the same object every time. After :meth:`Controller.compute_one` (the float path of one
+    row) the arrays are written when one of them is first read.
 
     Attributes
     ----------
@@ -59,15 +61,46 @@ class ControlOutput:
         ``'ok'`` or a reason per row (e.g. ``'nonfinite_input'``, an MPC fallback).
     """
 
-    __slots__ = ('command', 'raw', 'violated', 'clipped', 'status', '_controller')
+    __slots__ = ('_command', '_raw', '_violated', '_clipped', 'status', '_controller',
+                 '_pending')
 
     def __init__(self, controller: Controller, batch: int) -> None:
-        self.command = np.zeros(batch)
-        self.raw = np.zeros(batch)
-        self.violated = np.zeros(batch, dtype=bool)
-        self.clipped = np.zeros(batch, dtype=bool)
+        self._command = np.zeros(batch)
+        self._raw = np.zeros(batch)
+        self._violated = np.zeros(batch, dtype=bool)
+        self._clipped = np.zeros(batch, dtype=bool)
         self.status = ['ok'] * batch
         self._controller = controller
+        self._pending: tuple[float, float, bool, bool] | None = None
+
+    def _arrays(self) -> None:
+        """Write the one-row results of the float path into the arrays."""
+        pending, self._pending = self._pending, None
+        self._command[0], self._raw[0], self._violated[0], self._clipped[0] = pending
+
+    @property
+    def command(self) -> np.ndarray:
+        if self._pending is not None:
+            self._arrays()
+        return self._command
+
+    @property
+    def raw(self) -> np.ndarray:
+        if self._pending is not None:
+            self._arrays()
+        return self._raw
+
+    @property
+    def violated(self) -> np.ndarray:
+        if self._pending is not None:
+            self._arrays()
+        return self._violated
+
+    @property
+    def clipped(self) -> np.ndarray:
+        if self._pending is not None:
+            self._arrays()
+        return self._clipped
 
     @property
     def diagnostics(self) -> dict[str, Any]:
@@ -142,6 +175,7 @@ class Controller(ABC):
         # the one-row path of a law that has only the batch form
         self._float_law = type(self).raw_command_one is not Controller.raw_command_one
         self._zero_estimate, self._zero_setpoint = np.zeros((1, 3)), np.zeros((1, 2))
+        self._one_estimate, self._one_setpoint = np.zeros((1, 3)), np.zeros((1, 2))
         self._one_raw = np.zeros(1)
 
     def reset(self, estimate=None, setpoint=None, last_command=None) -> None:
@@ -238,10 +272,25 @@ class Controller(ABC):
             self._compute_batch(estimate, setpoint)
         return self.output
 
+    def compute_one(self, x1: float, x2: float, x3: float, r2: float, r3: float) -> float:
+        """The command for one estimate [x̂1, x̂2, x̂3] and set-point [r2, r3] given as
+        floats: :meth:`compute` of a batch-1 controller without its arrays (a ROS node's
+        path: the message's floats in, the command's float out).
+
+        The same law, bound handling and statuses as :meth:`compute`; :attr:`output` holds
+        the step's results (its arrays are written when first read). No checks: the caller
+        passes floats to a controller of batch 1.
+        """
+        return self._step_one(x1, x2, x3, r2, r3, None, None)
+
     def _compute_one(self, estimate: np.ndarray, setpoint: np.ndarray) -> None:
-        out = self.output
         (x1, x2, x3), = estimate.tolist()
         (r2, r3), = setpoint.tolist()
+        self._step_one(x1, x2, x3, r2, r3, estimate, setpoint)
+
+    def _step_one(self, x1: float, x2: float, x3: float, r2: float, r3: float,
+                  estimate: np.ndarray | None, setpoint: np.ndarray | None) -> float:
+        out = self.output
         # a finite sum has finite terms; an overflowing one is settled term by term
         finite_in = ((x1 + x2 + x3 + r2 + r3) * 0.0 == 0.0
                      or (isfinite(x1) and isfinite(x2) and isfinite(x3) and isfinite(r2)
@@ -252,6 +301,10 @@ class Controller(ABC):
         if self._float_law:
             raw = self.raw_command_one(x1, x2 - r2, x3 - r3, r2)
         else:
+            if estimate is None:
+                estimate, setpoint = self._one_estimate, self._one_setpoint
+                estimate[0, 0], estimate[0, 1], estimate[0, 2] = x1, x2, x3
+                setpoint[0, 0], setpoint[0, 1] = r2, r3
             raw = self._raw_one_from_batch(estimate, setpoint, finite_in)
         if not finite_in:
             out.status[0], raw = 'nonfinite_input', 0.0
@@ -265,9 +318,9 @@ class Controller(ABC):
         else:
             command = raw
         clipped = violated and self.clip
-        out.command[0], out.raw[0], out.violated[0], out.clipped[0] = (command, raw, violated,
-                                                                       clipped)
+        out._pending = (command, raw, violated, clipped)
         self._after_command_one(clipped)
+        return command
 
     def _compute_batch(self, estimate: np.ndarray, setpoint: np.ndarray) -> None:
         out = self.output
