@@ -104,8 +104,7 @@ class ControllerNode(UwocNode):
         self.active_setpoint_floats: list[tuple[float, float]] = []   # the same as floats
         self.estimate_buffer = np.zeros((1, 3))          # x̂_k, filled in place every step
         self.pending: list = []        # estimates waiting for a complete schedule
-        self.last_estimate = None
-        self.last_setpoint = None
+        self.last_estimate = self.last_setpoint = None
         self.last_command = None
         self.last_step_stamp = None
         self.dt_ns = topics.period_ns(self.scn.sample_period_s)
