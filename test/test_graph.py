@@ -382,6 +382,7 @@ def test_realtime_run(tmp_path, graph_env):
     result, bag, _ = run_pair(tmp_path, graph_env, RT, params=[params], mode='realtime')
     channel = result.stats['channel']
     assert channel['steps'] == 40 and channel['done']
+    assert channel['start_missing'] == []       # every match seen: no start timeout waited
     assert channel['run_wall_s'] >= 3.9
     assert channel['deadline_misses'] <= 3
     # the recorder took the loop topics and did its periodic work when each step's truth came

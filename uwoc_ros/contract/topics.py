@@ -38,6 +38,11 @@ from uwoc_ros.core.units import PER_S, PER_S2, SAME
 NODES = ('transmitter', 'channel', 'estimator', 'controller', 'recorder')
 #: The node that records every topic of its namespace.
 RECORDER = 'recorder'
+#: The recorder's hidden node for the loop topics in real time (``nodes/recorder.py``): its
+#: subscriptions are the recorder's.
+RECORDER_LOOP_NODE = '_recorder_loop'
+#: ROS node name → the graph node it belongs to, for the names that differ.
+GRAPH_NODE_OF = {RECORDER_LOOP_NODE: RECORDER}
 #: Prefix of the one JSON line every node prints on stdout at exit (read by the graph runner).
 STATS_PREFIX = 'UWOC_STATS '
 NS_PER_S = 1_000_000_000

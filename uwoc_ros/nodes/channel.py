@@ -131,6 +131,7 @@ class Channel(UwocNode):
         self.started = False
         self.done = False
         self.wait_started = time.monotonic()
+        self.start_missing: list[str] | None = None    # what step 0 started without
         self.run_started = 0.0
         self.run_wall_s = 0.0
         # Loop latency (issue 7): steady-clock time from publishing photodiode k to the arrival
@@ -176,7 +177,8 @@ class Channel(UwocNode):
             return self.resolve_topic_name(topic)
 
         def nodes(infos) -> set[str]:
-            return {i.node_name for i in infos if i.node_namespace == ns}
+            return {topics.GRAPH_NODE_OF.get(i.node_name, i.node_name) for i in infos
+                    if i.node_namespace == ns}
 
         for node, names in _PUBLISHED_BY.items():
             if node in self.expected:
@@ -216,6 +218,7 @@ class Channel(UwocNode):
         waited = time.monotonic() - self.wait_started
         if missing and waited < self.get_parameter('start_timeout_s').value:
             return
+        self.start_missing = missing
         if missing:
             self.get_logger().warning(f'starting after {waited:.1f} s without: '
                                       f'{", ".join(missing)}')
@@ -578,7 +581,8 @@ class Channel(UwocNode):
                       'late_commands': self.late_commands, 'done': self.done,
                       'rejected_commands': dict(self.rejected_commands),
                       'duplicate_commands': self.duplicate_commands,
-                      'resumed_from': self.resumed_from})
+                      'resumed_from': self.resumed_from,
+                      'start_missing': self.start_missing})
         stats.update(latency_summary(self.latencies_ns))
         stats['latency_worst_ms'] = latency_worst(self.latencies_ns)
         return stats

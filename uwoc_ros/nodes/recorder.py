@@ -145,7 +145,7 @@ class Recorder(UwocNode):
         self.loop_callbacks = 0
         if self.mode == 'realtime':
             self.loop_node = rclpy.create_node(
-                f'_{self.get_name()}_loop', namespace=self.get_namespace(),
+                topics.RECORDER_LOOP_NODE, namespace=self.get_namespace(),
                 context=self.context, use_global_arguments=False, enable_rosout=False,
                 start_parameter_services=False)
             self.loop_executor = SingleThreadedExecutor(context=self.context)
