@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+import random
 import signal
 import subprocess
 import sys
@@ -28,6 +29,8 @@ from std_msgs.msg import Float64
 import yaml
 
 from uwoc_ros.bag import schemas as bagschemas
+from uwoc_ros.bag.block_yaml import block_yaml, cached_scalar
+from uwoc_ros.bag.metadata import dump_yaml, pyyaml_dump
 from uwoc_ros.bag.reader import BagReader, bag_info, read_bag, read_raw
 from uwoc_ros.bag.schemas import message_definition, type_hash
 from uwoc_ros.bag.writer import BagWriter
@@ -392,6 +395,46 @@ def test_housekeep_applies_the_intervals_early(tmp_path: Path) -> None:
     writer.close()
     with pytest.raises(ValueError, match='closed'):
         writer.housekeep()
+
+
+def _random_document(rng: random.Random, depth: int = 0) -> Any:
+    words = ['', 'a', '123', '1.5', 'true', 'no', '~', 'null', 'a: b', '- x', ' x', 'x ',
+             '#c', "it's", '"q"', 'é ü', '/lat/photodiode', 'RIHS01_5a8a', 'keep_last', '0x1f',
+             '2026-12-22', '@at', 'a,b', '[x]', '{y}', '*ref', '&anc', '!tag', '%p', '`b']
+    kind = rng.random()
+    if depth >= 3 or kind < 0.45:
+        return rng.choice([None, True, False, 0, -7, 9223372036854775807, rng.choice(words)])
+    if kind < 0.75:
+        return {f'k{rng.randrange(6)}_{n}': _random_document(rng, depth + 1)
+                for n in range(rng.randrange(0, 4))}
+    items = [_random_document(rng, depth + 1) for _ in range(rng.randrange(0, 4))]
+    return [item for item in items if not isinstance(item, list) or not item]
+
+
+def test_fast_metadata_yaml_is_pyyaml_text(written_bag: tuple[Path, list[tuple]]) -> None:
+    """The fast emitter writes PyYAML's text: on the bag's metadata and QoS profiles, and on
+    random documents of nested mappings, sequences and awkward strings (those it declines
+    go to PyYAML)."""
+    bag_dir, _ = written_bag
+    info = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())
+    profiles = info['rosbag2_bagfile_information']['topics_with_message_count'][0][
+        'topic_metadata']['offered_qos_profiles']
+    for document in (info, profiles, info['rosbag2_bagfile_information']):
+        fast = block_yaml(document, cached_scalar(pyyaml_dump))
+        assert fast is not None and fast == pyyaml_dump(document)
+    assert (bag_dir / 'metadata.yaml').read_text() == pyyaml_dump(info)
+    rng = random.Random(7)
+    written = 0
+    for _ in range(2000):
+        document = _random_document(rng)
+        fast = block_yaml(document, cached_scalar(pyyaml_dump))
+        if fast is not None:
+            written += 1
+            assert fast == pyyaml_dump(document), document
+        assert dump_yaml(document) == pyyaml_dump(document)
+    assert written >= 500
+    assert block_yaml({'k': 1.5}, cached_scalar(pyyaml_dump)) is None       # left to PyYAML
+    assert block_yaml({'k': 'two\nlines'}, cached_scalar(pyyaml_dump)) is None
 
 
 def test_truncated_copies(written_bag: tuple[Path, list[tuple]], tmp_path: Path) -> None:
