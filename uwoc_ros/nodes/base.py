@@ -366,16 +366,12 @@ class UwocNode(Node, ManagedNode, CheckpointFiles):
         (the loop's nodes) publishes its health with the next step's deferred work, between two
         samples rather than while the loop waits for it; at once if no step deferred any since
         the last tick (no loop running)."""
-        if self.steps_running() and not self._health_due:
+        if self.mode == 'realtime' and self._deferred_timer is not None and \
+                not self._health_due:
             self._health_due = True
             return
         self._health_due = False
         self.publish_health()
-
-    def steps_running(self) -> bool:
-        """Whether a real-time loop's next step will publish a pending health update (here: a
-        node that defers work every step); the recorder answers from its step ends."""
-        return self.mode == 'realtime' and self._deferred_timer is not None
 
     def publish_health(self, force: bool = False) -> None:
         """One ``/diagnostics`` array: the checks, then the node's own statuses. A timer call

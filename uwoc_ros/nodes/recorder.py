@@ -161,7 +161,7 @@ class Recorder(UwocNode):
     def _discovery_timer(self) -> None:
         """Discover and take the loop topics, unless a running loop's next step end will
         (:meth:`after_step`)."""
-        if not self.steps_running():
+        if not self.step_ends.running(time.monotonic()):
             self.take_loop_topics()
             self.discover()
 
@@ -176,10 +176,14 @@ class Recorder(UwocNode):
             if self.loop_callbacks == before:
                 return self.loop_callbacks - first
 
-    def steps_running(self) -> bool:
+    def _health_timer(self) -> None:
         """While a real-time loop runs, the recorder's ``/diagnostics`` wait for the next
-        step end (:meth:`after_step`)."""
-        return self.step_ends.running(time.monotonic())
+        step end (:meth:`after_step`); at once otherwise."""
+        if self.step_ends.running(time.monotonic()) and not self._health_due:
+            self._health_due = True
+            return
+        self._health_due = False
+        self.publish_health()
 
     def after_step(self) -> None:
         """A step's truth arrived (real time): the loop is quiet until its next sample, so
@@ -234,15 +238,15 @@ class Recorder(UwocNode):
             self.subscriptions_by_topic[topic] = owner.create_subscription(
                 msg_type, topic, self._writer_callback(topic, owner is not self), qos, raw=True,
                 event_callbacks=SubscriptionEventCallbacks(
-                    matched=self._matched_callback(topic, owner is not self)))
+                    matched=self._matched_callback(topic)))
             self.received[topic] = 0
             self.matched.setdefault(topic, 0)
             self.get_logger().info(f'recording {topic} [{type_name}]'
                                    f'{" (latched)" if latched else ""}')
 
-    def _matched_callback(self, topic: str, loop: bool = False):
+    def _matched_callback(self, topic: str):
         def matched(info) -> None:
-            self.loop_callbacks += loop
+            self.loop_callbacks += 1
             self.matched[topic] = info.current_count
             self.get_logger().info(f'{topic}: matched {info.current_count} publisher(s) '
                                    f'({info.total_count} so far)')

@@ -39,21 +39,6 @@ from uwoc_ros.core.world.paper_plant import A_CONTROLLED, B_CONTROLLED
 VIOLATION_TOLERANCE = 1e-9
 
 
-class _PendingRow:
-    """An array of :class:`ControlOutput` (kept in ``_<name>``): the float path's results
-    (``_pending``) are written into the arrays when one of them is first read."""
-
-    def __set_name__(self, owner: type, name: str) -> None:
-        self.slot = f'_{name}'
-
-    def __get__(self, out: ControlOutput | None, owner: type | None = None):
-        if out is None:
-            return self
-        if out._pending is not None:
-            out._arrays()
-        return getattr(out, self.slot)
-
-
 class ControlOutput:
     """The commands of one :meth:`Controller.compute` call, in buffers the controller owns.
 
@@ -93,10 +78,29 @@ class ControlOutput:
         pending, self._pending = self._pending, None
         self._command[0], self._raw[0], self._violated[0], self._clipped[0] = pending
 
-    command = _PendingRow()
-    raw = _PendingRow()
-    violated = _PendingRow()
-    clipped = _PendingRow()
+    @property
+    def command(self) -> np.ndarray:
+        if self._pending is not None:
+            self._arrays()
+        return self._command
+
+    @property
+    def raw(self) -> np.ndarray:
+        if self._pending is not None:
+            self._arrays()
+        return self._raw
+
+    @property
+    def violated(self) -> np.ndarray:
+        if self._pending is not None:
+            self._arrays()
+        return self._violated
+
+    @property
+    def clipped(self) -> np.ndarray:
+        if self._pending is not None:
+            self._arrays()
+        return self._clipped
 
     @property
     def diagnostics(self) -> dict[str, Any]:
