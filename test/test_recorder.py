@@ -24,6 +24,7 @@ from uwoc_ros.nodes.recorder import in_namespaces, resolve_namespaces
 
 SUFFIX = f'_{os.getpid()}'
 DISCOVERY_PERIOD_S = 0.1           # config/graph.yaml discovery_period_s
+FLUSH_INTERVAL_S = 0.2             # config/graph.yaml flush_interval_s
 SAMPLE_PERIOD_S = 0.1              # Δ of the paper scenario (the stamps step by 0.1 s)
 
 
@@ -68,6 +69,17 @@ def _on_disk(bag: Path, topic: str) -> int:
     if not any(bag.glob('*.mcap')):
         return 0
     return sum(1 for message in BagReader(bag).read_raw([topic]))
+
+
+def _stamps_on_disk(bag: Path, topic: str, msg_type) -> list[int]:
+    """The header stamps (ns) of ``topic``'s messages in the bag's files, in file order."""
+    from rclpy.serialization import deserialize_message
+
+    stamps = []
+    for message in BagReader(bag).read_raw([topic]):
+        stamp = deserialize_message(message.data, msg_type).header.stamp
+        stamps.append(stamp.sec * 1_000_000_000 + stamp.nanosec)
+    return stamps
 
 
 def _bag_topics(bag: Path) -> dict[str, int]:
@@ -122,10 +134,14 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
                   for topic, kind in {**wanted, **unwanted}.items()}
     sent = {'count': 0}
 
-    def publish_batch(count: int) -> None:
+    def publish_batch(count: int, only=None) -> list[int]:
+        stamps = []
         for _ in range(count):
             stamp = 1_000_000_000 + sent['count'] * 100_000_000
+            stamps.append(stamp)
             for topic, publisher in publishers.items():
+                if only is not None and topic not in only:
+                    continue
                 if topic.endswith('/estimate'):
                     publisher.publish(msgs.pack_estimate(stamp, [5.0, 0.0, 0.0],
                                                          [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
@@ -134,6 +150,7 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
                     publisher.publish(msgs.joint_state(stamp, ['a'], [1.0]))
             sent['count'] += 1
             spin_until(executor, lambda: False, 0.02)
+        return stamps
 
     def matched(topics) -> bool:
         return all(publishers[t].get_subscription_count() >= 1 for t in topics)
@@ -149,13 +166,16 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
         spin_until(executor, lambda: False, 20 * DISCOVERY_PERIOD_S)   # time to take more
         assert not any(publishers[t].get_subscription_count() for t in unwanted), \
             {t: publishers[t].get_subscription_count() for t in unwanted}
-        publish_batch(20)
-        # on disk before the kill (flushed every flush_interval_s): what a SIGKILL keeps
-        assert spin_until(executor, lambda: _on_disk(bags['nest'], f'{nest}/estimate') >= 20,
-                          60.0, period_s=0.1)
+        first_batch = publish_batch(20)
+        # on disk before the kill (flushed every flush_interval_s): what a SIGKILL keeps, on
+        # every topic (the fresh-clone CI of b52828b waited for the estimates only and found
+        # 39 of 40 steps: the 20th still in the killed recorder's unflushed chunk)
+        nest_wanted = [t for t in wanted if t.startswith(nest)]
+        assert spin_until(executor, lambda: all(_on_disk(bags['nest'], t) >= len(first_batch)
+                                                for t in nest_wanted), 60.0, period_s=0.1), \
+            {t: _on_disk(bags['nest'], t) for t in nest_wanted}
         # the killed recorder's subscriptions stay matched until their lease ends: the
         # restarted one is known by one more match on each of its topics
-        nest_wanted = [t for t in wanted if t.startswith(nest)]
         matches_before_kill = {t: total_matches[t] for t in nest_wanted}
         assert all(matches_before_kill.values()), matches_before_kill
         graphs['nest'].send('recorder', signal.SIGKILL)
@@ -181,13 +201,31 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
         assert spin_until(executor, lambda: all(f'{t}: matched 1 publisher' in
                                                 restarted.log('recorder') for t in nest_wanted),
                           60.0), restarted.log('recorder')
-        publish_batch(20)
+        # matched both ways, a volatile reader still takes only what is written after the
+        # writer has it in step (DDS promises nothing about a sample written around the
+        # match; rosbag2's recorder starts the same way): what the test holds the restarted
+        # recorder to is that nothing is lost once it has taken a message on a topic, so
+        # probes go out until it has one on each
+        probes: list[int] = []
+        for _ in range(30):
+            probes += publish_batch(1, only=nest_wanted)
+            if spin_until(executor, lambda: all(_on_disk(bags['nest'], t) > len(first_batch)
+                                                for t in nest_wanted),
+                          2.0 + 10 * FLUSH_INTERVAL_S, period_s=0.1):
+                break
+        else:
+            raise AssertionError(f'none of {len(probes)} probes reached the restarted recorder: '
+                                 f'{restarted.log("recorder")[-1500:]}')
+        second_batch = publish_batch(20)
         # the publisher stays until both recorders have the batch on disk
         second = {bags['nest']: [f'{nest}/estimate', f'{nest}/controller/step'],
                   bags['root']: ['/estimate', '/controller/step']}
-        assert spin_until(executor, lambda: all(_on_disk(bag, t) >= 40 for bag, names in
-                                                second.items() for t in names),
-                          60.0, period_s=0.2), \
+
+        def has_second_batch() -> bool:
+            return all(set(second_batch) <= set(_stamps_on_disk(bag, t, wanted[t]))
+                       for bag, names in second.items() for t in names)
+
+        assert spin_until(executor, has_second_batch, 60.0, period_s=0.2), \
             {t: _on_disk(bag, t) for bag, names in second.items() for t in names}
     finally:
         node.destroy_node()
@@ -202,7 +240,14 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
     assert 'continued as split file nest_1.mcap' in graphs['nest2'].log('recorder')
     assert sorted(p.name for p in bags['nest'].glob('*.mcap')) == ['nest_0.mcap', 'nest_1.mcap']
     nest_topics = _bag_topics(bags['nest'])
-    assert nest_topics[f'{nest}/estimate'] == 40 and nest_topics[f'{nest}/controller/step'] == 40
+    for topic in nest_wanted:
+        # the first batch (before the kill), the probes from the first one taken on, the
+        # second batch: every message after the restarted recorder's first, none twice
+        stamps = _stamps_on_disk(bags['nest'], topic, wanted[topic])
+        taken = [p for p in probes if p in stamps]
+        assert taken and taken == probes[probes.index(taken[0]):], (topic, probes, stamps)
+        assert stamps == first_batch + taken + second_batch, (topic, stamps)
+        assert nest_topics[topic] == len(stamps)
     assert not [t for t in nest_topics if '/inner/' in t or t.startswith('/other')]
     root_topics = _bag_topics(bags['root'])
     assert root_topics['/estimate'] == 40 and root_topics['/controller/step'] == 40
@@ -212,7 +257,7 @@ def test_recorder_records_its_namespaces_exactly_and_continues_after_a_restart(
         with open(bags['nest'] / name, 'rb') as handle:
             sequences += [m.sequence for _, c, m in make_reader(handle).iter_messages(
                 log_time_order=False) if c.topic == f'{nest}/estimate']
-    assert sequences == list(range(1, 41))
+    assert sequences == list(range(1, nest_topics[f'{nest}/estimate'] + 1))
 
 
 def test_graph_refuses_a_bag_directory_of_another_run(tmp_path, capsys):
