@@ -89,10 +89,19 @@ def tan_batch(runs: int, scales=SCALES):
 
 
 def run_tan_batch(name: str, runs: int, progress: bool = False, steps: int | None = None,
-                  scales=SCALES, agents=None):
+                  scales=SCALES, agents=None, part: tuple[int, int] = (0, 1)):
     """One agent pair over the tan sweep (``scales``) in one batch; returns (record,
-    distances). ``agents``: the pair to run (default ``make_field_agents(name, config)``)."""
+    distances). ``agents``: the pair to run (default ``make_field_agents(name, config)``).
+    ``part=(j, parts)``: only share j of ``parts`` of every distance's runs (run indices
+    j, j + parts, ...: the same draws as those runs of the whole batch), so that ``parts``
+    processes share the sweep evenly."""
     config, indices, angles, starts, distances = tan_batch(runs, scales)
+    j, parts = part
+    if not 0 <= j < parts:
+        raise ValueError(f'part must be (j, parts) with 0 <= j < parts, got {part}')
+    if parts > 1:
+        keep = indices % parts == j
+        indices, angles, starts = indices[keep], angles[:, keep], starts[:, keep]
     bar = ProgressBar(f'{name}, {len(distances)} distances ({runs} runs each)',
                       config.steps if steps is None else steps, 2 * len(indices)) \
         if progress else None

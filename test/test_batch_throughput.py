@@ -8,8 +8,8 @@
   value as computing it every step, and the same records.
 * The seeding contract: any subset of runs recomputed alone gives the same records.
 * The world's fast paths against their plain computation: ψ and the patterns only at the
-  nodes whose gimbal angle changed (static LOS), the forward fill, the gimbal's sub-step loop
-  (limits materialised, buffers) and the binomial inversion on the elements still below u.
+  nodes whose gimbal angle changed (static LOS) and the binomial inversion on the elements
+  still below u (the compiled gimbal and node patterns against numpy: test_kernels.py).
 """
 
 import math
@@ -22,7 +22,6 @@ from uwoc_ros.core.control.field_agents import make_field_agents
 from uwoc_ros.core.estimation.pcrb import observability_condition
 from uwoc_ros.core.field_loop import run_field
 from uwoc_ros.core.world import field, node_reuse, photodiode, trajectories
-from uwoc_ros.core.world import gimbal as gimbal_module
 from uwoc_ros.core.world.field_schema import field_config_from_params
 from uwoc_ros.params import load_params
 
@@ -218,30 +217,6 @@ def test_los_azimuth_elevation_kept_by_bits_equals_computing_it(monkeypatch, pat
     assert sum(hits) > 0 if path == TAN else sum(hits) == 0, sum(hits)
 
 
-def test_forward_fill_equals_a_loop():
-    rng = np.random.default_rng(5)
-    for runs, nodes in ((1, 1), (3, 10), (50, 7)):
-        changed = rng.random((runs, nodes)) < 0.3
-        changed[:, 0] = True
-        values = rng.normal(size=int(changed.sum()))
-        expected = np.empty((runs, nodes))
-        expected[changed] = values
-        for q in range(1, nodes):
-            expected[:, q] = np.where(changed[:, q], expected[:, q], expected[:, q - 1])
-        fill = node_reuse.ForwardFill(changed)
-        np.testing.assert_array_equal(fill.fill(values), expected)
-        np.testing.assert_array_equal(fill.last(values), expected[:, -1])
-        np.testing.assert_array_equal(fill.rows, np.nonzero(changed)[0])
-
-
-def test_changed_nodes_compares_bits():
-    angles = np.zeros((2, 4, 2))
-    angles[0, 2, 1] = 1e-300
-    angles[1, 3, 0] = -0.0            # equal to 0.0 in value, not in bits
-    expected = np.array([[True, False, True, True], [True, False, False, True]])
-    np.testing.assert_array_equal(node_reuse.changed_nodes(angles), expected)
-
-
 def _reference_binomial_inverse(u, trials, p):
     """The recursion on every element at every k (the code before the compaction)."""
     count = np.zeros(u.shape)
@@ -286,83 +261,6 @@ def test_binomial_inversion_on_fewer_elements_equals_the_full_recursion(monkeypa
         flip = p > 0.5
         reference[exact & flip] = trials - reference[exact & flip]
         np.testing.assert_array_equal(counts, reference)
-
-
-def _reference_advance(gimbal, commands):
-    """One sample of the gimbal as the code before issue 17's buffers: (2,) limits broadcast,
-    a new array per operation; ``commands`` per sub-step. Returns (angles, mean accel, cut)
-    and leaves the state in ``gimbal``."""
-    dt = gimbal.dt
-    accel_max, rate_max = gimbal.accel_max[0], gimbal.rate_max[0]
-    lower, upper = gimbal.lower[0], gimbal.upper[0]
-    angles = np.empty((gimbal.runs, gimbal.substeps, 2))
-    accel_sum, cut = np.zeros((gimbal.runs, 2)), np.zeros(gimbal.runs)
-    for q, command in enumerate(commands):
-        if gimbal.mode == 'position':
-            error = command - gimbal.angle
-            deadbeat = error / (dt * dt) - 1.5 * gimbal.rate / dt
-            second = error / (dt * dt) - 0.5 * gimbal.rate / dt
-            feasible = (np.abs(deadbeat) <= accel_max) & (np.abs(second) <= accel_max)
-            far = ~feasible
-            limits = [np.broadcast_to(x, error.shape)[far] for x in (accel_max, rate_max)]
-            deadbeat[far] = (gimbal_module._servo_rate(error[far], gimbal.rate[far], *limits,
-                                                       dt) - gimbal.rate[far]) / dt
-            wanted = deadbeat
-        else:
-            wanted = command
-        accel = np.clip(wanted, -accel_max, accel_max)
-        unlimited = gimbal.rate + accel * dt
-        over_rate = np.abs(unlimited) > rate_max
-        rate = np.clip(unlimited, -rate_max, rate_max)
-        angle = gimbal.angle + 0.5 * (gimbal.rate + rate) * dt
-        limited = (angle < lower) | (angle > upper)
-        angle = np.clip(angle, lower, upper)
-        rate[limited] = 0.0
-        applied = (rate - gimbal.rate) / dt
-        tolerance = 1e-9 * (np.abs(wanted) + 1.0)
-        if gimbal.mode == 'position':
-            off = (np.abs(accel - wanted) > tolerance) | limited | over_rate
-        else:
-            off = np.abs(applied - wanted) > tolerance
-        cut += off.any(axis=1)
-        accel_sum += applied
-        gimbal.angle, gimbal.rate = angle, rate
-        angles[:, q] = angle
-    gimbal._step += 1
-    return angles, accel_sum / gimbal.substeps, cut
-
-
-@pytest.mark.parametrize('mode', ['position', 'acceleration'])
-@pytest.mark.parametrize('latency_s', [0.0, 0.07])
-def test_gimbal_buffers_and_limits_equal_the_reference(mode, latency_s):
-    """The gimbal's sub-step loop (limits materialised to (R, 2), buffers, a clip skipped
-    when nothing is out) against the plain loop, with every limit binding somewhere."""
-    config = gimbal_module.GimbalConfig(
-        rate_limit_rad_per_s=(1.0, 0.5), accel_limit_rad_per_s2=(8.0, 3.0),
-        joint_lower_rad=(-1.0, -0.3), joint_upper_rad=(1.0, 0.4), command_latency_s=latency_s,
-        encoder_noise_std_rad=0.0, encoder_resolution_rad=0.0, initial_error_rad=0.0,
-        initial_error_direction='pan')
-    rng = np.random.default_rng(2)
-    runs, substeps = 64, 10
-    fast = gimbal_module.Gimbal(config, runs, 0.5, substeps, mode)
-    slow = gimbal_module.Gimbal(config, runs, 0.5, substeps, mode)
-    start = rng.uniform(-0.3, 0.3, size=(runs, 2))
-    fast.reset(start)
-    slow.reset(start)
-    scale = 1.2 if mode == 'position' else 12.0
-    for sample in range(12):
-        command = rng.normal(scale=scale, size=(runs, 2))
-        if sample % 3 == 2:   # near the current angles: the deadbeat law everywhere
-            command = fast.angle + rng.normal(scale=1e-4, size=(runs, 2)) \
-                if mode == 'position' else np.zeros((runs, 2))
-        fast.command(command)
-        slow.command(command)
-        commands = [slow._command_at(slow._step * substeps + q) for q in range(substeps)]
-        got = fast.advance()
-        expected = _reference_advance(slow, commands)
-        for a, b in zip(got, expected):
-            np.testing.assert_array_equal(a, b)
-        np.testing.assert_array_equal(fast.rate, slow.rate)
 
 
 def test_tan_batch_reads_the_params_once_with_the_per_distance_inputs():

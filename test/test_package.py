@@ -34,7 +34,8 @@ LAUNCH = ROOT / 'launch' / 'pair.launch.py'
 ARRIVING = {'lifecycle_msgs', 'python3-websockets'}
 #: Python modules whose rosdep key exists (rosdistro rosdep/python.yaml, measured) → that key.
 ROSDEP_KEYS = {
-    'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
+    'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'numba': 'python3-numba',
+    'yaml': 'python3-yaml',
     'matplotlib': 'python3-matplotlib', 'pytest': 'python3-pytest',
     'filterpy': 'python3-filterpy-pip', 'rosbags': 'python3-rosbags-pip',
     'cvxpy': 'python3-cvxpy-pip', 'mcap_ros2': 'mcap-ros2-support',

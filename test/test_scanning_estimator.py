@@ -237,6 +237,15 @@ def test_nis_band_and_observability_figures():
     assert low[0] < 1.0 < high[0]
     assert low[0] == pytest.approx(40.48 / 60, rel=1e-3) and high[0] == pytest.approx(
         83.30 / 60, rel=1e-3)
+    # the reference the core's own quantile must equal, bit for bit
+    from scipy import stats
+
+    samples = np.random.default_rng(3).integers(1, 5000, 2000)
+    for dof, confidence in ((1, 0.95), (2, 0.95), (3, 0.99), (5, 0.5)):
+        tail, total = 0.5 * (1.0 - confidence), dof * samples
+        low, high = nis_band(samples, dof, confidence)
+        assert np.array_equal(low, stats.chi2.ppf(tail, total) / samples)
+        assert np.array_equal(high, stats.chi2.ppf(1.0 - tail, total) / samples)
     rows = np.zeros((1, 8, 5))
     rows[0, :, 0] = 1.0
     assert np.isinf(observability_condition(rows))[0]        # no scan: angles unobservable

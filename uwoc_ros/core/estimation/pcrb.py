@@ -14,7 +14,7 @@ Trees). The bound on the RMS error of e is sqrt(trace([J^-1]_ee)) (B1).
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
+from scipy.special import gammaincinv
 
 from uwoc_ros.core.estimation.field_ekf import log_signal_model
 
@@ -110,7 +110,10 @@ def nis_band(samples: np.ndarray, dof: int = 1, confidence: float = 0.95
                          f'{n.min() if n.size else None!r}, {dof!r}, {confidence!r}')
     tail = 0.5 * (1.0 - confidence)
     total = dof * n
-    return stats.chi2.ppf(tail, total) / n, stats.chi2.ppf(1.0 - tail, total) / n
+    # the chi2(k) quantile 2 P^-1(k/2, q) (regularised lower incomplete gamma), the function
+    # scipy.stats.chi2.ppf evaluates, without importing scipy.stats (0.6 s per process)
+    return (2.0 * gammaincinv(0.5 * total, tail) / n,
+            2.0 * gammaincinv(0.5 * total, 1.0 - tail) / n)
 
 
 def observability_condition(whitened_rows: np.ndarray) -> np.ndarray:

@@ -49,7 +49,7 @@ from uwoc_ros.core.world.geometry import (
     wrap_angle_rad,
 )
 from uwoc_ros.core.world.gimbal import Gimbal
-from uwoc_ros.core.world.node_reuse import ForwardFill, changed_nodes, shared_along_nodes
+from uwoc_ros.core.world.node_reuse import shared_along_nodes
 from uwoc_ros.core.world.optics import path_gain_per_m2, relative_pattern
 from uwoc_ros.core.world.photodiode import (
     BerTable,
@@ -121,6 +121,18 @@ def _segment_weights(weights_t: np.ndarray) -> tuple[np.ndarray, np.ndarray] | N
         return None
     return (weights_t[segment, columns].reshape(segments, per_segment),
             weights_t[segment + 1, columns].reshape(segments, per_segment))
+
+
+def _pattern_args(part) -> tuple[int, float, float, float]:
+    """(code, width, Lambertian order, field of view) of an LED or receiver for
+    :func:`.kernels.node_patterns` (an LED has no field of view: π/2, as ``_pattern``)."""
+    from uwoc_ros.core.world.kernels import PATTERN_CODES
+
+    if part.pattern not in PATTERN_CODES:
+        raise ValueError(f'unknown angular pattern {part.pattern!r}; known: '
+                         f'{", ".join(PATTERN_CODES)}')
+    return (PATTERN_CODES[part.pattern], float(part.width_rad), float(part.lambertian_order),
+            float(getattr(part, 'fov_rad', math.pi / 2)))
 
 
 class FieldWorld:
@@ -198,6 +210,8 @@ class FieldWorld:
         self._ber_tables = [tables.setdefault(robot.front_end, BerTable(
             robot.front_end, robot.front_end.responsivity_a_per_w * config.background_power_w))
             for robot in config.robots]
+        self._pattern_args = [(_pattern_args(robot.led), _pattern_args(robot.receiver))
+                              for robot in config.robots]
         # scratch (R, M) buffers of one direction's channel, reused every sample
         shape = (self.runs, self.channel_substeps)
         self._power = [np.empty(shape), np.empty(shape)]
@@ -363,31 +377,29 @@ class FieldWorld:
     def _node_gains(self, angles, los_body):
         """ψ at the last node and the on-level power per direction at the Q nodes.
 
-        Where the LOS is the same at every node (static robots), ψ and the patterns are
-        computed only at the nodes where the gimbal angle changed and copied forward
-        (:mod:`.node_reuse`: the same numbers), and the path gain once per run.
+        ψ and the patterns by the compiled loop (:func:`.kernels.node_patterns`): where the
+        LOS is the same at every node (static robots), computed only at the nodes where the
+        gimbal angle changed and copied forward (:mod:`.node_reuse`: the same numbers); the
+        path gain once per run where the distance is the same at every node.
         """
-        robots = self.config.robots
+        from uwoc_ros.core.world.kernels import node_patterns
+
         psi_end, led, rx = [], [], []
-        for i, robot in enumerate(robots):
-            if shared_along_nodes(los_body[i]):
-                fill = ForwardFill(changed_nodes(angles[i]))
-                psi = angle_between(
-                    boresight_body(angles[i].reshape(-1, 2).take(fill.flat, axis=0)),
-                    los_body[i][:, 0].take(fill.rows, axis=0))
-                psi_end.append(fill.last(psi))
-                led.append(fill.fill(self._pattern(robot.led, psi)))
-                rx.append(fill.fill(self._pattern(robot.receiver, psi)))
-            else:
-                psi = angle_between(boresight_body(angles[i]), los_body[i])
-                psi_end.append(psi[:, -1])
-                led.append(self._pattern(robot.led, psi))
-                rx.append(self._pattern(robot.receiver, psi))
+        shape = angles[0].shape[:2]
+        for i, (led_args, rx_args) in enumerate(self._pattern_args):
+            psi, led_i, rx_i = np.empty(shape), np.empty(shape), np.empty(shape)
+            node_patterns(angles[i], los_body[i], shared_along_nodes(los_body[i]), led_args,
+                          rx_args, psi, led_i, rx_i)
+            psi_end.append(psi[:, -1].copy())
+            led.append(led_i)
+            rx.append(rx_i)
+        return psi_end, self._link_gains(led, rx, self._path_gain())
+
+    def _path_gain(self) -> np.ndarray:
         distance = self._distance
         attenuation = self.config.attenuation_per_m
-        path = np.broadcast_to(path_gain_per_m2(distance[:, :1], attenuation), distance.shape) \
+        return np.broadcast_to(path_gain_per_m2(distance[:, :1], attenuation), distance.shape) \
             if shared_along_nodes(distance) else path_gain_per_m2(distance, attenuation)
-        return psi_end, self._link_gains(led, rx, path)
 
     @staticmethod
     def _pattern(part, psi):

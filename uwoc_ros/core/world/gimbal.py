@@ -7,7 +7,7 @@ Integrated on Q sub-steps of dt = Δ/Q per sample. Two command modes
   held over the sample and clipped to the acceleration limit;
 * ``position``: a target angle per axis (clipped to the joint limits) reached by the gimbal's
   own servo: far from the target a time-optimal law on a discrete braking curve at 0.9 a_max
-  (:meth:`Gimbal._servo_rate`: the acceleration that reaches that curve's rate in one
+  (:func:`.kernels.servo_rate`: the acceleration that reaches that curve's rate in one
   sub-step, clipped to a_max); once both accelerations of the two-step deadbeat law
   (e/dt² − 1.5 ω/dt, then −e/dt² + 0.5 ω/dt) are within a_max, that law, which comes to rest
   exactly on the target two sub-steps later.
@@ -120,7 +120,7 @@ class Gimbal:
         return self._commands[-1 - back]
 
     def advance(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Integrate one sample.
+        """Integrate one sample (the loop is :func:`.kernels.advance_sample`).
 
         Returns
         -------
@@ -131,101 +131,20 @@ class Gimbal:
         cut : ndarray, shape (R,)
             Sub-steps in which a limit cut the command (any axis).
         """
+        from uwoc_ros.core.world.kernels import advance_sample
+
+        first = self._step * self.substeps
+        commands = np.stack([self._command_at(first + q) for q in range(self.substeps)])
+        angle, rate = self.angle.copy(), self.rate.copy()
         angles = np.empty((self.runs, self.substeps, 2))
         accel_sum = np.zeros((self.runs, 2))
         cut = np.zeros(self.runs)
-        dt = self.dt
-        accel_max, rate_max = self.accel_max, self.rate_max
-        low_accel, low_rate = -accel_max, -rate_max
-        position = self.mode == 'position'
-        scratch = np.empty((self.runs, 2))
-        # Exact shortcuts: a clip whose input is within its bounds returns its input, so it is
-        # skipped when no element is out; a cut is counted only where some limit acted. The
-        # sums and products are the reference's, operands swapped at most (IEEE + and ×
-        # commute), in buffers.
-        for q in range(self.substeps):
-            command = self._command_at(self._step * self.substeps + q)
-            if position:
-                wanted, within = self._position_accel(command, scratch)
-            else:
-                wanted, within = command, False
-            accel = wanted if within else np.minimum(np.maximum(wanted, low_accel), accel_max)
-            unlimited_rate = accel * dt
-            unlimited_rate += self.rate
-            over_rate = np.abs(unlimited_rate, out=scratch) > rate_max
-            rate_cut = over_rate.any()
-            rate = np.minimum(np.maximum(unlimited_rate, low_rate), rate_max) if rate_cut \
-                else unlimited_rate
-            angle = self.rate + rate
-            angle *= 0.5
-            angle *= dt
-            angle += self.angle
-            limited = angle < self.lower
-            limited |= angle > self.upper
-            joint_cut = limited.any()
-            if joint_cut:
-                np.minimum(np.maximum(angle, self.lower, out=angle), self.upper, out=angle)
-                rate[limited] = 0.0
-            applied = rate - self.rate
-            applied /= dt
-            if position:
-                if not (within and not rate_cut and not joint_cut):
-                    tolerance = np.abs(wanted)
-                    tolerance += 1.0
-                    tolerance *= 1e-9
-                    off = np.abs(accel - wanted) > tolerance
-                    off |= limited
-                    off |= over_rate
-                    cut += off[:, 0] | off[:, 1]
-            else:
-                tolerance = np.abs(wanted)
-                tolerance += 1.0
-                tolerance *= 1e-9
-                off = np.abs(applied - wanted) > tolerance
-                cut += off[:, 0] | off[:, 1]
-            accel_sum += applied
-            self.angle, self.rate = angle, rate
-            angles[:, q] = angle
+        advance_sample(angle, rate, commands, self.accel_max, self.rate_max, self.lower,
+                       self.upper, self.dt, self.mode == 'position', BRAKING_MARGIN, angles,
+                       accel_sum, cut)
+        self.angle, self.rate = angle, rate
         self._step += 1
         return angles, accel_sum / self.substeps, cut
-
-    def _position_accel(self, command: np.ndarray, scratch: np.ndarray | None = None
-                        ) -> tuple[np.ndarray, bool]:
-        """The acceleration wanted towards ``command`` this sub-step (position mode), and
-        whether the deadbeat law holds in every run (then the wanted acceleration is within
-        a_max everywhere). ``scratch``: a float buffer of the state's shape.
-
-        Near the target, the two-step deadbeat law of the sampled double integrator (rest
-        exactly on the target after two sub-steps); elsewhere the braking curve (feasible
-        when both of its accelerations, a1 = e/dt² − 1.5 ω/dt and then a2 = −e/dt² + 0.5 ω/dt,
-        are within a_max). The braking curve is evaluated only where it is used.
-        """
-        dt = self.dt
-        error = command - self.angle
-        scaled = error / (dt * dt)
-        damping = np.multiply(self.rate, 1.5, out=scratch)
-        damping /= dt
-        deadbeat = scaled - damping
-        np.multiply(self.rate, 0.5, out=damping)
-        damping /= dt
-        second = np.subtract(scaled, damping, out=damping)
-        size = np.abs(deadbeat, out=scaled)
-        np.abs(second, out=second)
-        feasible = size <= self.accel_max
-        feasible &= second <= self.accel_max
-        if feasible.all():
-            return deadbeat, True
-        far = ~feasible
-        shape = error.shape
-        rate = self.rate[far]
-        servo = _servo_rate(error[far], rate, np.broadcast_to(self.accel_max, shape)[far],
-                            np.broadcast_to(self.rate_max, shape)[far], dt)
-        deadbeat[far] = (servo - rate) / dt
-        return deadbeat, False
-
-    def _servo_rate(self, error: np.ndarray) -> np.ndarray:
-        """Servo rate of every element (:func:`_servo_rate` with this gimbal's state)."""
-        return _servo_rate(error, self.rate, self.accel_max, self.rate_max, self.dt)
 
     def encoder(self, normals: np.ndarray) -> np.ndarray:
         """Encoder reading of the current angles: noise, then quantisation to the resolution."""
@@ -234,25 +153,3 @@ class Gimbal:
         if resolution > 0.0:
             reading = np.rint(reading / resolution) * resolution
         return reading
-
-
-def _servo_rate(error: np.ndarray, rate_now: np.ndarray, accel_max, rate_max, dt: float
-                ) -> np.ndarray:
-    """Servo: the rate to end this sub-step with, so that the gimbal can still stop on the
-    target braking at 0.9 a_max (discrete braking curve), within the rate limit.
-
-    In the frame where the error E = |e| is positive, with rate W now and W' at the end
-    of the sub-step, the error left is E' = E − (W + W') dt / 2; W' solves
-    W'² = 2 a' E' (braking from W' stops exactly on the target), at most 2E/dt − W
-    (E' ≥ 0: no overshoot). Elementwise; the limits broadcast against ``error``.
-    """
-    sign = np.where(error >= 0.0, 1.0, -1.0)
-    distance = sign * error
-    rate = sign * rate_now
-    brake = BRAKING_MARGIN * accel_max
-    rest = distance - 0.5 * rate * dt
-    braking = 0.5 * (-brake * dt + np.sqrt((brake * dt) ** 2
-                                           + 8.0 * brake * np.maximum(rest, 0.0)))
-    exact = 2.0 * distance / dt - rate
-    target = np.where(rest >= 0.0, np.minimum(braking, exact), exact)
-    return sign * np.minimum(target, rate_max)
