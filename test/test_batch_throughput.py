@@ -237,27 +237,29 @@ def _reference_binomial_inverse(u, trials, p):
     return count
 
 
-@pytest.mark.parametrize('table_steps', [photodiode.BINOMIAL_TABLE_STEPS, 1, 2, 1000])
-def test_binomial_inversion_on_fewer_elements_equals_the_full_recursion(monkeypatch,
-                                                                       table_steps):
-    """The count from running products and sums along k, a block of k at a time on the
-    elements still below u, against the recursion on every element at every k."""
-    monkeypatch.setattr(photodiode, 'BINOMIAL_TABLE_STEPS', table_steps)
+def test_binomial_inversion_equals_the_full_recursion():
+    """The compiled inversion (kernels.binomial_exact_counts: one element at a time, along k
+    until the CDF reaches u) against the recursion on every element at every k, with p = 0,
+    p > 1/2 (flipped), u at the top of its interval and NaN u."""
     rng = np.random.default_rng(11)
     n = 4000
     p = np.concatenate((np.zeros(300), 10.0 ** rng.uniform(-12, -1, 2000),
                         rng.uniform(0.0, 0.01, 1000), [1e-300, 0.5, 1.0 - 1e-9]))
     u = rng.uniform(size=p.size)
     u[:50] = photodiode.UNIFORM_MAX
+    u[60:63] = np.nan
     for trials in (1, 49, n):
         low = np.minimum(p, 1.0 - p)
         exact = trials * low <= photodiode.EXACT_BINOMIAL_MEAN
-        np.testing.assert_array_equal(
-            photodiode._binomial_inverse_exact(u[exact], trials, low[exact]),
-            _reference_binomial_inverse(u[exact], trials, low[exact]))
+        assert exact.sum() > 1000 and (~exact).sum() > 100 or trials < n, trials
         counts = photodiode.binomial_from_uniform(u, trials, p)
         reference = np.where(exact, 0, counts)   # the Cornish-Fisher part is unchanged
-        reference[exact] = _reference_binomial_inverse(u[exact], trials, low[exact])
+        u_low = np.clip(np.where(p > 0.5, 1.0 - u, u), photodiode.UNIFORM_MIN,
+                        photodiode.UNIFORM_MAX)
+        inverted = exact & (low > 0.0)
+        reference[exact] = 0
+        reference[inverted] = _reference_binomial_inverse(u_low[inverted], trials,
+                                                          low[inverted])
         flip = p > 0.5
         reference[exact & flip] = trials - reference[exact & flip]
         np.testing.assert_array_equal(counts, reference)

@@ -212,3 +212,58 @@ def node_patterns(angles, los, shared, led, receiver, psi_out, led_out, rx_out):
 def _same_bits(a: float, b: float) -> bool:
     """Equal values that are also equal bits (0.0 and -0.0 are not: their ψ may differ)."""
     return math.copysign(1.0, a) == math.copysign(1.0, b)
+
+
+@njit(cache=True)
+def binomial_exact_counts(uniform, probability, trials, exact_mean, uniform_min, uniform_max,
+                          counts, big):
+    """Binomial(n, p) counts by exact inversion of the CDF where n·min(p, 1 − p) ≤
+    ``exact_mean`` (``photodiode.binomial_from_uniform``; ``big`` marks the others, whose
+    counts the caller draws by the Cornish–Fisher quantile), in place.
+
+    For p > 1/2 the count of 1 − p from 1 − u, flipped (n − k). The smallest k with
+    CDF(k) ≥ u by the recursion pmf(k+1) = pmf(k) · ((n − k)/(k + 1) · p/(1 − p)), the CDF
+    summed along k, up to k_max = min(n, ⌊μ + 12 √μ + 30⌋) of the largest mean μ of the
+    inverted elements (beyond it the tail is < 1e-30).
+
+    Parameters
+    ----------
+    uniform, probability : ndarray, shape (N,)
+        u (clipped to [``uniform_min``, ``uniform_max``]) and p, already clipped to [0, 1].
+    trials : int
+    counts : ndarray of float, shape (N,)
+        Written where not ``big``.
+    big : ndarray of bool, shape (N,)
+        Written.
+    """
+    size = uniform.shape[0]
+    largest = 0.0
+    found = False
+    for i in range(size):
+        p = probability[i]
+        low = 1.0 - p if p > 0.5 else p
+        mean = trials * low
+        big[i] = not mean <= exact_mean
+        if not big[i] and low > 0.0:
+            largest = mean if not found else _max(largest, mean)
+            found = True
+    k_max = min(trials, int(largest + 12.0 * math.sqrt(largest) + 30.0)) if found else 0
+    for i in range(size):
+        if big[i]:
+            continue
+        p = probability[i]
+        flip = p > 0.5
+        low = 1.0 - p if flip else p
+        count = 0.0
+        if low > 0.0:
+            u = _min(_max(1.0 - uniform[i] if flip else uniform[i], uniform_min), uniform_max)
+            pmf = math.exp(trials * math.log1p(-low))
+            odds = low / (1.0 - low)
+            cdf = pmf
+            k = 0
+            while k < k_max and cdf < u:
+                count += 1.0
+                pmf = pmf * ((trials - k) / (k + 1.0) * odds)
+                cdf = cdf + pmf
+                k += 1
+        counts[i] = trials - count if flip else count

@@ -48,8 +48,6 @@ BER_TABLE_STEP_Q = 2.5e-4
 UNIFORM_MIN = float(np.nextafter(0.0, 1.0))
 UNIFORM_MAX = float(np.nextafter(1.0, 0.0))
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
-#: The exact binomial inversion runs this many k at a time (one table of running products).
-BINOMIAL_TABLE_STEPS = 16
 
 
 @dataclass(frozen=True)
@@ -281,89 +279,31 @@ def binomial_from_uniform(uniform, trials: int, probability) -> np.ndarray:
     probability : array_like
         p in [0, 1], same shape as ``uniform``.
     """
+    from uwoc_ros.core.world.kernels import binomial_exact_counts
+
     u = np.asarray(uniform, dtype=float)
     p = np.clip(np.asarray(probability, dtype=float), 0.0, 1.0)
-    flip = p > 0.5
-    p_low = np.where(flip, 1.0 - p, p)
-    # a u of exactly 0 or 1 (a float32 normal's ndtr rounds there beyond ≈ 5.4σ) is read as
-    # the nearest interior double, so that Φ⁻¹(u) stays finite
-    u_low = np.clip(np.where(flip, 1.0 - u, u), UNIFORM_MIN, UNIFORM_MAX)
-    counts = np.zeros(u.shape)
-    mean = trials * p_low
-    exact = mean <= EXACT_BINOMIAL_MEAN
-    # p = 0 gives 0 errors (its CDF is 1 from k = 0, above any u < 1): the inversion runs
-    # only where p > 0 (the same counts)
-    inverted = exact & (p_low > 0.0)
-    if np.any(inverted):
-        counts[inverted] = _binomial_inverse_exact(u_low[inverted], trials, p_low[inverted])
-    if not np.all(exact):
-        big = ~exact
-        mu = mean[big]
-        sigma = np.sqrt(mu * (1.0 - p_low[big]))
-        z = ndtri(u_low[big])
-        gamma = (1.0 - 2.0 * p_low[big]) / sigma
-        counts[big] = np.clip(np.floor(mu + sigma * (z + gamma * (z * z - 1.0) / 6.0) + 0.5),
-                              0, trials)
-    counts = np.where(flip, trials - counts, counts)
-    return counts.astype(np.int64)
-
-
-def _binomial_inverse_exact(u, trials: int, p) -> np.ndarray:
-    """Smallest k with CDF(k) ≥ u, by the recursion pmf(k+1) = pmf(k) (n−k)/(k+1) p/(1−p)."""
-    count = np.zeros(u.shape)
-    with np.errstate(divide='ignore'):
-        pmf = np.exp(trials * np.log1p(-p))
-        odds = p / (1.0 - p)
-    cdf = pmf.copy()
-    below = cdf < u
-    # Beyond mean + 12 σ + 30 the remaining tail is < 1e-30: stop there (rounding of cdf).
-    largest_mean = float(np.max(trials * p)) if p.size else 0.0
-    k_max = min(trials, int(largest_mean + 12.0 * math.sqrt(largest_mean) + 30.0))
-    # count = #{k < k_max : CDF(k) < u} (the CDF does not decrease): only the elements below
-    # u at k = 0 go on; their pmf and CDF for BINOMIAL_TABLE_STEPS k at a time by running
-    # products and sums along k (the recursion's own multiplications and additions, in its
-    # order), the next block only for the elements still below u
-    active = np.flatnonzero(below)
-    if active.size == 0:
-        return count
-    steps = min(BINOMIAL_TABLE_STEPS, k_max)
-    table = np.empty((active.size, steps))
-    table[:, 0] = pmf[active]
-    odds = odds[active]
-    factors = np.array([(trials - k) / (k + 1.0) for k in range(steps - 1)])
-    np.multiply(factors, odds[:, None], out=table[:, 1:])
-    np.multiply.accumulate(table, axis=1, out=table)       # pmf(k)
-    pmf_last = table[:, -1].copy()
-    table[:, 0] = cdf[active]
-    np.add.accumulate(table, axis=1, out=table)            # CDF(k)
-    u = u[active]
-    counted = np.count_nonzero(table < u[:, None], axis=1)
-    count[active] = counted
-    going = counted == steps                               # still below u at k = steps - 1
-    if steps < k_max and going.any():
-        _binomial_count_on(count, active[going], pmf_last[going], table[going, -1],
-                           u[going], odds[going], trials, steps, k_max)
-    return count
-
-
-def _binomial_count_on(count, active, pmf, cdf, u, odds, trials: int, k: int, k_max: int):
-    """Go on from pmf(k − 1) and CDF(k − 1) of the elements ``active`` (all below u so far),
-    a block of k at a time: add every k < k_max with CDF(k) < u to their counts."""
-    while k < k_max and active.size:
-        width = min(BINOMIAL_TABLE_STEPS, k_max - k)
-        table = np.empty((active.size, width + 1))
-        table[:, 0] = pmf
-        factors = np.array([(trials - j) / (j + 1.0) for j in range(k - 1, k - 1 + width)])
-        np.multiply(factors, odds[:, None], out=table[:, 1:])
-        np.multiply.accumulate(table, axis=1, out=table)   # pmf(k - 1 ... k + width - 1)
-        pmf = table[:, -1].copy()
-        table[:, 0] = cdf
-        np.add.accumulate(table, axis=1, out=table)        # CDF(k - 1 ... k + width - 1)
-        counted = np.count_nonzero(table[:, 1:] < u[:, None], axis=1)
-        count[active] += counted
-        cdf = table[:, -1]
-        k += width
-        going = counted == width
-        if not going.all():
-            active, pmf, cdf, u, odds = (a[going] for a in (active, pmf, cdf, u, odds))
-    return count
+    shape = np.broadcast_shapes(u.shape, p.shape)
+    u_flat = np.ascontiguousarray(np.broadcast_to(u, shape)).reshape(-1)
+    p_flat = np.ascontiguousarray(np.broadcast_to(p, shape)).reshape(-1)
+    counts = np.empty(u_flat.shape)
+    big = np.empty(u_flat.shape, dtype=bool)
+    # the exact inversion (p = 0 gives 0 errors: its CDF is 1 from k = 0, above any u < 1),
+    # compiled: one pass per element along k
+    binomial_exact_counts(u_flat, p_flat, trials, EXACT_BINOMIAL_MEAN, UNIFORM_MIN,
+                          UNIFORM_MAX, counts, big)
+    if big.any():
+        p_big, u_big = p_flat[big], u_flat[big]
+        flip = p_big > 0.5
+        p_low = np.where(flip, 1.0 - p_big, p_big)
+        # a u of exactly 0 or 1 (a float32 normal's ndtr rounds there beyond ≈ 5.4σ) is read
+        # as the nearest interior double, so that Φ⁻¹(u) stays finite
+        u_low = np.clip(np.where(flip, 1.0 - u_big, u_big), UNIFORM_MIN, UNIFORM_MAX)
+        mu = trials * p_low
+        sigma = np.sqrt(mu * (1.0 - p_low))
+        z = ndtri(u_low)
+        gamma = (1.0 - 2.0 * p_low) / sigma
+        cornish_fisher = np.clip(np.floor(mu + sigma * (z + gamma * (z * z - 1.0) / 6.0) + 0.5),
+                                 0, trials)
+        counts[big] = np.where(flip, trials - cornish_fisher, cornish_fisher)
+    return counts.astype(np.int64).reshape(shape)
