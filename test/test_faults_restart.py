@@ -43,11 +43,22 @@ from uwoc_ros.params import load_scenario
 pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The controller's stale-estimate timeout in the lockstep restart test (s).
+STALE_S = 0.2
 
 
 # --------------------------------------------------------------------------------------------
 # Crashed nodes: SIGKILL and restart by the start scripts
 # --------------------------------------------------------------------------------------------
+
+def _truths_on_disk(bag: Path, ns: str) -> int:
+    """Truth messages in the bag's files as they are on disk now (flushed chunks)."""
+    from uwoc_ros.bag.reader import BagReader
+
+    if not any(bag.glob('*.mcap')):
+        return 0
+    return sum(1 for _ in BagReader(bag).read_raw([f'{ns}/truth']))
+
 
 def test_sigkill_and_restart_estimator_and_controller(tmp_path):
     """SIGKILL the estimator mid-run and restart it with scripts/estimator.sh (same
@@ -75,8 +86,13 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
     ns, steps = f'/restart{SUFFIX}', 3000
     env = private_env(PYTHONPATH=str(ROOT))
     bag, logs = tmp_path / 'bag', tmp_path / 'logs'
-    extra = ['-p', f'steps:={steps}', '-p', 'command_timeout_s:=0.3',
-             '-p', 'stale_estimate_timeout_s:=0.2',
+    # the channel's command timeout well beyond the controller's stale-estimate watchdog
+    # (0.2 s, checked every 0.05 s): while the estimator is away each step is driven by a safe
+    # command, not by the channel giving up on it. With 0.3 s a fresh-clone CI run (8fd8c6a:
+    # the estimator's restart importing on one of the two cores) had one safe command take
+    # 460 ms: late, a second gap in the commands
+    extra = ['-p', f'steps:={steps}', '-p', f'command_timeout_s:={STALE_S + 0.8}',
+             '-p', f'stale_estimate_timeout_s:={STALE_S}',
              '-p', f'checkpoint_path:={tmp_path / "estimator_checkpoint.json"}',
              '-p', f'controller_checkpoint_path:={tmp_path / "controller_checkpoint.json"}']
     graph = Graph(namespace=ns, log_dir=logs, bag_dir=bag, env=env, mode='lockstep',
@@ -122,7 +138,12 @@ def test_sigkill_and_restart_estimator_and_controller(tmp_path):
         spin_until_step('command', latest['command'] + 300)
         kill_and_restart('controller')
         assert graph.wait_for('channel', 120.0) == 0, graph.log('channel')[-2000:]
-        time.sleep(1.5)                              # > flush_interval_s: all is on disk
+        # every truth on disk before the kill: a recorder behind the loop on a busy machine
+        # was 773 steps short 1.5 s after the run ended (2 CPU burners beside the test)
+        deadline = time.monotonic() + 60.0
+        while _truths_on_disk(bag, ns) < steps + 1:
+            assert time.monotonic() < deadline, (_truths_on_disk(bag, ns), graph.log('recorder'))
+            time.sleep(0.2)
         graph.send('recorder', signal.SIGKILL)
         graph.wait_for('recorder', 10.0)
         killed = graph.stop()
