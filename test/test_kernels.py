@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from uwoc_ros.core.control.field_agents import make_field_agents
+from uwoc_ros.core.control.gimbal_frames import boresight, cross_norm
+from uwoc_ros.core.estimation.anchor_ekf import AnchorEkf, AnchorEkfConfig, anchor_measurement
 from uwoc_ros.core.field_loop import run_field
 from uwoc_ros.core.world import field, kernels
 from uwoc_ros.core.world import gimbal as gimbal_module
@@ -249,3 +251,103 @@ def test_unknown_pattern_is_named():
     with pytest.raises(ValueError, match="unknown angular pattern 'bessel'"):
         field._pattern_args(SimpleNamespace(pattern='bessel', width_rad=0.1,
                                             lambertian_order=1.0))
+
+
+def _reference_anchor_measurement(state: np.ndarray, offset_rad: np.ndarray,
+                             receiver_width_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """anchor_ekf.anchor_measurement (E2)-(E4) in numpy passes (the code before issue 17's
+    compiled model)."""
+    f1 = boresight(offset_rad)
+    pan = state[:, 1]
+    tilt = state[:, 2]
+    cp, sp, ct, st = np.cos(pan), np.sin(pan), np.cos(tilt), np.sin(tilt)
+    f2 = np.stack((ct * cp, ct * sp, st), axis=-1)
+    cos_psi = np.einsum('ri,ri->r', f1, f2)
+    sin_psi = cross_norm(f1, f2)
+    psi = np.arctan2(sin_psi, cos_psi)
+    g = np.exp(-(psi / receiver_width_rad) ** 2)
+    # dX/dx2 = f1 . db/dpan, dX/dx3 = f1 . db/dtilt
+    dx_dpan = ct * (f1[:, 1] * cp - f1[:, 0] * sp)
+    dx_dtilt = f1[:, 2] * ct - st * (f1[:, 0] * cp + f1[:, 1] * sp)
+    at_peak = sin_psi <= 0.0
+    # x1 g'(psi) dpsi/dX = x1 (-2 psi g / w^2) (-1 / sin psi)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        factor = np.where(at_peak, 0.0,
+                          state[:, 0] * 2.0 * psi * g / (receiver_width_rad ** 2 * sin_psi))
+    jacobian = np.stack((g, factor * dx_dpan, factor * dx_dtilt), axis=-1)
+    return state[:, 0] * g, jacobian
+
+
+def test_anchor_measurement_equals_numpy():
+    """The anchor EKF's compiled model against numpy: random states and offsets, the peak
+    (ψ = 0: the Jacobian's angle entries 0), non-finite states, a non-contiguous view."""
+    rng = np.random.default_rng(9)
+    runs = 500
+    state = np.column_stack((rng.uniform(0.0, 2.0, runs), rng.normal(scale=0.3, size=(runs, 2))))
+    offset = rng.normal(scale=0.05, size=(runs, 2))
+    state[:5, 1:], offset[:5] = 0.0, 0.0                   # on the peak
+    state[5:8, 1:] = offset[5:8]                           # scan offset on the LOS estimate
+    state[8, 1], state[9, 0], offset[10, 1] = np.nan, np.inf, np.nan
+    for width in (np.radians(15.0), 0.26):
+        got = anchor_measurement(state, offset, width)
+        want = _reference_anchor_measurement(state, offset, width)
+        for a, b in zip(got, want):
+            assert np.array_equal(a, b, equal_nan=True)
+    wide = np.column_stack((state, state))[:, :3]          # a strided view
+    for a, b in zip(anchor_measurement(wide, offset[::1], 0.26),
+                    _reference_anchor_measurement(wide, offset, 0.26)):
+        assert np.array_equal(a, b, equal_nan=True)
+    assert np.all(anchor_measurement(state, offset, 0.26)[1][:5, 1:] == 0.0)
+
+
+def _reference_full_update(ekf, y_v, offset_rad, applied_rad, valid=None):
+    """AnchorEkf.full_update (E1)-(E6) in numpy (the code before issue 17's compiled
+    filter); updates ``ekf.x`` and ``ekf.P``."""
+    x_prior = ekf.x.copy()
+    x_prior[:, 1:] -= applied_rad
+    y_hat, C = _reference_anchor_measurement(x_prior, offset_rad, ekf.config.receiver_width_rad)
+    P_prior = ekf.P.copy()
+    for i in range(3):
+        P_prior[:, i, i] += ekf._q[i]
+    PCt = np.einsum('rij,rj->ri', P_prior, C)
+    CP = np.einsum('ri,rij->rj', C, P_prior)
+    S = np.einsum('ri,ri->r', C, PCt) + ekf.config.measurement_noise_var_v2
+    K = PCt / S[:, None]
+    innovation = y_v - y_hat
+    if valid is not None:
+        K *= valid[:, None]
+        innovation = np.where(valid, innovation, 0.0)
+    ekf.x = x_prior + K * innovation[:, None]
+    np.maximum(ekf.x[:, 0], 0.0, out=ekf.x[:, 0])
+    ekf.P = P_prior - K[:, :, None] * CP[:, None, :]
+    return y_hat, innovation
+
+
+@pytest.mark.parametrize('runs', [1, 7, 300])
+def test_anchor_full_update_equals_numpy(runs):
+    """The compiled full update against numpy over 40 updates of twin filters: x, P, the
+    predicted voltage and the innovation equal, with rejected samples (valid False), a NaN
+    sample, the gain clamped at 0 and centre rotations applied."""
+    rng = np.random.default_rng(runs)
+    compiled, plain = AnchorEkf(AnchorEkfConfig()), AnchorEkf(AnchorEkfConfig())
+    compiled.reset(runs)
+    plain.reset(runs)
+    truth = rng.normal(scale=0.1, size=(runs, 2))
+    for k in range(40):
+        offset = rng.normal(scale=0.04, size=(runs, 2))
+        applied = rng.normal(scale=0.01, size=(runs, 2)) if k % 2 else np.zeros((runs, 2))
+        y = np.exp(-np.sum((truth - offset) ** 2, axis=1) / 0.26 ** 2) \
+            + rng.normal(scale=0.05, size=runs)
+        if k % 5 == 3:
+            y = -np.abs(y) * 20.0                           # drives the gain below 0: clamped
+        valid = None if k % 3 else rng.random(runs) > 0.3
+        if k == 7:
+            y[0] = np.nan
+            valid = np.isfinite(y)
+        got = compiled.full_update(y, offset, applied, valid)
+        want = _reference_full_update(plain, y, offset, applied, valid)
+        for a, b in zip(got, want):
+            assert np.array_equal(a, b, equal_nan=True), k
+        assert np.array_equal(compiled.x, plain.x, equal_nan=True), k
+        assert np.array_equal(compiled.P, plain.P, equal_nan=True), k
+    assert np.any(compiled.x[:, 0] == 0.0) or runs == 1

@@ -27,8 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uwoc_ros.core.control.gimbal_frames import boresight, cross_norm
-
 #: Their published constants, in their units (NodeEKF.m: x_hat_prior, P_prior, Q_system,
 #: Q_scaling, R_system, R_scaling; g_simple.m: c).
 INITIAL_GAIN_V = 0.5
@@ -109,25 +107,16 @@ def anchor_measurement(state: np.ndarray, offset_rad: np.ndarray,
     jacobian : ndarray, shape (R, 3)
         d y_hat / d state (V/V, V/rad, V/rad).
     """
-    f1 = boresight(offset_rad)
-    pan = state[:, 1]
-    tilt = state[:, 2]
-    cp, sp, ct, st = np.cos(pan), np.sin(pan), np.cos(tilt), np.sin(tilt)
-    f2 = np.stack((ct * cp, ct * sp, st), axis=-1)
-    cos_psi = np.einsum('ri,ri->r', f1, f2)
-    sin_psi = cross_norm(f1, f2)
-    psi = np.arctan2(sin_psi, cos_psi)
-    g = np.exp(-(psi / receiver_width_rad) ** 2)
-    # dX/dx2 = f1 . db/dpan, dX/dx3 = f1 . db/dtilt
-    dx_dpan = ct * (f1[:, 1] * cp - f1[:, 0] * sp)
-    dx_dtilt = f1[:, 2] * ct - st * (f1[:, 0] * cp + f1[:, 1] * sp)
-    at_peak = sin_psi <= 0.0
-    # x1 g'(psi) dpsi/dX = x1 (-2 psi g / w^2) (-1 / sin psi)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        factor = np.where(at_peak, 0.0,
-                          state[:, 0] * 2.0 * psi * g / (receiver_width_rad ** 2 * sin_psi))
-    jacobian = np.stack((g, factor * dx_dpan, factor * dx_dtilt), axis=-1)
-    return state[:, 0] * g, jacobian
+    from uwoc_ros.core.estimation.kernels import anchor_measurement_rows
+
+    state = np.ascontiguousarray(state, dtype=float)
+    offset = np.ascontiguousarray(offset_rad, dtype=float)
+    y_hat = np.empty(state.shape[0])
+    jacobian = np.empty((state.shape[0], 3))
+    # one pass per run (the numbers of the numpy model in test_kernels.py)
+    anchor_measurement_rows(state, offset, float(receiver_width_rad),
+                            float(receiver_width_rad) ** 2, y_hat, jacobian)
+    return y_hat, jacobian
 
 
 def lambda_max_2x2(block: np.ndarray) -> np.ndarray:
@@ -197,24 +186,20 @@ class AnchorEkf:
         -------
         y_hat_v, innovation_v : ndarray, shape (R,)
         """
-        x_prior = self.x.copy()
-        x_prior[:, 1:] -= applied_rad
-        y_hat, C = anchor_measurement(x_prior, offset_rad, self.config.receiver_width_rad)
-        P_prior = self.P.copy()
-        P_prior[:, 0, 0] += self._q[0]
-        P_prior[:, 1, 1] += self._q[1]
-        P_prior[:, 2, 2] += self._q[2]
-        PCt = np.einsum('rij,rj->ri', P_prior, C)
-        CP = np.einsum('ri,rij->rj', C, P_prior)
-        S = np.einsum('ri,ri->r', C, PCt) + self.config.measurement_noise_var_v2
-        K = PCt / S[:, None]
-        innovation = y_v - y_hat
-        if valid is not None:
-            K *= valid[:, None]
-            innovation = np.where(valid, innovation, 0.0)
-        self.x = x_prior + K * innovation[:, None]
-        np.maximum(self.x[:, 0], 0.0, out=self.x[:, 0])
-        self.P = P_prior - K[:, :, None] * CP[:, None, :]       # (I - K C) P_prior
+        from uwoc_ros.core.estimation.kernels import anchor_full_update_rows
+
+        runs = self.x.shape[0]
+        width = float(self.config.receiver_width_rad)
+        x, P = np.empty((runs, 3)), np.empty((runs, 3, 3))
+        y_hat, innovation = np.empty(runs), np.empty(runs)
+        usable = np.ones(runs, dtype=bool) if valid is None else valid
+        inputs = (np.ascontiguousarray(a, dtype=dtype) for a, dtype in (
+            (self.x, float), (self.P, float), (y_v, float), (offset_rad, float),
+            (applied_rad, float), (usable, bool)))
+        # one pass per run (the numbers of the numpy filter in test_kernels.py)
+        anchor_full_update_rows(*inputs, self._q, float(self.config.measurement_noise_var_v2),
+                                width, width ** 2, x, P, y_hat, innovation)
+        self.x, self.P = x, P
         return y_hat, innovation
 
     def gain_update(self, y_v: np.ndarray, offset_rad: np.ndarray, applied_rad: np.ndarray,
