@@ -14,8 +14,8 @@ both robots' estimators and controllers, the record), for
 One robot-step is one robot's iteration of one run: a sweep is 4 x R x 300 x 2 robot-steps.
 Printed per row: the wall-clock rate of the sweep once its workers are up (the target is
 judged on it: a rate of a sweep of any size), the rate with the workers' start counted in
-(spawned interpreters importing the loop and running one step, which loads the compiled
-gimbal: ≈ 1 s once per sweep, beside it), the CPU-time
+(spawned interpreters importing the loop and running one short run, which loads the
+compiled loops: ≈ 1 s once per sweep, beside it), the CPU-time
 rate of the processes (robot-steps per CPU second: what the code costs when the other
 helpers' load is taken out), the agents' share of the time, pass/fail, and the load average
 before and after. ``--jobs 2`` shares every distance's runs between 2 spawned processes (both
@@ -46,6 +46,9 @@ from uwoc_ros.core.control.field_agents import make_field_agents  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 #: Issue 17 item 5: robot-steps/s of the whole loop on the 2 cores.
 TARGETS = {'anchor': 1_000_000, 'scanning': 500_000}
+#: Steps of a worker's first run (enough for the anchor's first full update: every compiled
+#: loop of the sweep is loaded before it is timed).
+WARM_UP_STEPS = 20
 LABELS = {'anchor': '(a) anchor baseline (their EKF, scan, gated PI)',
           'scanning': '(b) ours: scanning EKF + explicit P controller'}
 
@@ -92,9 +95,10 @@ def _keep_barrier(barrier) -> None:
 
 def _worker_ready(name: str) -> None:
     """A worker's first task, run by every worker at once (the barrier): each has imported the
-    loop (a spawned process re-imports this module) and run one step of one run (numba loads
-    the compiled gimbal from its cache on the first) before the sweep is timed."""
-    run_point(name, 1, 1)
+    loop (a spawned process re-imports this module) and run one run of 20 steps (every
+    compiled loop loaded from numba's cache, or compiled on a machine's first run) before the
+    sweep is timed."""
+    run_point(name, 1, WARM_UP_STEPS)
     _READY['barrier'].wait(timeout=120.0)
 
 
@@ -118,7 +122,7 @@ def run_sweep(name: str, runs: int, steps: int, jobs: int) -> dict:
                                    [(j, jobs) for j in range(jobs)]))
             done = time.perf_counter()
     else:
-        run_point(name, 1, 1)       # as a worker's start: the compiled gimbal loaded
+        run_point(name, 1, WARM_UP_STEPS)     # as a worker's start: the compiled loops loaded
         ready = time.perf_counter()
         points = [run_point(name, runs, steps)]
         done = time.perf_counter()
