@@ -225,8 +225,12 @@ def test_diagnostics_follow_the_ros_rules(lockstep_run):
         # ~1 Hz on average over the recording (a node skips a timer call less than half a
         # period after its last update; single gaps at the recorder vary with the load), plus
         # the channel's final status
+        # At least one interval per node: a node publishes once it sees the recorder's
+        # subscription (health_ready), which discovery may show 2-3 s late, and a 300-step
+        # lockstep run lasts about as long (fresh-clone CI of 272ee57: the controller's first
+        # array 3.7 s into an 8.2 s recording, 2 in all; locally the channel's at 2.8 s)
         span = (times[-1] - times[0]) / period_ns
-        assert len(times) >= 3 and len(times) - 1 <= 2 * span + 1 + (node == 'channel'), \
+        assert len(times) >= 2 and len(times) - 1 <= 2 * span + 1 + (node == 'channel'), \
             (node, np.diff(times))
         assert len(times) - 1 >= 0.5 * span, (node, np.diff(times))
         assert any(c.endswith(' frequency') for c in checks[node]), checks[node]
