@@ -87,39 +87,6 @@ def _reference_advance(gimbal, commands):
     return angles, accel_sum / gimbal.substeps, cut
 
 
-@pytest.mark.parametrize('mode', ['position', 'acceleration'])
-@pytest.mark.parametrize('latency_s', [0.0, 0.07])
-def test_gimbal_buffers_and_limits_equal_the_reference(mode, latency_s):
-    """The gimbal's sub-step loop (limits materialised to (R, 2), buffers, a clip skipped
-    when nothing is out) against the plain loop, with every limit binding somewhere."""
-    config = gimbal_module.GimbalConfig(
-        rate_limit_rad_per_s=(1.0, 0.5), accel_limit_rad_per_s2=(8.0, 3.0),
-        joint_lower_rad=(-1.0, -0.3), joint_upper_rad=(1.0, 0.4), command_latency_s=latency_s,
-        encoder_noise_std_rad=0.0, encoder_resolution_rad=0.0, initial_error_rad=0.0,
-        initial_error_direction='pan')
-    rng = np.random.default_rng(2)
-    runs, substeps = 64, 10
-    fast = gimbal_module.Gimbal(config, runs, 0.5, substeps, mode)
-    slow = gimbal_module.Gimbal(config, runs, 0.5, substeps, mode)
-    start = rng.uniform(-0.3, 0.3, size=(runs, 2))
-    fast.reset(start)
-    slow.reset(start)
-    scale = 1.2 if mode == 'position' else 12.0
-    for sample in range(12):
-        command = rng.normal(scale=scale, size=(runs, 2))
-        if sample % 3 == 2:   # near the current angles: the deadbeat law everywhere
-            command = fast.angle + rng.normal(scale=1e-4, size=(runs, 2)) \
-                if mode == 'position' else np.zeros((runs, 2))
-        fast.command(command)
-        slow.command(command)
-        commands = [slow._command_at(slow._step * substeps + q) for q in range(substeps)]
-        got = fast.advance()
-        expected = _reference_advance(slow, commands)
-        for a, b in zip(got, expected):
-            np.testing.assert_array_equal(a, b)
-        np.testing.assert_array_equal(fast.rate, slow.rate)
-
-
 def _reference_step(gimbal):
     """Gimbal.advance through :func:`_reference_advance` (the commands in force per sub-step)."""
     first = gimbal._step * gimbal.substeps
@@ -127,9 +94,11 @@ def _reference_step(gimbal):
                                        for q in range(gimbal.substeps)])
 
 
+@pytest.mark.parametrize('seed, runs', [(2, 64), (7, 96)])
 @pytest.mark.parametrize('mode', ['position', 'acceleration'])
 @pytest.mark.parametrize('latency_s', [0.0, 0.07])
-def test_gimbal_loop_equals_numpy_with_limits_and_non_finite_commands(mode, latency_s):
+def test_gimbal_loop_equals_numpy_with_limits_and_non_finite_commands(mode, latency_s, seed,
+                                                                      runs):
     """The compiled sample against the plain numpy loop on twin gimbals: angles, mean
     acceleration, cut counts and the state equal every sample, with the acceleration, rate
     and joint limits binding somewhere, the deadbeat law everywhere in some samples, signed
@@ -140,8 +109,8 @@ def test_gimbal_loop_equals_numpy_with_limits_and_non_finite_commands(mode, late
         joint_lower_rad=(-1.0, -0.3), joint_upper_rad=(1.0, 0.4), command_latency_s=latency_s,
         encoder_noise_std_rad=0.0, encoder_resolution_rad=0.0, initial_error_rad=0.0,
         initial_error_direction='pan')
-    rng = np.random.default_rng(7)
-    runs, substeps = 96, 10
+    rng = np.random.default_rng(seed)
+    substeps = 10
     compiled, plain = (gimbal_module.Gimbal(config, runs, 0.5, substeps, mode)
                        for _ in range(2))
     start = rng.uniform(-0.3, 0.3, size=(runs, 2))

@@ -16,6 +16,8 @@ import math
 from numba import njit
 import numpy as np
 
+from uwoc_ros.core.world.kernels import boresight, cross_norm_dot
+
 
 @njit(cache=True)
 def anchor_measurement_rows(state, offset, width_rad, width_sq, y_hat_out, jacobian_out):
@@ -84,17 +86,9 @@ def anchor_full_update_rows(x, p, y, offset, applied, valid, q, noise_var, width
 @njit(cache=True, inline='always')
 def _measure(gain, pan, tilt, pan_o, tilt_o, width_rad, width_sq, jacobian, y_hat_out, r):
     """One run of :func:`anchor_measurement_rows` (its Jacobian into ``jacobian``)."""
-    cos_tilt_o = math.cos(tilt_o)
-    a0 = cos_tilt_o * math.cos(pan_o)
-    a1 = cos_tilt_o * math.sin(pan_o)
-    a2 = math.sin(tilt_o)
+    a0, a1, a2 = boresight(pan_o, tilt_o)                 # f1: the offset's boresight
     cp, sp, ct, st = math.cos(pan), math.sin(pan), math.cos(tilt), math.sin(tilt)
-    b0, b1, b2 = ct * cp, ct * sp, st
-    cos_psi = (a0 * b0 + a2 * b2) + a1 * b1
-    cx = a1 * b2 - a2 * b1
-    cy = a2 * b0 - a0 * b2
-    cz = a0 * b1 - a1 * b0
-    sin_psi = math.sqrt(cx * cx + cy * cy + cz * cz)
+    sin_psi, cos_psi = cross_norm_dot(a0, a1, a2, ct * cp, ct * sp, st)   # f2: the LOS's
     psi = math.atan2(sin_psi, cos_psi)
     ratio = psi / width_rad
     g = math.exp(-(ratio * ratio))

@@ -137,6 +137,24 @@ def advance_sample(angle, rate, commands, accel_max, rate_max, lower, upper, dt,
 
 
 @njit(cache=True, inline='always')
+def boresight(pan: float, tilt: float) -> tuple[float, float, float]:
+    """``geometry.boresight_body`` of one [pan, tilt] (F1)."""
+    cos_tilt = math.cos(tilt)
+    return cos_tilt * math.cos(pan), cos_tilt * math.sin(pan), math.sin(tilt)
+
+
+@njit(cache=True, inline='always')
+def cross_norm_dot(u0: float, u1: float, u2: float, v0: float, v1: float,
+                   v2: float) -> tuple[float, float]:
+    """|u × v| (``geometry.cross_norm``) and u · v summed as numpy's einsum sums three
+    products, (p0 + p2) + p1: ``geometry.angle_between`` is atan2 of the two."""
+    cx = u1 * v2 - u2 * v1
+    cy = u2 * v0 - u0 * v2
+    cz = u0 * v1 - u1 * v0
+    return math.sqrt(cx * cx + cy * cy + cz * cz), (u0 * v0 + u2 * v2) + u1 * v1
+
+
+@njit(cache=True, inline='always')
 def _pattern(psi: float, code: int, width_rad: float, order: float, fov_rad: float) -> float:
     """``optics.relative_pattern`` of one element."""
     if code == 0:
@@ -192,16 +210,8 @@ def node_patterns(angles, los, shared, led, receiver, psi_out, led_out, rx_out):
                 led_out[r, q] = led_out[r, q - 1]
                 rx_out[r, q] = rx_out[r, q - 1]
                 continue
-            cos_tilt = math.cos(tilt)
-            b0 = cos_tilt * math.cos(pan)
-            b1 = cos_tilt * math.sin(pan)
-            b2 = math.sin(tilt)
-            l0, l1, l2 = los[r, q, 0], los[r, q, 1], los[r, q, 2]
-            cx = b1 * l2 - b2 * l1
-            cy = b2 * l0 - b0 * l2
-            cz = b0 * l1 - b1 * l0
-            cross = math.sqrt(cx * cx + cy * cy + cz * cz)
-            dot = (b0 * l0 + b2 * l2) + b1 * l1
+            b0, b1, b2 = boresight(pan, tilt)
+            cross, dot = cross_norm_dot(b0, b1, b2, los[r, q, 0], los[r, q, 1], los[r, q, 2])
             psi = math.atan2(cross, dot)
             psi_out[r, q] = psi
             led_out[r, q] = _pattern(psi, led_code, led_width, led_order, led_fov)
